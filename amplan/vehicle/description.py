@@ -1,0 +1,366 @@
+"""Vehicle description: the multirotor, the arm, the tool, the gripper, d_am.
+
+Parsed from `plants/*.yaml` (the arm optionally from a URDF) into frozen dataclasses.
+All quantities SI, frames FLU (x forward, y left, z up), rotations as 3×3 matrices.
+The file format is documented in README.md ("Vehicle files").
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import VehicleError
+from ..schema import Checker
+from ..yamlio import Doc, load_yaml
+
+G = 9.80665
+
+CCW, CW = +1, -1
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll) for rpy = (roll, pitch, yaw) (URDF and ZYX convention)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3)."""
+
+    name: str
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Rotor:
+    """One rotor: position in B (m), spin (+1 CCW / −1 CW seen from above), max thrust (N)."""
+
+    position: np.ndarray
+    spin: int
+    max_thrust: float
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """One arm joint and the link it moves.
+
+    origin_R, origin_p: pose of the joint frame in the parent (previous joint's, or B) frame.
+    axis: unit axis in the joint frame. Limits in rad / m, rad/s / m/s, N·m / N.
+    """
+
+    name: str
+    kind: str  # "revolute" | "prismatic"
+    axis: np.ndarray
+    origin_R: np.ndarray
+    origin_p: np.ndarray
+    link: Body
+    lower: float
+    upper: float
+    velocity: float
+    effort: float
+
+
+@dataclass(frozen=True, eq=False)
+class Tool:
+    """Tool frame: fixed pose relative to the frame of joint `parent` (index, −1 = the base)."""
+
+    name: str
+    kind: str  # "camera" | "gripper" | "sensor" | "none"
+    parent: int
+    origin_R: np.ndarray
+    origin_p: np.ndarray
+
+
+@dataclass(frozen=True)
+class Gripper:
+    """Gripper opening is joint `joint` (index); `open`/`closed` positions of that joint."""
+
+    joint: int
+    open: float
+    closed: float
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleDescription:
+    name: str
+    file: str
+    sha256: str
+    base: Body
+    rotors: tuple[Rotor, ...]
+    moment_ratio: float  # c_m / c_f (m): yaw reaction torque per newton of thrust
+    rotor_time_constant: float  # s, first-order thrust lag (plant model)
+    body_torque_max: np.ndarray  # (3,) N·m
+    joints: tuple[Joint, ...]
+    tool: Tool
+    gripper: Gripper | None
+    d_am: np.ndarray  # (3,) m, semi-axes of the ellipsoid enclosing the vehicle
+    description: str = ""
+    source_text: bytes = field(default=b"", repr=False)
+
+    @property
+    def k(self) -> int:
+        return len(self.joints)
+
+    @property
+    def n_rotors(self) -> int:
+        return len(self.rotors)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def total_mass(self) -> float:
+        return self.base.mass + sum(j.link.mass for j in self.joints)
+
+
+# ---------------------------------------------------------------------------------- parsing
+
+_TOP = ["name", "description", "base", "rotors", "body_torque_max", "arm", "tool", "gripper", "d_am"]
+_ROT = ["layout", "count", "arm_length", "height", "max_thrust", "moment_ratio", "time_constant",
+        "first_spin", "positions"]
+
+
+def _origin(c: Checker, path, value):
+    if value is None:
+        return np.eye(3), np.zeros(3)
+    m = c.mapping(path, value, ["xyz", "rpy"])
+    if m is None:
+        return None, None
+    xyz = c.vector(path + ("xyz",), m.get("xyz", [0, 0, 0]), 3)
+    rpy = c.vector(path + ("rpy",), m.get("rpy", [0, 0, 0]), 3)
+    if xyz is None or rpy is None:
+        return None, None
+    return rpy_matrix(rpy), xyz
+
+
+def _body(c: Checker, path, value, default_name: str) -> Body | None:
+    m = c.mapping(path, value, ["name", "mass", "com", "inertia"], ["mass", "inertia"])
+    if m is None:
+        return None
+    name = c.string(path + ("name",), m.get("name", default_name))
+    mass = c.number(path + ("mass",), m.get("mass"), positive=True) if "mass" in m else None
+    com = c.vector(path + ("com",), m.get("com", [0, 0, 0]), 3)
+    inertia = c.inertia(path + ("inertia",), m.get("inertia")) if "inertia" in m else None
+    if any(x is None for x in (name, mass, com, inertia)):
+        return None
+    return Body(name, mass, com, inertia)
+
+
+def _rotors(c: Checker, value) -> tuple[list[Rotor] | None, float | None, float | None]:
+    path = ("rotors",)
+    m = c.mapping(path, value, _ROT, ["max_thrust", "moment_ratio"])
+    if m is None:
+        return None, None, None
+    f_max = c.number(path + ("max_thrust",), m.get("max_thrust"), positive=True) \
+        if "max_thrust" in m else None
+    ratio = c.number(path + ("moment_ratio",), m.get("moment_ratio"), positive=True) \
+        if "moment_ratio" in m else None
+    tau = c.number(path + ("time_constant",), m.get("time_constant", 0.02), positive=True)
+    layout = c.choice(path + ("layout",), m.get("layout", "x"), ["x", "plus", "explicit"])
+    rotors: list[Rotor] = []
+    if layout == "explicit":
+        seq = c.sequence(path + ("positions",), m.get("positions"), min_len=4)
+        if seq is not None:
+            if len(seq) % 2:
+                c.add(path + ("positions",), "an even number of rotors (n ≥ 2 pairs)",
+                      f"{len(seq)} rotors")
+            for i, r in enumerate(seq):
+                rp = path + ("positions", i)
+                rm = c.mapping(rp, r, ["position", "spin"], ["position", "spin"])
+                if rm is None:
+                    continue
+                pos = c.vector(rp + ("position",), rm.get("position"), 3)
+                spin = c.choice(rp + ("spin",), rm.get("spin"), ["ccw", "cw"])
+                if pos is not None and spin is not None and f_max is not None:
+                    rotors.append(Rotor(pos, CCW if spin == "ccw" else CW, f_max))
+            if len(rotors) == len(seq) and rotors:
+                spins = sum(r.spin for r in rotors)
+                if spins != 0:
+                    c.add(path + ("positions",), "as many ccw as cw rotors (pairs)",
+                          f"{sum(r.spin > 0 for r in rotors)} ccw, {sum(r.spin < 0 for r in rotors)} cw")
+    elif layout is not None:
+        if "positions" in m:
+            c.add(path + ("positions",), "no explicit positions unless layout: explicit",
+                  f"layout {layout}")
+        count = c.number(path + ("count",), m.get("count", 4), integer=True, lo=4,
+                         what="an even integer ≥ 4 (quad, hexa, octo)")
+        if count is not None and count % 2:
+            c.add(path + ("count",), "an even integer ≥ 4 (quad, hexa, octo)", repr(count))
+            count = None
+        arm = c.number(path + ("arm_length",), m.get("arm_length"), positive=True) \
+            if "arm_length" in m else None
+        if "arm_length" not in m:
+            c.add(path + ("arm_length",), "the rotor arm length (m) for a generated layout", "nothing")
+        height = c.number(path + ("height",), m.get("height", 0.0))
+        first = c.choice(path + ("first_spin",), m.get("first_spin", "ccw"), ["ccw", "cw"])
+        if all(x is not None for x in (count, arm, height, first, f_max)):
+            start = np.pi / count if layout == "x" else 0.0
+            s0 = CCW if first == "ccw" else CW
+            for i in range(count):
+                a = start + 2 * np.pi * i / count
+                pos = np.array([arm * np.cos(a), arm * np.sin(a), height])
+                pos[np.abs(pos) < 1e-15] = 0.0
+                rotors.append(Rotor(pos, s0 * (-1) ** i, f_max))
+    return (rotors or None), ratio, tau
+
+
+def _joint(c: Checker, path, value, index: int) -> Joint | None:
+    m = c.mapping(path, value, ["name", "type", "axis", "origin", "limits", "link"],
+                  ["name", "type", "axis", "limits", "link"])
+    if m is None:
+        return None
+    name = c.string(path + ("name",), m.get("name")) if "name" in m else None
+    kind = c.choice(path + ("type",), m.get("type"), ["revolute", "prismatic"]) if "type" in m else None
+    axis = c.unit_vector(path + ("axis",), m.get("axis")) if "axis" in m else None
+    R, p = _origin(c, path + ("origin",), m.get("origin"))
+    link = _body(c, path + ("link",), m.get("link"), f"link{index + 1}") if "link" in m else None
+    lim = c.mapping(path + ("limits",), m.get("limits"), ["lower", "upper", "velocity", "effort"],
+                    ["lower", "upper", "velocity", "effort"]) if "limits" in m else None
+    lo = hi = vel = eff = None
+    if lim is not None:
+        lp = path + ("limits",)
+        lo = c.number(lp + ("lower",), lim.get("lower")) if "lower" in lim else None
+        hi = c.number(lp + ("upper",), lim.get("upper")) if "upper" in lim else None
+        vel = c.number(lp + ("velocity",), lim.get("velocity"), positive=True) if "velocity" in lim else None
+        eff = c.number(lp + ("effort",), lim.get("effort"), positive=True) if "effort" in lim else None
+        if lo is not None and hi is not None and lo >= hi:
+            c.add(lp, "lower < upper", f"lower {lo:g} ≥ upper {hi:g}")
+            lo = None
+    if any(x is None for x in (name, kind, lo, hi, vel, eff, axis, link, R)):
+        return None
+    return Joint(name, kind, axis, R, p, link, lo, hi, vel, eff)
+
+
+def load_vehicle(path: str | Path) -> VehicleDescription:
+    """Load and validate a vehicle file; raises VehicleError listing every problem."""
+    doc = load_yaml(path, "vehicle file")
+    return parse_vehicle(doc)
+
+
+def parse_vehicle(doc: Doc) -> VehicleDescription:
+    c = Checker(doc, VehicleError)
+    top = c.mapping((), doc.data, _TOP, ["name", "base", "rotors", "tool", "d_am"])
+    if top is None:
+        c.raise_if_any()
+    name = c.string(("name",), top.get("name")) if "name" in top else None
+    descr = top.get("description", "")
+    if not isinstance(descr, str):
+        c.add(("description",), "a string", repr(descr))
+    base = _body(c, ("base",), top.get("base"), "base_link") if "base" in top else None
+    rotors, ratio, tau = _rotors(c, top.get("rotors")) if "rotors" in top else (None, None, None)
+    d_am = c.vector(("d_am",), top.get("d_am"), 3, positive=True) if "d_am" in top else None
+
+    joints: list[Joint] = []
+    arm = top.get("arm")
+    base_extra: Body | None = None
+    if arm is not None:
+        am = c.mapping(("arm",), arm, ["joints", "urdf"])
+        if am is not None:
+            if "urdf" in am and "joints" in am:
+                c.add(("arm",), "either joints or urdf", "both")
+            elif "urdf" in am:
+                upath = c.string(("arm", "urdf"), am.get("urdf"))
+                if upath is not None:
+                    from .urdf import arm_from_urdf
+                    full = (Path(doc.file).parent / upath)
+                    try:
+                        joints, base_extra = arm_from_urdf(full)
+                    except VehicleError as e:
+                        for p in e.problems:
+                            c.problems.append(p)
+                        if not e.problems:
+                            c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
+            else:
+                seq = c.sequence(("arm", "joints"), am.get("joints", []))
+                for i, jv in enumerate(seq or []):
+                    j = _joint(c, ("arm", "joints", i), jv, i)
+                    if j is not None:
+                        joints.append(j)
+                names = [j.name for j in joints]
+                for i, n in enumerate(names):
+                    if names.index(n) != i:
+                        c.add(("arm", "joints", i, "name"), "unique joint names", f"duplicate '{n}'")
+
+    names = [j.name for j in joints]
+    tool = None
+    tm = c.mapping(("tool",), top.get("tool"), ["name", "kind", "parent", "origin"]) \
+        if "tool" in top else None
+    if tm is not None:
+        tname = c.string(("tool", "name"), tm.get("name", "tool"))
+        kind = c.choice(("tool", "kind"), tm.get("kind", "none"), ["camera", "gripper", "sensor", "none"])
+        parent_name = tm.get("parent", names[-1] if names else "base")
+        if parent_name == "base":
+            parent = -1
+        elif parent_name in names:
+            parent = names.index(parent_name)
+        else:
+            c.add(("tool", "parent"), f"'base' or a joint name {names}", repr(parent_name))
+            parent = None
+        R, p = _origin(c, ("tool", "origin"), tm.get("origin"))
+        if all(x is not None for x in (tname, kind, parent, R)):
+            tool = Tool(tname, kind, parent, R, p)
+
+    gripper = None
+    if top.get("gripper") is not None:
+        gm = c.mapping(("gripper",), top["gripper"], ["joint", "open", "closed"], ["joint", "open", "closed"])
+        if gm is not None:
+            jn = gm.get("joint")
+            if jn not in names:
+                c.add(("gripper", "joint"), f"a joint name {names}", repr(jn))
+            else:
+                gi = names.index(jn)
+                jo = joints[gi]
+                op = c.number(("gripper", "open"), gm.get("open"), lo=jo.lower, hi=jo.upper)
+                cl = c.number(("gripper", "closed"), gm.get("closed"), lo=jo.lower, hi=jo.upper)
+                if tool is not None and tool.parent >= gi:
+                    c.add(("tool", "parent"), "a joint before the gripper joint (the tool frame "
+                          "must not move with the fingers)", names[tool.parent])
+                if op is not None and cl is not None:
+                    gripper = Gripper(gi, op, cl)
+
+    tmax = None
+    if rotors is not None and ratio is not None:
+        tmax = _default_torque_max(rotors, ratio)
+        if top.get("body_torque_max") is not None:
+            tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
+    c.raise_if_any()
+    return VehicleDescription(
+        name=name, file=doc.file, sha256=hashlib.sha256(doc.text).hexdigest(),
+        base=_merge_bodies(base, base_extra) if base_extra else base,
+        rotors=tuple(rotors), moment_ratio=ratio, rotor_time_constant=tau,
+        body_torque_max=tmax, joints=tuple(joints), tool=tool, gripper=gripper, d_am=d_am,
+        description=descr if isinstance(descr, str) else "", source_text=doc.text)
+
+
+def _default_torque_max(rotors: list[Rotor], ratio: float) -> np.ndarray:
+    """Per-axis torque capacity of the rotors alone (all on one side at f_max, the rest at 0)."""
+    f = np.array([r.max_thrust for r in rotors])
+    x = np.array([r.position[0] for r in rotors])
+    y = np.array([r.position[1] for r in rotors])
+    s = np.array([r.spin for r in rotors])
+    tx = min((f * y)[y > 0].sum(), -(f * y)[y < 0].sum())
+    ty = min((f * x)[x > 0].sum(), -(f * x)[x < 0].sum())
+    tz = ratio * min(f[s > 0].sum(), f[s < 0].sum())
+    return np.array([tx, ty, tz])
+
+
+def _merge_bodies(a: Body, b: Body) -> Body:
+    """Rigidly combine two bodies expressed in the same frame."""
+    m = a.mass + b.mass
+    com = (a.mass * a.com + b.mass * b.com) / m
+
+    def shifted(body: Body) -> np.ndarray:
+        d = body.com - com
+        return body.inertia + body.mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+
+    return Body(a.name, m, com, shifted(a) + shifted(b))

@@ -1,0 +1,197 @@
+"""The vehicle as a Pinocchio model (free-flyer base + arm) with the quantities the planner needs.
+
+Pinocchio conventions used here: q = [p_eb (world), quat (x, y, z, w), η]; v = [v_b (base linear
+velocity in B), ω_b, η̇]; a = d/dt v (derivative of the local twist, not the classical
+acceleration). The base joint frame is B (FLU), its origin the base's geometric centre.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .description import G, VehicleDescription
+from .urdf import link_names
+
+
+@dataclass(frozen=True, eq=False)
+class ArmJets:
+    """CoM offset c(η) of the whole vehicle in B and its B-frame time derivatives.
+
+    c, dc, ddc: shape (N, 3), m, m/s, m/s².
+    """
+
+    c: np.ndarray
+    dc: np.ndarray
+    ddc: np.ndarray
+
+
+class VehicleModel:
+    """Pinocchio model and derived properties of one vehicle description."""
+
+    def __init__(self, desc: VehicleDescription):
+        import pinocchio as pin
+
+        self.desc = desc
+        self.k = desc.k
+        model = pin.Model()
+        model.name = desc.name
+        model.gravity = pin.Motion(np.array([0.0, 0.0, -G]), np.zeros(3))
+        root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+        b = desc.base
+        model.appendBodyToJoint(root, pin.Inertia(b.mass, b.com, b.inertia), pin.SE3.Identity())
+        model.addBodyFrame("base_link", root, pin.SE3.Identity(), 0)
+        parent = root
+        self.link_names = link_names(desc)
+        for j, lname in zip(desc.joints, self.link_names):
+            jm = (pin.JointModelRevoluteUnaligned(*j.axis) if j.kind == "revolute"
+                  else pin.JointModelPrismaticUnaligned(*j.axis))
+            jid = model.addJoint(parent, jm, pin.SE3(j.origin_R, j.origin_p), j.name,
+                                 np.array([j.effort]), np.array([j.velocity]),
+                                 np.array([j.lower]), np.array([j.upper]))
+            model.appendBodyToJoint(jid, pin.Inertia(j.link.mass, j.link.com, j.link.inertia),
+                                    pin.SE3.Identity())
+            model.addBodyFrame(lname, jid, pin.SE3.Identity(), len(model.frames) - 1)
+            parent = jid
+        t = desc.tool
+        tool_joint = 1 if t.parent < 0 else t.parent + 2
+        model.addFrame(pin.Frame("tool", tool_joint, pin.SE3(t.origin_R, t.origin_p),
+                                 pin.FrameType.OP_FRAME))
+        self.model = model
+        self.data = model.createData()
+        self.tool_frame = model.getFrameId("tool")
+        self.link_frames = [model.getFrameId(n) for n in self.link_names]
+        self.m_t = float(sum(inert.mass for inert in model.inertias))
+        self.eta_lower = np.array([j.lower for j in desc.joints])
+        self.eta_upper = np.array([j.upper for j in desc.joints])
+        self.eta_vel = np.array([j.velocity for j in desc.joints])
+        self.eta_effort = np.array([j.effort for j in desc.joints])
+
+    # ------------------------------------------------------------------ configuration helpers
+    def q_body(self, eta: np.ndarray) -> np.ndarray:
+        """Configuration with the base at the origin, level (B = E): [0, 0, 0, 0, 0, 0, 1, η]."""
+        q = np.zeros(7 + self.k)
+        q[6] = 1.0
+        q[7:] = eta
+        return q
+
+    def arm_jets(self, eta: np.ndarray, deta: np.ndarray, ddeta: np.ndarray) -> ArmJets:
+        """c(η), ċ, c̈ in B for N samples. eta, deta, ddeta: shape (N, k)."""
+        import pinocchio as pin
+
+        N = eta.shape[0]
+        c = np.empty((N, 3))
+        dc = np.empty((N, 3))
+        ddc = np.empty((N, 3))
+        v = np.zeros(6 + self.k)
+        a = np.zeros(6 + self.k)
+        for i in range(N):
+            v[6:] = deta[i]
+            a[6:] = ddeta[i]
+            pin.centerOfMass(self.model, self.data, self.q_body(eta[i]), v, a)
+            c[i], dc[i], ddc[i] = self.data.com[0], self.data.vcom[0], self.data.acom[0]
+        return ArmJets(c, dc, ddc)
+
+    def com_offset(self, eta: np.ndarray) -> np.ndarray:
+        """c(η) in B, shape (3,) for one configuration η of shape (k,)."""
+        import pinocchio as pin
+
+        return np.array(pin.centerOfMass(self.model, self.data, self.q_body(eta)))
+
+    def tool_in_body(self, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool pose in B for one η: (R_bt (3, 3), p_bt (3,))."""
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.model, self.data, self.q_body(eta))
+        M = self.data.oMf[self.tool_frame]
+        return np.array(M.rotation), np.array(M.translation)
+
+    def frames_in_body(self, eta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Poses in B of each link frame then the tool: list of (R (3, 3), p (3,))."""
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.model, self.data, self.q_body(eta))
+        ids = self.link_frames + [self.tool_frame]
+        return [(np.array(self.data.oMf[f].rotation), np.array(self.data.oMf[f].translation))
+                for f in ids]
+
+    def tool_jacobian_body(self, eta: np.ndarray) -> np.ndarray:
+        """Tool-frame Jacobian w.r.t. η in B (LOCAL_WORLD_ALIGNED), shape (6, k): [v; ω]."""
+        import pinocchio as pin
+
+        q = self.q_body(eta)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.tool_frame,
+                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return np.array(J[:, 6:])
+
+    # ------------------------------------------------------------------ rotors
+    @cached_property
+    def allocation(self) -> np.ndarray:
+        """D (4 × 2n): [f_t, τ_x, τ_y, τ_z] = D f. τ about the base origin in B.
+
+        A CCW rotor (seen from above) exerts a CW reaction torque: −(c_m/c_f)·f about z_b.
+        """
+        cols = []
+        for r in self.desc.rotors:
+            x, y, _ = r.position
+            cols.append([1.0, y, -x, -r.spin * self.desc.moment_ratio])
+        return np.array(cols).T
+
+    @cached_property
+    def allocation_pinv(self) -> np.ndarray:
+        """D⁺ (2n × 4), the minimum-norm allocation f = D⁺ [f_t, τ_b]."""
+        return np.linalg.pinv(self.allocation)
+
+    @cached_property
+    def f_max(self) -> np.ndarray:
+        return np.array([r.max_thrust for r in self.desc.rotors])
+
+    @property
+    def hover_thrust(self) -> float:
+        """Total thrust at hover, m_t g (N)."""
+        return self.m_t * G
+
+    @cached_property
+    def thrust_bounds_tightened(self) -> tuple[float, float]:
+        """Paper Lemma 2: total-thrust interval [f̃_t^min, f̃_t^max] (N) inside which any body
+        torque in the box |τ_b| ≤ τ_b^max is realizable with every rotor in [0, f_max] by D⁺.
+
+        f_i = a_i f_t + b_iᵀ τ with [a | B] = D⁺; the worst τ in the box shifts f_i by Σ|b_ij|τ_j.
+        """
+        P = self.allocation_pinv
+        a, B = P[:, 0], P[:, 1:]
+        shift = np.abs(B) @ self.desc.body_torque_max
+        lo = float(np.max(shift / a))
+        hi = float(np.min((self.f_max - shift) / a))
+        return lo, hi
+
+    @cached_property
+    def d_com(self) -> np.ndarray:
+        """Max |c(η)| per axis in B over the joint box (paper's d_CoM), m. Shape (3,).
+
+        Evaluated on the box corners plus a fixed low-discrepancy sample (deterministic).
+        """
+        if self.k == 0:
+            return np.abs(self.com_offset(np.zeros(0)))
+        from scipy.stats import qmc
+
+        lo, hi = self.eta_lower, self.eta_upper
+        pts = qmc.Sobol(self.k, scramble=False).random_base2(10)
+        corners = np.array(np.meshgrid(*[[0.0, 1.0]] * self.k)).reshape(self.k, -1).T
+        pts = np.vstack([pts, corners, np.full((1, self.k), 0.5)])
+        best = np.zeros(3)
+        for u in pts:
+            best = np.maximum(best, np.abs(self.com_offset(lo + u * (hi - lo))))
+        return best * 1.02
+
+    def summary(self) -> dict:
+        """Mass properties and hover inputs at η = clip(0, limits) (for `amplan vehicle`)."""
+        from ..flatness import hover_inputs
+
+        eta0 = np.clip(np.zeros(self.k), self.eta_lower, self.eta_upper)
+        h = hover_inputs(self, eta0)
+        return {"name": self.desc.name, "mass_kg": self.m_t, "hover_thrust_N": self.hover_thrust,
+                "rotor_thrust_N": h.rotor_thrust[0].tolist(), "body_torque_Nm": h.tau_b[0].tolist(),
+                "joint_torque_Nm": dict(zip(self.desc.joint_names, h.tau_eta[0].tolist())),
+                "eta": eta0.tolist(), "com_offset_m": self.com_offset(eta0).tolist()}

@@ -1,0 +1,150 @@
+"""Safe YAML loading that remembers where every value came from (file:line).
+
+Only plain data is built (mappings, sequences, scalars of the YAML core schema); custom tags are
+rejected, aliases are expanded with a node budget (no "billion laughs"), files have a size limit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import InputError, Problem
+
+MAX_BYTES = 2 * 1024 * 1024
+MAX_NODES = 200_000
+_STD_TAGS = {
+    "tag:yaml.org,2002:map", "tag:yaml.org,2002:seq", "tag:yaml.org,2002:str",
+    "tag:yaml.org,2002:int", "tag:yaml.org,2002:float", "tag:yaml.org,2002:bool",
+    "tag:yaml.org,2002:null",
+}
+
+Path_ = tuple  # a field path: ("arm", "joints", 2, "limits")
+
+
+def fmt_path(path: Path_) -> str:
+    """('arm', 'joints', 2, 'axis') -> 'arm.joints[2].axis'."""
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+@dataclass
+class Doc:
+    """A loaded YAML document: plain data plus the line of every field path (1-based)."""
+
+    file: str
+    data: Any
+    lines: dict = field(default_factory=dict)
+    text: bytes = b""
+
+    def line(self, path: Path_) -> int | None:
+        path = tuple(path)
+        while path not in self.lines and path:
+            path = path[:-1]
+        return self.lines.get(path)
+
+    def problem(self, path: Path_, expected: str, found: str) -> Problem:
+        return Problem(self.file, self.line(path), fmt_path(path), expected, found)
+
+
+def describe(value: Any) -> str:
+    """Short human description of a found value for error messages."""
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"{value}"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        s = value if len(value) <= 40 else value[:37] + "..."
+        return f"string {s!r}"
+    if isinstance(value, dict):
+        return f"a mapping with keys {sorted(map(str, value))[:6]}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return type(value).__name__
+
+
+class _Walker:
+    def __init__(self, doc: Doc, loader: yaml.SafeLoader):
+        self.doc, self.loader, self.count = doc, loader, 0
+
+    def build(self, node: yaml.Node, path: Path_) -> Any:
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise InputError([self.doc.problem(path, f"at most {MAX_NODES} YAML nodes "
+                                               "(after expanding aliases)", "more (alias bomb?)")])
+        self.doc.lines.setdefault(path, node.start_mark.line + 1)
+        if node.tag not in _STD_TAGS:
+            raise InputError([Problem(self.doc.file, node.start_mark.line + 1, fmt_path(path),
+                                      "plain YAML data", f"tag {node.tag}")])
+        if isinstance(node, yaml.MappingNode):
+            self.loader.flatten_mapping(node)
+            out: dict = {}
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode):
+                    raise InputError([Problem(self.doc.file, knode.start_mark.line + 1,
+                                              fmt_path(path), "scalar keys", "a complex key")])
+                key = self.loader.construct_object(knode)
+                key = key if isinstance(key, str) else str(key)
+                if key in out:
+                    raise InputError([Problem(self.doc.file, knode.start_mark.line + 1,
+                                              fmt_path(path + (key,)), "each key once",
+                                              "a duplicate key")])
+                self.doc.lines[path + (key,)] = knode.start_mark.line + 1
+                out[key] = self.build(vnode, path + (key,))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self.build(v, path + (i,)) for i, v in enumerate(node.value)]
+        return self.loader.construct_object(node)
+
+
+def load_yaml(path: str | Path, what: str = "YAML file") -> Doc:
+    """Load one YAML document safely. Raises InputError with file and line on any problem."""
+    p = Path(path)
+    name = str(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise InputError([Problem(name, None, "", f"a {what} of at most {MAX_BYTES} bytes",
+                                      f"{size} bytes")])
+        text = p.read_bytes()
+    except InputError:
+        raise
+    except IsADirectoryError:
+        raise InputError([Problem(name, None, "", f"a readable {what}", "a directory")]) from None
+    except FileNotFoundError:
+        raise InputError([Problem(name, None, "", f"a readable {what}", "no such file")]) from None
+    except OSError as e:
+        raise InputError([Problem(name, None, "", f"a readable {what}", e.strerror or str(e))]) from None
+    return parse_yaml(text, name)
+
+
+def parse_yaml(text: bytes | str, name: str) -> Doc:
+    """Parse YAML text (see load_yaml)."""
+    raw = text.encode() if isinstance(text, str) else text
+    doc = Doc(file=name, data=None, text=raw)
+    try:
+        loader = yaml.SafeLoader(raw.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise InputError([Problem(name, None, "", "UTF-8 text", f"undecodable bytes ({e.reason})")]) from None
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            raise InputError([Problem(name, 1, "", "a YAML mapping", "an empty document")])
+        doc.data = _Walker(doc, loader).build(node, ())
+    except yaml.MarkedYAMLError as e:
+        line = e.problem_mark.line + 1 if e.problem_mark else None
+        raise InputError([Problem(name, line, "", "valid YAML", f"{e.problem or e}")]) from None
+    except yaml.YAMLError as e:
+        raise InputError([Problem(name, None, "", "valid YAML", str(e))]) from None
+    finally:
+        loader.dispose()
+    return doc
