@@ -65,3 +65,22 @@ class InfeasibleError(AmplanError):
     def __init__(self, waypoint: str, constraint: str, detail: str):
         self.waypoint, self.constraint, self.detail = waypoint, constraint, detail
         super().__init__(f"waypoint '{waypoint}': infeasible ({constraint}): {detail}")
+
+
+class ExportError(AmplanError):
+    """A plan cannot be written to, or read back from, an MCAP file. Names the file.
+
+    Exit code 2: the usual cause seen by a user is an unreadable or corrupted plan.mcap given to
+    `amplan inspect` / `amplan verify` (bad input); a plan rejected before writing (NaN, shapes)
+    carries the same class with the offending field and sample in `detail`.
+    """
+
+    exit_code = 2
+
+    def __init__(self, path: str, detail: str):
+        self.path, self.detail = str(path), detail
+        super().__init__(f"{self.path}: {detail}")
+
+
+class PlantError(AmplanError, RuntimeError):
+    """The plant FMU could not be generated, compiled, loaded or simulated."""

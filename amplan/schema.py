@@ -69,22 +69,27 @@ class Checker:
                what: str | None = None) -> float | int | None:
         kind = "an integer" if integer else "a number"
         if what:
-            kind = what
-        elif positive:
-            kind += " > 0"
-        elif nonneg:
-            kind += " ≥ 0"
-        if lo is not None and hi is not None:
-            kind += f" in [{lo:g}, {hi:g}]"
-        elif lo is not None:
-            kind += f" ≥ {lo:g}"
-        elif hi is not None:
-            kind += f" ≤ {hi:g}"
+            kind = what  # the caller's wording already states the bounds
+        else:
+            if positive:
+                kind += " > 0"
+            elif nonneg:
+                kind += " ≥ 0"
+            if lo is not None and hi is not None:
+                kind += f" in [{lo:g}, {hi:g}]"
+            elif lo is not None:
+                kind += f" ≥ {lo:g}"
+            elif hi is not None:
+                kind += f" ≤ {hi:g}"
         ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
         if isinstance(value, bool) or not ok_type:
             self.add(path, kind, describe(value))
             return None
-        if not math.isfinite(value):
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # a YAML integer too large for a float
+            finite = False
+        if not finite:
             self.add(path, f"a finite {kind.removeprefix('a ').removeprefix('an ')}", describe(value))
             return None
         if (positive and value <= 0) or (nonneg and value < 0) or \
@@ -132,7 +137,7 @@ class Checker:
             return None
         norm = float(np.linalg.norm(v))
         if norm < 1e-9:
-            self.add(path, "a non-zero 3-vector (axis)", describe(value))
+            self.add(path, "a non-zero 3-vector (axis)", f"the zero vector {v.tolist()}")
             return None
         return v / norm
 

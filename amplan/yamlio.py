@@ -16,6 +16,8 @@ from .errors import InputError, Problem
 
 MAX_BYTES = 2 * 1024 * 1024
 MAX_NODES = 200_000
+MAX_DEPTH = 100  # nesting levels (PyYAML's composer itself recurses, ~300 levels crash it)
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 _STD_TAGS = {
     "tag:yaml.org,2002:map", "tag:yaml.org,2002:seq", "tag:yaml.org,2002:str",
     "tag:yaml.org,2002:int", "tag:yaml.org,2002:float", "tag:yaml.org,2002:bool",
@@ -61,7 +63,8 @@ def describe(value: Any) -> str:
     if isinstance(value, float) and not math.isfinite(value):
         return f"{value}"
     if isinstance(value, (int, float)):
-        return repr(value)
+        s = repr(value)
+        return s if len(s) <= 40 else f"an integer of {len(s)} digits"
     if isinstance(value, str):
         s = value if len(value) <= 40 else value[:37] + "..."
         return f"string {s!r}"
@@ -75,34 +78,60 @@ def describe(value: Any) -> str:
 class _Walker:
     def __init__(self, doc: Doc, loader: yaml.SafeLoader):
         self.doc, self.loader, self.count = doc, loader, 0
+        self.active: set[int] = set()  # ids of the collection nodes being built (cycle check)
+        self.explicit: dict[int, set[int]] = {}  # mapping node id -> ids of its own key nodes
 
     def build(self, node: yaml.Node, path: Path_) -> Any:
         self.count += 1
         if self.count > MAX_NODES:
             raise InputError([self.doc.problem(path, f"at most {MAX_NODES} YAML nodes "
                                                "(after expanding aliases)", "more (alias bomb?)")])
-        self.doc.lines.setdefault(path, node.start_mark.line + 1)
+        line = node.start_mark.line + 1
+        if len(path) > MAX_DEPTH:
+            raise InputError([Problem(self.doc.file, line, fmt_path(path),
+                                      f"at most {MAX_DEPTH} levels of nesting", "deeper nesting")])
+        if id(node) in self.active:
+            raise InputError([Problem(self.doc.file, line, fmt_path(path),
+                                      "a finite (non-recursive) structure",
+                                      "an alias inside its own anchor")])
+        self.doc.lines.setdefault(path, line)
         if node.tag not in _STD_TAGS:
-            raise InputError([Problem(self.doc.file, node.start_mark.line + 1, fmt_path(path),
+            raise InputError([Problem(self.doc.file, line, fmt_path(path),
                                       "plain YAML data", f"tag {node.tag}")])
         if isinstance(node, yaml.MappingNode):
+            # keys written in this mapping (not brought in by a `<<` merge); remembered per node
+            # because flatten_mapping rewrites node.value in place and a node may be re-visited
+            own = self.explicit.setdefault(
+                id(node), {id(k) for k, _ in node.value if k.tag != _MERGE_TAG})
             self.loader.flatten_mapping(node)
             out: dict = {}
+            seen_own: set[str] = set()
+            self.active.add(id(node))
             for knode, vnode in node.value:
                 if not isinstance(knode, yaml.ScalarNode):
                     raise InputError([Problem(self.doc.file, knode.start_mark.line + 1,
                                               fmt_path(path), "scalar keys", "a complex key")])
                 key = self.loader.construct_object(knode)
                 key = key if isinstance(key, str) else str(key)
-                if key in out:
-                    raise InputError([Problem(self.doc.file, knode.start_mark.line + 1,
-                                              fmt_path(path + (key,)), "each key once",
-                                              "a duplicate key")])
+                if id(knode) in own:
+                    if key in seen_own:
+                        raise InputError([Problem(self.doc.file, knode.start_mark.line + 1,
+                                                  fmt_path(path + (key,)), "each key once",
+                                                  "a duplicate key")])
+                    seen_own.add(key)
+                if key in out:  # a merged value overridden (YAML merge semantics): forget its lines
+                    sub = path + (key,)
+                    for p in [p for p in self.doc.lines if p[:len(sub)] == sub]:
+                        del self.doc.lines[p]
                 self.doc.lines[path + (key,)] = knode.start_mark.line + 1
                 out[key] = self.build(vnode, path + (key,))
+            self.active.discard(id(node))
             return out
         if isinstance(node, yaml.SequenceNode):
-            return [self.build(v, path + (i,)) for i, v in enumerate(node.value)]
+            self.active.add(id(node))
+            out_list = [self.build(v, path + (i,)) for i, v in enumerate(node.value)]
+            self.active.discard(id(node))
+            return out_list
         return self.loader.construct_object(node)
 
 
@@ -111,11 +140,12 @@ def load_yaml(path: str | Path, what: str = "YAML file") -> Doc:
     p = Path(path)
     name = str(path)
     try:
-        size = p.stat().st_size
-        if size > MAX_BYTES:
+        with p.open("rb") as fh:  # read at most MAX_BYTES + 1 (st_size lies for pipes, /dev/zero)
+            text = fh.read(MAX_BYTES + 1)
+        if len(text) > MAX_BYTES:
+            size = max(p.stat().st_size, len(text))
             raise InputError([Problem(name, None, "", f"a {what} of at most {MAX_BYTES} bytes",
-                                      f"{size} bytes")])
-        text = p.read_bytes()
+                                      f"{size} bytes" if size > MAX_BYTES else "more")])
     except InputError:
         raise
     except IsADirectoryError:
@@ -137,7 +167,8 @@ def parse_yaml(text: bytes | str, name: str) -> Doc:
         raise InputError([Problem(name, None, "", "UTF-8 text", f"undecodable bytes ({e.reason})")]) from None
     try:
         node = loader.get_single_node()
-        if node is None:
+        if node is None or (isinstance(node, yaml.ScalarNode) and node.value == ""
+                            and node.tag == "tag:yaml.org,2002:null"):  # nothing, or a bare `---`
             raise InputError([Problem(name, 1, "", "a YAML mapping", "an empty document")])
         doc.data = _Walker(doc, loader).build(node, ())
     except yaml.MarkedYAMLError as e:
@@ -145,6 +176,9 @@ def parse_yaml(text: bytes | str, name: str) -> Doc:
         raise InputError([Problem(name, line, "", "valid YAML", f"{e.problem or e}")]) from None
     except yaml.YAMLError as e:
         raise InputError([Problem(name, None, "", "valid YAML", str(e))]) from None
+    except RecursionError:  # PyYAML's composer recurses once per nesting level
+        raise InputError([Problem(name, None, "", f"at most {MAX_DEPTH} levels of nesting",
+                                  "deeper nesting")]) from None
     finally:
         loader.dispose()
     return doc

@@ -7,6 +7,7 @@ description: Quadrotor + 3-DoF arm + prismatic gripper
 base:
   mass: 2.75
   inertia: [0.030, 0.030, 0.052]
+  com: [-0.03, 0.0, 0.0]      # battery slid aft to balance the arm
 rotors:
   layout: x
   count: 4

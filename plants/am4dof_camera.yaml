@@ -9,7 +9,7 @@ description: Quadrotor + 4-DoF arm (3 pitch joints, wrist roll) + D435i camera
 base:
   mass: 2.70
   inertia: [0.030, 0.030, 0.052]
-  com: [0.0, 0.0, 0.0]
+  com: [-0.04, 0.0, 0.0]     # battery slid aft to balance the arm at its nominal pose
 rotors:
   layout: x
   count: 4

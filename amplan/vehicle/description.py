@@ -183,7 +183,7 @@ def _rotors(c: Checker, value) -> tuple[list[Rotor] | None, float | None, float 
                 spin = c.choice(rp + ("spin",), rm.get("spin"), ["ccw", "cw"])
                 if pos is not None and spin is not None and f_max is not None:
                     rotors.append(Rotor(pos, CCW if spin == "ccw" else CW, f_max))
-            if len(rotors) == len(seq) and rotors:
+            if len(rotors) == len(seq) and rotors and not len(seq) % 2:
                 spins = sum(r.spin for r in rotors)
                 if spins != 0:
                     c.add(path + ("positions",), "as many ccw as cw rotors (pairs)",
@@ -261,27 +261,40 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
     d_am = c.vector(("d_am",), top.get("d_am"), 3, positive=True) if "d_am" in top else None
 
     joints: list[Joint] = []
+    # Joint names the file declares, valid or not (None: unknown, e.g. an unreadable URDF), so
+    # that a bad joint is reported once, not again by every tool/gripper field naming it.
+    declared: list | None = []
     arm = top.get("arm")
     base_extra: Body | None = None
     if arm is not None:
         am = c.mapping(("arm",), arm, ["joints", "urdf"])
+        declared = None if am is None else declared
         if am is not None:
             if "urdf" in am and "joints" in am:
                 c.add(("arm",), "either joints or urdf", "both")
+                declared = None
             elif "urdf" in am:
                 upath = c.string(("arm", "urdf"), am.get("urdf"))
+                declared = None
                 if upath is not None:
                     from .urdf import arm_from_urdf
                     full = (Path(doc.file).parent / upath)
-                    try:
-                        joints, base_extra = arm_from_urdf(full)
-                    except VehicleError as e:
-                        for p in e.problems:
-                            c.problems.append(p)
-                        if not e.problems:
-                            c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
+                    if not full.is_file():
+                        c.add(("arm", "urdf"), "a readable URDF file (path relative to the "
+                              "vehicle file)", f"no such file '{full}'")
+                    else:
+                        try:
+                            joints, base_extra = arm_from_urdf(full)
+                            declared = [j.name for j in joints]
+                        except VehicleError as e:
+                            for p in e.problems:
+                                c.problems.append(p)
+                            if not e.problems:
+                                c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
             else:
                 seq = c.sequence(("arm", "joints"), am.get("joints", []))
+                declared = None if seq is None else [
+                    jv.get("name") for jv in seq if isinstance(jv, dict)]
                 for i, jv in enumerate(seq or []):
                     j = _joint(c, ("arm", "joints", i), jv, i)
                     if j is not None:
@@ -292,6 +305,18 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
                         c.add(("arm", "joints", i, "name"), "unique joint names", f"duplicate '{n}'")
 
     names = [j.name for j in joints]
+
+    def joint_ref(path, value, expected: str, base_ok: bool) -> int | None:
+        """Index in `joints` of the joint named `value` (−1 for 'base'); None when unknown."""
+        if base_ok and value == "base":
+            return -1
+        if value in names:
+            return names.index(value)
+        if declared is None or value in declared:
+            return None  # the arm or that joint is invalid: already reported
+        c.add(path, f"{expected} {declared}", repr(value))
+        return None
+
     tool = None
     tm = c.mapping(("tool",), top.get("tool"), ["name", "kind", "parent", "origin"]) \
         if "tool" in top else None
@@ -299,13 +324,7 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         tname = c.string(("tool", "name"), tm.get("name", "tool"))
         kind = c.choice(("tool", "kind"), tm.get("kind", "none"), ["camera", "gripper", "sensor", "none"])
         parent_name = tm.get("parent", names[-1] if names else "base")
-        if parent_name == "base":
-            parent = -1
-        elif parent_name in names:
-            parent = names.index(parent_name)
-        else:
-            c.add(("tool", "parent"), f"'base' or a joint name {names}", repr(parent_name))
-            parent = None
+        parent = joint_ref(("tool", "parent"), parent_name, "'base' or a joint name", True)
         R, p = _origin(c, ("tool", "origin"), tm.get("origin"))
         if all(x is not None for x in (tname, kind, parent, R)):
             tool = Tool(tname, kind, parent, R, p)
@@ -314,11 +333,8 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
     if top.get("gripper") is not None:
         gm = c.mapping(("gripper",), top["gripper"], ["joint", "open", "closed"], ["joint", "open", "closed"])
         if gm is not None:
-            jn = gm.get("joint")
-            if jn not in names:
-                c.add(("gripper", "joint"), f"a joint name {names}", repr(jn))
-            else:
-                gi = names.index(jn)
+            gi = joint_ref(("gripper", "joint"), gm.get("joint"), "a joint name", False)
+            if gi is not None:
                 jo = joints[gi]
                 op = c.number(("gripper", "open"), gm.get("open"), lo=jo.lower, hi=jo.upper)
                 cl = c.number(("gripper", "closed"), gm.get("closed"), lo=jo.lower, hi=jo.upper)
@@ -329,10 +345,10 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
                     gripper = Gripper(gi, op, cl)
 
     tmax = None
-    if rotors is not None and ratio is not None:
+    if top.get("body_torque_max") is not None:
+        tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
+    elif rotors is not None and ratio is not None:
         tmax = _default_torque_max(rotors, ratio)
-        if top.get("body_torque_max") is not None:
-            tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
     c.raise_if_any()
     return VehicleDescription(
         name=name, file=doc.file, sha256=hashlib.sha256(doc.text).hexdigest(),

@@ -1,0 +1,143 @@
+"""Table I constraints evaluated on samples of a dilated path, as normalized margins.
+
+A margin is min over samples of (limit − value)/scale for the tighter side: ≥ 0 satisfied,
+0 binding, < 0 violated. scale = |limit| for rate and input limits; for positions (corridor,
+joint position) it is the half-width of the allowed interval; rotor thrust uses f_max for both
+sides of [0, f_max]; total thrust uses its maximum Σ f_max for both sides of (0, Σ f_max].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SingularityError
+from .flatness import FlatJets, FlatKinematics, inputs, kinematics
+from .mission.types import Box, Limits
+from .poly import PiecewisePath
+from .vehicle.model import VehicleModel
+
+NAMES = ("corridor", "joint_position", "tilt", "base_velocity", "body_rate", "joint_velocity",
+         "rotor_thrust", "total_thrust", "body_torque", "joint_torque")
+KINEMATIC = NAMES[:6]
+TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Margin:
+    value: float      # normalized margin
+    sample: int       # index of the worst sample
+    detail: str       # which component ("joint 2 upper", "rotor 3 max", …)
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    T: float
+    t: np.ndarray                 # (N,) sample times in the segment (s)
+    margins: dict[str, Margin]
+    kin: FlatKinematics | None
+
+    @property
+    def feasible(self) -> bool:
+        return all(m.value >= -TOL for m in self.margins.values())
+
+    @property
+    def binding(self) -> str:
+        return min(self.margins, key=lambda n: self.margins[n].value)
+
+    def violations(self) -> list[str]:
+        return [n for n, m in self.margins.items() if m.value < -TOL]
+
+
+def _worst(values: np.ndarray, labels: list[str]) -> tuple[float, int, str]:
+    """values (N, c) of normalized margins → (min, sample index, label of the component)."""
+    if values.size == 0:
+        return np.inf, 0, ""
+    flat = int(np.argmin(values))
+    i, c = divmod(flat, values.shape[1])
+    return float(values[i, c]), i, labels[c]
+
+
+class SegmentConstraints:
+    """Constraint set of one segment: vehicle limits, mission limits and the corridor boxes
+    (untightened, in E; one per path piece) that the base's d_am ellipsoid must stay inside."""
+
+    def __init__(self, vm: VehicleModel, limits: Limits, boxes: tuple[Box, ...] | None):
+        self.vm, self.limits, self.boxes = vm, limits, boxes
+        d = vm.desc
+        self.f_max = vm.f_max
+        self.ft_max = float(vm.f_max.sum())
+        self.tau_max = d.body_torque_max
+        self.names = d.joint_names
+
+    def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
+                 with_inputs: bool = True) -> Evaluation:
+        jets_list = path.jets(s, T)
+        jets = FlatJets(s * T, *jets_list)
+        try:
+            kin = kinematics(self.vm, jets)
+        except SingularityError as e:
+            i = int(np.argmin(np.abs(jets.t - (e.t or 0.0))))
+            bad = Margin(-np.inf, i, e.detail)
+            return Evaluation(T, jets.t, {"tilt": bad, "total_thrust": bad}, None)
+        m: dict[str, Margin] = {}
+        vm, lim = self.vm, self.limits
+        # corridor on the base, piece by piece
+        if self.boxes is not None:
+            piece = path.piece_of(s)
+            lo = np.array([b.lo for b in self.boxes])[piece] + vm.desc.d_am
+            hi = np.array([b.hi for b in self.boxes])[piece] - vm.desc.d_am
+            half = np.maximum((np.array([b.hi - b.lo for b in self.boxes])[piece]) / 2, 1e-9)
+            vals = np.hstack([(kin.p - lo) / half, (hi - kin.p) / half])
+            m["corridor"] = Margin(*_worst(vals, ["x lower", "y lower", "z lower",
+                                                  "x upper", "y upper", "z upper"]))
+        else:
+            m["corridor"] = Margin(np.inf, 0, "")
+        k = vm.k
+        if k:
+            half = (vm.eta_upper - vm.eta_lower) / 2
+            vals = np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half])
+            m["joint_position"] = Margin(*_worst(vals, [f"{n} lower" for n in self.names] +
+                                                 [f"{n} upper" for n in self.names]))
+            vals = (vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel
+            m["joint_velocity"] = Margin(*_worst(vals, self.names))
+        else:
+            m["joint_position"] = m["joint_velocity"] = Margin(np.inf, 0, "")
+        vals = (lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt
+        m["tilt"] = Margin(*_worst(vals, ["roll", "pitch"]))
+        vals = (lim.base_velocity - np.abs(kin.v)) / lim.base_velocity
+        m["base_velocity"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        vals = (lim.body_rate - np.abs(kin.omega)) / lim.body_rate
+        m["body_rate"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        if with_inputs:
+            m.update(self.input_margins(kin))
+        return Evaluation(T, jets.t, m, kin)
+
+    def input_margins(self, kin: FlatKinematics) -> dict[str, Margin]:
+        inp = inputs(self.vm, kin)
+        m = {}
+        f = inp.rotor_thrust
+        n = f.shape[1]
+        vals = np.hstack([f / self.f_max, (self.f_max - f) / self.f_max])
+        m["rotor_thrust"] = Margin(*_worst(vals, [f"rotor {i + 1} min" for i in range(n)] +
+                                           [f"rotor {i + 1} max" for i in range(n)]))
+        vals = np.column_stack([inp.f_t / self.ft_max, (self.ft_max - inp.f_t) / self.ft_max])
+        m["total_thrust"] = Margin(*_worst(vals, ["min", "max"]))
+        vals = (self.tau_max - np.abs(inp.tau_b)) / self.tau_max
+        m["body_torque"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        if self.vm.k:
+            vals = (self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort
+            m["joint_torque"] = Margin(*_worst(vals, self.names))
+        else:
+            m["joint_torque"] = Margin(np.inf, 0, "")
+        return m
+
+
+def control_samples(T: float, rate_hz: float, density: int = 1) -> np.ndarray:
+    """Unit-time samples s at the control rate (×density) over a segment of duration T, incl. 1."""
+    dt = 1.0 / (rate_hz * density)
+    n = int(np.floor(T / dt + 1e-9))
+    s = np.arange(n + 1) * dt / T
+    if s[-1] < 1.0 - 1e-12:
+        s = np.append(s, 1.0)
+    return s

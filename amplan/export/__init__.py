@@ -1,0 +1,34 @@
+"""MCAP export of a SampledPlan as ROS 2 / PX4 setpoints, and reading it back.
+
+File format (contract, project issue 4):
+
+- MCAP, profile `ros2`; schemas `ros2msg` named `pkg/msg/Type`, text with dependencies
+  (mcap-ros2-support layout); messages `cdr` serialized by rosbags' typestore (ROS 2 Humble
+  interfaces + px4_msgs from the upstream .msg files in `msg/px4_msgs/`).
+- Chunked, chunk size 768 KiB, no compression; chunk, data-section, summary and attachment
+  CRCs; Statistics, chunk/message/attachment/metadata indexes and summary offsets.
+- Each channel has `offered_qos_profiles` in the YAML rosbag2 (Humble) records: reliable,
+  volatile; transient-local for the one-shot `/robot_description` and `/amplan/markers`. A
+  `rosbag2` metadata record with only ROS_DISTRO tells rosbag2's MCAP plugin (Jazzy and later)
+  that these QoS enums are integers (bag metadata version ≤ 8).
+- Times: log_time = publish_time = header stamp = start_time_ns + round(t·1e9) ns; PX4
+  `timestamp` = that time in µs (integer division). Every sample of the plan (holds included)
+  gives one message on each per-sample topic; the one-shot topics are written once at the start.
+- Metadata record `amplan` (versions, mission/vehicle names, files, sha256, frame conventions,
+  rate, planner, start time, segment table as JSON); attachments `mission.yaml` and
+  `vehicle.yaml` (application/yaml).
+- Plans without feedforward (kinematic baseline, `has_feedforward == False`) have no
+  `/amplan/feedforward` and `/amplan/rotor_thrust` channels and an empty JointState.effort.
+- Deterministic: the same plan gives a byte-identical file (no wall-clock time anywhere).
+
+Topics (ros.TOPICS): /fmu/in/trajectory_setpoint (NED), /fmu/in/offboard_control_mode,
+/amplan/base_pose, /amplan/base_twist, /amplan/base_accel (world), /amplan/joint_setpoint,
+/amplan/feedforward (base_link), /amplan/rotor_thrust, /amplan/tool_pose, /amplan/segment (JSON),
+/tf (world → base_link → links → tool), /robot_description (URDF), /amplan/markers.
+"""
+from .reader import McapInfo, PlanRecording, SegmentRow, TopicStats, mcap_info, read_mcap
+from .ros import TOPICS, TopicSpec
+from .writer import write_mcap
+
+__all__ = ["write_mcap", "read_mcap", "mcap_info", "PlanRecording", "McapInfo", "SegmentRow",
+           "TopicStats", "TOPICS", "TopicSpec"]

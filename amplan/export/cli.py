@@ -1,0 +1,127 @@
+"""`amplan inspect plan.mcap`: what a plan file holds (registered by amplan/cli.py).
+
+Also runnable alone: `python -m amplan.export.cli plan.mcap`.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+def _qos_words(qos: str) -> str:
+    if not qos:
+        return "(no offered_qos_profiles)"
+    rel = "reliable" if "reliability: 1" in qos or "reliability: reliable" in qos else "best-effort/other"
+    dur = "transient-local" if "durability: 1" in qos or "durability: transient_local" in qos \
+        else "volatile"
+    return f"{rel}, {dur}"
+
+
+def _report(info) -> dict:
+    md = info.metadata.get("amplan", {})
+    try:
+        segments = json.loads(md.get("segments", "[]"))
+    except ValueError:
+        segments = []
+    duration = (info.end_ns - info.start_ns) / 1e9
+    per_sample = [t.count for t in info.topics if not t.latched]
+    n = max(per_sample) if per_sample else 0
+    measured = (n - 1) / duration if n > 1 and duration > 0 else None
+    return {
+        "file": info.path, "profile": info.profile, "library": info.library,
+        "message_count": info.message_count, "chunk_count": info.chunk_count,
+        "compression": [c or "none" for c in info.compressions] or ["none"],
+        "statistics": info.has_statistics,
+        "start_ns": info.start_ns, "end_ns": info.end_ns, "duration_s": duration,
+        "samples": n, "rate_hz": float(md["rate_hz"]) if "rate_hz" in md else None,
+        "measured_rate_hz": measured,
+        "topics": [{"topic": t.name, "type": t.msgtype, "count": t.count,
+                    "qos": _qos_words(t.qos)} for t in info.topics],
+        "segments": segments,
+        "metadata": {k: v for k, v in md.items() if k != "segments"},
+        "other_metadata": {k: v for k, v in info.metadata.items() if k != "amplan"},
+        "attachments": [{"name": a.name, "media_type": a.media_type, "size": a.size}
+                        for a in info.attachments],
+    }
+
+
+def _print(r: dict) -> None:
+    echo = click.echo
+    md = r["metadata"]
+    echo(f"{r['file']}")
+    if md:
+        echo(f"  mission '{md.get('mission_name', '?')}', vehicle '{md.get('vehicle_name', '?')}', "
+             f"planner {md.get('planner', '?')}, feedforward "
+             f"{'yes' if md.get('has_feedforward') == 'true' else 'no'}")
+    else:
+        echo("  (no 'amplan' metadata record: not written by amplan)")
+    echo(f"  profile {r['profile'] or '(none)'}, library {r['library']}")
+    echo(f"  {r['message_count']} messages in {r['chunk_count']} chunks, compression "
+         f"{', '.join(r['compression'])}, statistics {'yes' if r['statistics'] else 'no'}, CRCs ok")
+    rate = f"{r['rate_hz']:g} Hz" if r["rate_hz"] is not None else "unknown"
+    meas = f" (measured {r['measured_rate_hz']:.4g} Hz)" if r["measured_rate_hz"] else ""
+    echo(f"  rate {rate}{meas}, {r['samples']} samples, duration {r['duration_s']:.3f} s, "
+         f"start {r['start_ns'] // 1_000_000_000}.{r['start_ns'] % 1_000_000_000:09d} s")
+    echo("")
+    echo("topics:")
+    wt = max([len("topic")] + [len(t["topic"]) for t in r["topics"]])
+    wy = max([len("type")] + [len(t["type"]) for t in r["topics"]])
+    echo(f"  {'topic':<{wt}}  {'type':<{wy}}  {'count':>6}  qos")
+    for t in r["topics"]:
+        echo(f"  {t['topic']:<{wt}}  {t['type']:<{wy}}  {t['count']:>6}  {t['qos']}")
+    echo("")
+    echo("segments:")
+    if not r["segments"]:
+        echo("  (none recorded)")
+    else:
+        wn = max([len("name")] + [len(s["name"]) for s in r["segments"]])
+        echo(f"  {'index':>5}  {'name':<{wn}}  {'start s':>9}  {'move end s':>10}  {'end s':>9}  gripper")
+        for s in r["segments"]:
+            echo(f"  {s['index']:>5}  {s['name']:<{wn}}  {s['t_start']:>9.3f}  "
+                 f"{s['t_move_end']:>10.3f}  {s['t_end']:>9.3f}  {s.get('gripper') or '-'}")
+    echo("")
+    echo("metadata (amplan):" if md else "metadata:")
+    for k, v in md.items():
+        echo(f"  {k}: {v}")
+    for name, rec in r["other_metadata"].items():
+        echo(f"  [{name}] " + ", ".join(f"{k}={v}" for k, v in rec.items()))
+    if r["attachments"]:
+        echo("")
+        echo("attachments:")
+        for a in r["attachments"]:
+            echo(f"  {a['name']}  {a['media_type']}  {a['size']} bytes")
+
+
+@click.command("inspect")
+@click.argument("plan", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of text.")
+def inspect(plan: Path, as_json: bool) -> None:
+    """Show the topics (types, message counts), rate, duration, segment table and metadata of a
+    plan file PLAN (an MCAP written by `amplan plan`). Every CRC is checked.
+
+    \b
+    Examples:
+      amplan inspect outputs/task1/plan.mcap
+      amplan inspect --json outputs/task1/plan.mcap | jq .segments
+
+    Exit code 2 when the file is unreadable or corrupted.
+    """
+    from ..errors import AmplanError
+    from .reader import mcap_info
+
+    try:
+        info = mcap_info(plan)
+    except AmplanError as e:
+        click.echo(f"error: {e}", err=True)
+        raise SystemExit(e.exit_code) from None
+    r = _report(info)
+    if as_json:
+        click.echo(json.dumps(r, indent=2, sort_keys=False))
+    else:
+        _print(r)
+
+
+if __name__ == "__main__":
+    inspect()

@@ -1,0 +1,518 @@
+"""Write a SampledPlan as an MCAP file of ROS 2 / PX4 setpoints (see amplan/export/__init__.py).
+
+The file is written atomically: a temporary file in the destination folder, fsync, rename, then
+fsync of the folder. Output is deterministic: no wall-clock time anywhere (attachment and
+metadata times are the mission start time), fixed chunk size, no compression, sorted JSON.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import secrets
+from pathlib import Path
+from types import SimpleNamespace
+from typing import BinaryIO, Iterator
+
+import numpy as np
+
+from .. import __version__
+from ..errors import AmplanError, ExportError
+from ..flatness import rotation_to_quat
+from ..plan_types import SampledPlan
+from . import ros
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = "1"
+CHUNK_SIZE = 768 * 1024  # bytes: the MCAP C++ writer's default, which rosbag2 uses
+COMPRESSION = "none"     # chunks uncompressed (rosbag2's default; bytes independent of zstd builds)
+MISSION_ATTACHMENT = "mission.yaml"
+VEHICLE_ATTACHMENT = "vehicle.yaml"
+YAML_MEDIA_TYPE = "application/yaml"
+FRAME_CONVENTIONS = {
+    "world_frame": "world: ENU (x east, y north, z up)",
+    "body_frame": "base_link: FLU (x forward, y left, z up), thrust along +z",
+    "quaternion_order": "x,y,z,w",
+    "px4_frames": "NED world, FRD body: (x,y,z)_ned = (y,x,-z)_enu; yaw_ned = pi/2 - psi "
+                  "wrapped to (-pi, pi]; yawspeed_ned = -(R*omega_b)_z",
+    "px4_timestamp": "microseconds, = header stamp / 1000 (mission start time + t)",
+    "twist_accel_frame": "world (angular = R*omega_b, R*alpha_b)",
+    "wrench_frame": "base_link (force.z = total thrust, torque = body torque)",
+}
+
+
+def _library() -> str:
+    from mcap.writer import __version__ as mcap_version
+
+    return f"amplan {__version__}; mcap-python {mcap_version}"
+
+
+# ---------------------------------------------------------------------------------- validation
+
+def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
+    """Collect every problem of the plan; raise one ExportError listing them (nothing written)."""
+    problems: list[str] = []
+    t = np.asarray(plan.t)
+
+    if not isinstance(start_time_ns, (int, np.integer)) or isinstance(start_time_ns, bool) \
+            or start_time_ns < 0:
+        problems.append(f"start_time_ns: expected an integer ≥ 0 (ns), found {start_time_ns!r}")
+    rate = plan.rate_hz
+    if not (isinstance(rate, (int, float, np.number)) and np.isfinite(rate) and rate > 0):
+        problems.append(f"rate_hz: expected a finite rate > 0 Hz, found {rate!r}")
+    if t.ndim != 1 or t.shape[0] < 1:
+        problems.append(f"t: expected shape (N,) with N ≥ 1, found {t.shape}")
+        raise ExportError(str(path), _summary(plan, problems))
+    N = t.shape[0]
+
+    def when(i: int) -> str:
+        ti = t[i] if np.isfinite(t[i]) else float("nan")
+        return f"sample {i} (t = {ti:.6g} s)"
+
+    def check(name: str, value, shape: tuple) -> None:
+        if value is None:
+            problems.append(f"{name}: missing")
+            return
+        a = np.asarray(value)
+        if a.shape != shape:
+            problems.append(f"{name}: expected shape {shape}, found {a.shape}")
+            return
+        if a.dtype == object or not np.issubdtype(a.dtype, np.number):
+            problems.append(f"{name}: expected numbers, found dtype {a.dtype}")
+            return
+        bad = ~np.isfinite(a.reshape(N, -1)).all(axis=1) if a.size else np.zeros(N, bool)
+        if bad.any():
+            i = int(np.argmax(bad))
+            problems.append(f"{name}: NaN or inf at {when(i)} ({int(bad.sum())} samples)")
+
+    check("t", t, (N,))
+    if np.isfinite(t).all():
+        if N > 1 and not np.all(np.diff(t) > 0):
+            i = int(np.argmax(~(np.diff(t) > 0))) + 1
+            problems.append(f"t: expected strictly increasing times, not at {when(i)}")
+        if t[0] < 0:
+            problems.append(f"t: expected mission time ≥ 0, found t[0] = {t[0]:.6g} s")
+    k, n_rot = vm.k, len(vm.desc.rotors)
+    kin = plan.kin
+    for name, shape in (("p", (N, 3)), ("v", (N, 3)), ("a", (N, 3)), ("R", (N, 3, 3)),
+                        ("quat", (N, 4)), ("omega", (N, 3)), ("alpha", (N, 3)),
+                        ("eta", (N, k)), ("deta", (N, k)), ("ddeta", (N, k))):
+        check(f"kin.{name}", getattr(kin, name, None), shape)
+    check("base_jerk", plan.base_jerk, (N, 3))
+    check("tool_position", plan.tool_position, (N, 3))
+    check("tool_quat", plan.tool_quat, (N, 4))
+    if plan.has_feedforward:
+        inp = plan.inp
+        if inp is None:
+            problems.append("inp: missing although has_feedforward is true")
+        else:
+            for name, shape in (("f_t", (N,)), ("tau_b", (N, 3)), ("tau_eta", (N, k)),
+                                ("rotor_thrust", (N, n_rot))):
+                check(f"inp.{name}", getattr(inp, name, None), shape)
+
+    indices = [s.index for s in plan.segments]
+    if not plan.segments:
+        problems.append("segments: expected at least one segment, found none")
+    elif len(set(indices)) != len(indices):
+        problems.append(f"segments: expected unique indices, found {indices}")
+    seg = np.asarray(plan.segment)
+    if seg.shape != (N,):
+        problems.append(f"segment: expected shape {(N,)}, found {seg.shape}")
+    elif plan.segments:
+        unknown = ~np.isin(seg, indices)
+        if unknown.any():
+            i = int(np.argmax(unknown))
+            problems.append(f"segment: index {seg[i]!r} at {when(i)} is not a segment {indices}")
+    if np.asarray(plan.moving).shape != (N,):
+        problems.append(f"moving: expected shape {(N,)}, found {np.asarray(plan.moving).shape}")
+    grip = np.asarray(plan.gripper, dtype=object)
+    if grip.shape != (N,):
+        problems.append(f"gripper: expected shape {(N,)}, found {grip.shape}")
+    else:
+        bad = [i for i, g in enumerate(grip) if g not in (None, "open", "closed")]
+        if bad:
+            problems.append(f"gripper: expected 'open', 'closed' or None, found {grip[bad[0]]!r} "
+                            f"at {when(bad[0])}")
+    for s in plan.segments:
+        if not (np.isfinite([s.t_start, s.t_move_end, s.t_end]).all()
+                and s.t_start <= s.t_move_end <= s.t_end):
+            problems.append(f"segments[{s.index}] '{s.name}': expected t_start ≤ t_move_end ≤ "
+                            f"t_end, found {s.t_start!r}, {s.t_move_end!r}, {s.t_end!r}")
+        if s.gripper not in (None, "open", "closed"):
+            problems.append(f"segments[{s.index}] '{s.name}': gripper {s.gripper!r}")
+    if len(vm.desc.joint_names) != k:
+        problems.append(f"vehicle: {len(vm.desc.joint_names)} joint names for k = {k}")
+    if problems:
+        raise ExportError(str(path), _summary(plan, problems))
+
+
+def _summary(plan: SampledPlan, problems: list[str]) -> str:
+    return (f"plan of mission '{plan.mission_name}' rejected, nothing written:\n"
+            + "\n".join(f"  - {p}" for p in problems))
+
+
+# ---------------------------------------------------------------------------------- messages
+
+def _types() -> SimpleNamespace:
+    T = ros.typestore().types
+    names = {
+        "Time": "builtin_interfaces/msg/Time", "Duration": "builtin_interfaces/msg/Duration",
+        "Header": "std_msgs/msg/Header", "String": "std_msgs/msg/String",
+        "ColorRGBA": "std_msgs/msg/ColorRGBA", "Float64MultiArray": "std_msgs/msg/Float64MultiArray",
+        "MultiArrayLayout": "std_msgs/msg/MultiArrayLayout",
+        "MultiArrayDimension": "std_msgs/msg/MultiArrayDimension",
+        "Point": "geometry_msgs/msg/Point", "Quaternion": "geometry_msgs/msg/Quaternion",
+        "Vector3": "geometry_msgs/msg/Vector3", "Pose": "geometry_msgs/msg/Pose",
+        "PoseStamped": "geometry_msgs/msg/PoseStamped", "Twist": "geometry_msgs/msg/Twist",
+        "TwistStamped": "geometry_msgs/msg/TwistStamped", "Accel": "geometry_msgs/msg/Accel",
+        "AccelStamped": "geometry_msgs/msg/AccelStamped", "Wrench": "geometry_msgs/msg/Wrench",
+        "WrenchStamped": "geometry_msgs/msg/WrenchStamped",
+        "Transform": "geometry_msgs/msg/Transform",
+        "TransformStamped": "geometry_msgs/msg/TransformStamped",
+        "JointState": "sensor_msgs/msg/JointState", "TFMessage": "tf2_msgs/msg/TFMessage",
+        "CompressedImage": "sensor_msgs/msg/CompressedImage",
+        "Marker": "visualization_msgs/msg/Marker", "MarkerArray": "visualization_msgs/msg/MarkerArray",
+        "MeshFile": "visualization_msgs/msg/MeshFile",
+        "TrajectorySetpoint": "px4_msgs/msg/TrajectorySetpoint",
+        "OffboardControlMode": "px4_msgs/msg/OffboardControlMode",
+    }
+    return SimpleNamespace(**{k: T[v] for k, v in names.items()})
+
+
+def _relative_frames(vm, eta: np.ndarray):
+    """Per sample, the TF chain below base_link: (parent, child, R (N,3,3), p (N,3)) per edge,
+    parents as in the URDF (link i under link i−1, the tool under its parent joint's link)."""
+    N = eta.shape[0]
+    names = list(vm.link_names) + ["tool"]
+    R_b = np.empty((N, len(names), 3, 3))
+    p_b = np.empty((N, len(names), 3))
+    for i in range(N):
+        for j, (R, p) in enumerate(vm.frames_in_body(eta[i])):
+            R_b[i, j], p_b[i, j] = R, p
+    tool_parent = vm.desc.tool.parent
+    parents = [-1] + list(range(len(names) - 2)) + [tool_parent]  # −1 = base_link
+    edges = []
+    for j, par in enumerate(parents):
+        if par < 0:
+            Rr, pr = R_b[:, j], p_b[:, j]
+            pname = ros.BODY_FRAME
+        else:
+            Rp = R_b[:, par]
+            Rr = np.einsum("nji,njk->nik", Rp, R_b[:, j])
+            pr = np.einsum("nji,nj->ni", Rp, p_b[:, j] - p_b[:, par])
+            pname = names[par]
+        edges.append((pname, names[j], Rr, pr))
+    return edges
+
+
+def _box_center_size(box) -> tuple[np.ndarray, np.ndarray] | None:
+    lo, hi = np.asarray(box.lo, float), np.asarray(box.hi, float)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        return None
+    return (lo + hi) / 2, hi - lo
+
+
+def _markers(M, plan: SampledPlan, mission, stamp) -> object:
+    """Waypoint tool axes (x red, y green, z blue arrows) with name labels, corridor boxes."""
+    empty_u8 = np.zeros(0, dtype=np.uint8)
+
+    def marker(ns, mid, mtype, pos, quat, scale, color, text=""):
+        return M.Marker(
+            header=M.Header(stamp=stamp, frame_id=ros.WORLD_FRAME), ns=ns, id=mid, type=mtype,
+            action=M.Marker.ADD,
+            pose=M.Pose(position=M.Point(*map(float, pos)),
+                        orientation=M.Quaternion(*map(float, quat))),
+            scale=M.Vector3(*map(float, scale)), color=M.ColorRGBA(*map(float, color)),
+            lifetime=M.Duration(sec=0, nanosec=0), frame_locked=False, points=[], colors=[],
+            texture_resource="",
+            texture=M.CompressedImage(header=M.Header(stamp=M.Time(sec=0, nanosec=0), frame_id=""),
+                                      format="", data=empty_u8),
+            uv_coordinates=[], text=text, mesh_resource="",
+            mesh_file=M.MeshFile(filename="", data=empty_u8), mesh_use_embedded_materials=False)
+
+    s2 = np.sqrt(0.5)
+    axis_rot = ((np.array([0.0, 0.0, 0.0, 1.0]), (1.0, 0.1, 0.1, 1.0)),   # x: identity
+                (np.array([0.0, 0.0, s2, s2]), (0.1, 0.9, 0.1, 1.0)),     # y: Rz(+90°)
+                (np.array([0.0, -s2, 0.0, s2]), (0.1, 0.3, 1.0, 1.0)))    # z: Ry(−90°)
+    out = []
+    box_id = 0
+    for s in plan.segments:
+        q = np.asarray(s.target_quat, float)
+        q = q / np.linalg.norm(q)
+        for a, (qa, color) in enumerate(axis_rot):
+            out.append(marker("waypoint_axes", 3 * s.index + a, M.Marker.ARROW, s.target_position,
+                              ros.quat_multiply(q, qa), (0.15, 0.01, 0.02), color))
+        label_pos = np.asarray(s.target_position, float) + np.array([0.0, 0.0, 0.08])
+        out.append(marker("waypoint_names", s.index, M.Marker.TEXT_VIEW_FACING, label_pos,
+                          (0, 0, 0, 1), (0, 0, 0.06), (1, 1, 1, 1), text=f"{s.index}: {s.name}"))
+        for box in s.corridor:
+            cs = _box_center_size(box)
+            if cs is not None:
+                out.append(marker("corridor", box_id, M.Marker.CUBE, cs[0], (0, 0, 0, 1), cs[1],
+                                  (0.2, 0.6, 1.0, 0.15)))
+                box_id += 1
+    limits = getattr(mission, "limits", None)
+    if limits is not None and getattr(limits, "corridor", None) is not None:
+        cs = _box_center_size(limits.corridor)
+        if cs is not None:
+            out.append(marker("mission_corridor", 0, M.Marker.CUBE, cs[0], (0, 0, 0, 1), cs[1],
+                              (0.6, 0.6, 0.6, 0.08)))
+    return M.MarkerArray(markers=out)
+
+
+def _segments_json(plan: SampledPlan) -> list[dict]:
+    return [{"index": int(s.index), "name": s.name, "t_start": float(s.t_start),
+             "t_move_end": float(s.t_move_end), "t_end": float(s.t_end), "gripper": s.gripper,
+             "target_position": [float(x) for x in s.target_position],
+             "target_quat": [float(x) for x in s.target_quat]} for s in plan.segments]
+
+
+def _dumps(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+
+
+def _texts(plan: SampledPlan, vm, mission) -> dict:
+    """Mission/vehicle file names, bytes and sha256 (the plan's, else the mission's/vehicle's)."""
+    import hashlib
+
+    desc = vm.desc
+    m_text = plan.mission_text or getattr(mission, "text", b"") or b""
+    v_text = plan.vehicle_text or getattr(desc, "source_text", b"") or b""
+    return {
+        "mission_file": plan.mission_file or getattr(mission, "file", "") or "",
+        "mission_text": bytes(m_text),
+        "mission_sha256": plan.mission_sha256 or getattr(mission, "sha256", "")
+        or (hashlib.sha256(m_text).hexdigest() if m_text else ""),
+        "vehicle_file": plan.vehicle_file or getattr(desc, "file", "") or "",
+        "vehicle_text": bytes(v_text),
+        "vehicle_sha256": plan.vehicle_sha256 or getattr(desc, "sha256", "")
+        or (hashlib.sha256(v_text).hexdigest() if v_text else ""),
+    }
+
+
+def plan_metadata(plan: SampledPlan, vm, start_time_ns: int, mission=None) -> dict[str, str]:
+    """The `amplan` MCAP metadata record (all values strings; JSON for structured ones)."""
+    tx = _texts(plan, vm, mission)
+    t = np.asarray(plan.t, float)
+    md = {
+        "amplan_version": __version__,
+        "format_version": FORMAT_VERSION,
+        "mission_name": plan.mission_name,
+        "mission_file": tx["mission_file"],
+        "mission_sha256": tx["mission_sha256"],
+        "vehicle_name": vm.desc.name,
+        "vehicle_file": tx["vehicle_file"],
+        "vehicle_sha256": tx["vehicle_sha256"],
+        "planner": plan.planner,
+        "has_feedforward": "true" if plan.has_feedforward else "false",
+        "rate_hz": repr(float(plan.rate_hz)),
+        "start_time_ns": str(int(start_time_ns)),
+        "n_samples": str(t.shape[0]),
+        "duration_s": repr(float(t[-1] - t[0])),
+        "joint_names": _dumps(list(vm.desc.joint_names)),
+        "link_names": _dumps(list(vm.link_names)),
+        "rotor_count": str(len(vm.desc.rotors)),
+        "segments": _dumps(_segments_json(plan)),
+        "mission_attachment": MISSION_ATTACHMENT if tx["mission_text"] else "",
+        "vehicle_attachment": VEHICLE_ATTACHMENT if tx["vehicle_text"] else "",
+        "ros_distro": ros.ROS_DISTRO,
+        "compression": COMPRESSION,
+        "chunk_size": str(CHUNK_SIZE),
+    }
+    md.update(FRAME_CONVENTIONS)
+    return md
+
+
+def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0,
+                  mission=None) -> Iterator[tuple[str, int, object]]:
+    """(topic, time ns, rosbags message object) in log-time order: the latched topics at the
+    start time, then every per-sample topic for each sample."""
+    from ..vehicle.urdf import vehicle_urdf
+
+    M = _types()
+    t = np.asarray(plan.t, float)
+    N = t.shape[0]
+    ns = int(start_time_ns) + np.rint(t * 1e9).astype(np.int64)
+    kin = plan.kin
+    R = np.asarray(kin.R, float)
+    p, quat = np.asarray(kin.p, float), np.asarray(kin.quat, float)
+    v, a = np.asarray(kin.v, float), np.asarray(kin.a, float)
+    w_world = np.einsum("nij,nj->ni", R, np.asarray(kin.omega, float))
+    dw_world = np.einsum("nij,nj->ni", R, np.asarray(kin.alpha, float))
+    psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    f32 = np.float32
+    pos_ned = ros.enu_to_ned(p).astype(f32)
+    vel_ned = ros.enu_to_ned(v).astype(f32)
+    acc_ned = ros.enu_to_ned(a).astype(f32)
+    jerk_ned = ros.enu_to_ned(np.asarray(plan.base_jerk, float)).astype(f32)
+    yaw_ned = ros.yaw_enu_to_ned(psi).astype(f32)
+    yawspeed_ned = (-w_world[:, 2]).astype(f32)
+    eta = np.asarray(kin.eta, float).reshape(N, vm.k)
+    deta = np.asarray(kin.deta, float).reshape(N, vm.k)
+    tool_p, tool_q = np.asarray(plan.tool_position, float), np.asarray(plan.tool_quat, float)
+    ff = plan.has_feedforward
+    if ff:
+        f_t = np.asarray(plan.inp.f_t, float)
+        tau_b = np.asarray(plan.inp.tau_b, float)
+        tau_eta = np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k)
+        rotor = np.asarray(plan.inp.rotor_thrust, float)
+    joint_names = list(vm.desc.joint_names)
+    edges = _relative_frames(vm, eta)
+    edge_quats = [rotation_to_quat(Rr) for (_, _, Rr, _) in edges]
+    segs = {s.index: s for s in plan.segments}
+    empty = np.zeros(0, dtype=np.float64)
+
+    def stamp(n: int):
+        return M.Time(sec=int(n // 1_000_000_000), nanosec=int(n % 1_000_000_000))
+
+    def vec(x):
+        return M.Vector3(x=float(x[0]), y=float(x[1]), z=float(x[2]))
+
+    def pose(pos, q):
+        return M.Pose(position=M.Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+                      orientation=M.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                               w=float(q[3])))
+
+    t0 = int(start_time_ns)  # the latched topics, once, at the mission start
+    yield ros.ROBOT_DESCRIPTION, t0, M.String(data=vehicle_urdf(vm.desc))
+    yield ros.MARKERS, t0, _markers(M, plan, mission, stamp(t0))
+
+    for i in range(N):
+        n = int(ns[i])
+        st = stamp(n)
+        us = n // 1000
+        hw = M.Header(stamp=st, frame_id=ros.WORLD_FRAME)
+        hb = M.Header(stamp=st, frame_id=ros.BODY_FRAME)
+        yield ros.TRAJECTORY_SETPOINT, n, M.TrajectorySetpoint(
+            timestamp=us, position=pos_ned[i], velocity=vel_ned[i], acceleration=acc_ned[i],
+            jerk=jerk_ned[i], yaw=float(yaw_ned[i]), yawspeed=float(yawspeed_ned[i]))
+        yield ros.OFFBOARD_CONTROL_MODE, n, M.OffboardControlMode(
+            timestamp=us, position=True, velocity=True, acceleration=True, attitude=False,
+            body_rate=False, thrust_and_torque=False, direct_actuator=False)
+        yield ros.BASE_POSE, n, M.PoseStamped(header=hw, pose=pose(p[i], quat[i]))
+        yield ros.BASE_TWIST, n, M.TwistStamped(
+            header=hw, twist=M.Twist(linear=vec(v[i]), angular=vec(w_world[i])))
+        yield ros.BASE_ACCEL, n, M.AccelStamped(
+            header=hw, accel=M.Accel(linear=vec(a[i]), angular=vec(dw_world[i])))
+        yield ros.JOINT_SETPOINT, n, M.JointState(
+            header=hb, name=joint_names, position=eta[i].copy(), velocity=deta[i].copy(),
+            effort=tau_eta[i].copy() if ff else empty)
+        if ff:
+            yield ros.FEEDFORWARD, n, M.WrenchStamped(
+                header=hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0, z=float(f_t[i])),
+                                           torque=vec(tau_b[i])))
+            nr = rotor.shape[1]
+            yield ros.ROTOR_THRUST, n, M.Float64MultiArray(
+                layout=M.MultiArrayLayout(
+                    dim=[M.MultiArrayDimension(label="rotor", size=nr, stride=nr)], data_offset=0),
+                data=rotor[i].copy())
+        yield ros.TOOL_POSE, n, M.PoseStamped(header=hw, pose=pose(tool_p[i], tool_q[i]))
+        s = segs[int(plan.segment[i])]
+        g = plan.gripper[i]
+        yield ros.SEGMENT, n, M.String(data=_dumps({
+            "index": int(s.index), "name": s.name, "phase": "move" if plan.moving[i] else "hold",
+            "gripper": g, "segment_gripper": s.gripper, "t": float(t[i]),
+            "t_start": float(s.t_start), "t_move_end": float(s.t_move_end),
+            "t_end": float(s.t_end)}))
+        transforms = [M.TransformStamped(
+            header=hw, child_frame_id=ros.BODY_FRAME,
+            transform=M.Transform(translation=vec(p[i]), rotation=M.Quaternion(*map(float, quat[i]))))]
+        for (parent, child, _, pr), q in zip(edges, edge_quats):
+            transforms.append(M.TransformStamped(
+                header=M.Header(stamp=st, frame_id=parent), child_frame_id=child,
+                transform=M.Transform(translation=vec(pr[i]),
+                                      rotation=M.Quaternion(*map(float, q[i])))))
+        yield ros.TF, n, M.TFMessage(transforms=transforms)
+
+
+def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, mission) -> dict:
+    from mcap.writer import CompressionType, Writer
+
+    store = ros.typestore()
+    topics = ros.topics_for(plan.has_feedforward)
+    w = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE,
+               enable_crcs=True, enable_data_crcs=True)
+    w.start(profile="ros2", library=_library())
+    schema_ids: dict[str, int] = {}
+    channel_ids: dict[str, int] = {}
+    for spec in topics:
+        if spec.msgtype not in schema_ids:
+            schema_ids[spec.msgtype] = w.register_schema(
+                spec.msgtype, "ros2msg", ros.message_definition(spec.msgtype).encode("utf-8"))
+        channel_ids[spec.name] = w.register_channel(
+            spec.name, "cdr", schema_ids[spec.msgtype], {"offered_qos_profiles": spec.qos})
+    tx = _texts(plan, vm, mission)
+    start = int(start_time_ns)
+    if tx["mission_text"]:
+        w.add_attachment(start, start, MISSION_ATTACHMENT, YAML_MEDIA_TYPE, tx["mission_text"])
+    if tx["vehicle_text"]:
+        w.add_attachment(start, start, VEHICLE_ATTACHMENT, YAML_MEDIA_TYPE, tx["vehicle_text"])
+    w.add_metadata("amplan", plan_metadata(plan, vm, start, mission))
+    # rosbag2's MCAP plugin reads channel QoS with the metadata version of this record: one
+    # without `serialized_metadata` means a pre-Jazzy (≤ 8) bag, whose QoS enums are integers.
+    w.add_metadata("rosbag2", {"ROS_DISTRO": ros.ROS_DISTRO})
+    seq = {name: 0 for name in channel_ids}
+    counts = dict(seq)
+    for topic, n, msg in iter_messages(plan, vm, start, mission):
+        data = bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype))
+        w.add_message(channel_ids[topic], log_time=n, data=data, publish_time=n,
+                      sequence=seq[topic])
+        seq[topic] += 1
+        counts[topic] += 1
+    w.finish()
+    return counts
+
+
+def write_mcap(plan: SampledPlan, vehicle_model, path, start_time_ns: int = 0,
+               mission=None) -> Path:
+    """Write `plan` to `path` (atomically) as an MCAP file of ROS 2 messages; returns the path.
+
+    vehicle_model: the VehicleModel the plan was made with (joint/link names, TF, URDF).
+    start_time_ns: mission start time (ns since an epoch the user chooses; default 0): every
+    log/publish time and header stamp is start_time_ns + round(t·1e9); PX4 timestamps are
+    that time in µs. mission: optional Mission (adds the mission-wide corridor marker and
+    fills mission text/sha256 the plan lacks).
+
+    Raises ExportError (nothing written, no temporary file left) if the plan has NaN/inf,
+    inconsistent shapes or segments, or if serialization or I/O fails.
+    """
+    path = Path(path)
+    _validate(plan, vehicle_model, path, start_time_ns)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ExportError(str(path), f"cannot create the folder: {e.strerror or e}") from None
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "wb") as f:
+            counts = _write_stream(f, plan, vehicle_model, int(start_time_ns), mission)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as e:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        if isinstance(e, AmplanError) or not isinstance(e, Exception):
+            raise
+        raise ExportError(str(path), f"writing failed, nothing written: "
+                                     f"{type(e).__name__}: {e}") from e
+    _fsync_dir(path.parent)
+    log.info("wrote %s: %d messages on %d topics", path, sum(counts.values()), len(counts))
+    return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

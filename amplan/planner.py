@@ -1,0 +1,281 @@
+"""amplan plan: mission → IK → spatial QP → time dilation → flatness map → sampled plan."""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import ik, spatial, temporal
+from .constraints import Evaluation, SegmentConstraints
+from .errors import InfeasibleError
+from .flatness import FlatJets, flat_map, kinematics
+from .mission.types import Box, Mission
+from .plan_types import SampledPlan, SegmentInfo
+from .poly import PiecewisePath
+from .toppra_check import toppra_duration
+from .vehicle.model import VehicleModel
+
+log = logging.getLogger(__name__)
+JERK_H = 1e-4  # s, central-difference step for the base jerk
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentResult:
+    index: int
+    name: str
+    gripper: str | None
+    start: ik.HoverConfig
+    end: ik.HoverConfig
+    path: PiecewisePath | None
+    boxes: tuple[Box, ...]        # corridor boxes (untightened) for this segment
+    T: float
+    T_presolve: float
+    T_toppra: float | None
+    evaluation: Evaluation | None
+    hold_s: float
+    timing_ms: dict
+    qp_iterations: int = 0
+
+    @property
+    def binding(self) -> str:
+        return self.evaluation.binding if self.evaluation is not None else "none"
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    mission: Mission
+    mode: str
+    status: str                    # "ok" | "infeasible"
+    segments: tuple[SegmentResult, ...]
+    plan: SampledPlan | None
+    error: InfeasibleError | None = None
+    timing_ms: dict = field(default_factory=dict)
+
+
+def _segment_boxes(mission: Mission, corridor: tuple[Box, ...]) -> tuple[Box, ...] | None:
+    glob = mission.limits.corridor
+    boxes = corridor or ((glob,) if glob is not None else ())
+    if not boxes:
+        return None
+    if glob is not None:
+        boxes = tuple(Box(np.maximum(b.lo, glob.lo), np.minimum(b.hi, glob.hi)) for b in boxes)
+    return boxes
+
+
+def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray,
+              end: np.ndarray, waypoint: str) -> tuple[Box, ...]:
+    """p_ec boxes for the QP: tightened by d_am + d_CoM (eq. 11); a box is widened just enough
+    to contain a hover end point that the conservative d_CoM excludes (the exact corridor check
+    on the base decides)."""
+    if boxes is None:
+        return (Box(np.full(3, -spatial.BIG), np.full(3, spatial.BIG)),)
+    margin = vm.desc.d_am + vm.d_com
+    out = []
+    for j, b in enumerate(boxes):
+        lo, hi = b.lo + margin, b.hi - margin
+        narrow = lo > hi
+        if np.any(narrow):
+            axis = "xyz"[int(np.argmax(narrow))]
+            need = 2 * margin[int(np.argmax(narrow))]
+            raise InfeasibleError(waypoint, "corridor",
+                                  f"corridor box {j + 1} is {float((b.hi - b.lo)[int(np.argmax(narrow))]):.2f} m "
+                                  f"wide on {axis}; the vehicle needs more than {need:.2f} m "
+                                  f"(2·(d_am + d_CoM))")
+        for pt, use in ((start, j == 0), (end, j == len(boxes) - 1)):
+            if use:
+                lo, hi = np.minimum(lo, pt), np.maximum(hi, pt)
+        out.append(Box(lo, hi))
+    return tuple(out)
+
+
+def _check_endpoint(vm: VehicleModel, boxes, cfg: ik.HoverConfig, which: int, waypoint: str):
+    if boxes is None:
+        return
+    b = boxes[which]
+    lo, hi = b.lo + vm.desc.d_am, b.hi - vm.desc.d_am
+    p = cfg.p_eb
+    if np.any(p < lo - 1e-9) or np.any(p > hi + 1e-9):
+        over = np.maximum(lo - p, p - hi)
+        ax = int(np.argmax(over))
+        raise InfeasibleError(waypoint, "corridor",
+                              f"the base at hover ({np.round(p, 3).tolist()}) is {over[ax]:.3f} m "
+                              f"outside corridor box {which % len(boxes) + 1} on {'xyz'[ax]} "
+                              f"(box shrunk by d_am = {vm.desc.d_am.tolist()})")
+
+
+def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, start: ik.HoverConfig,
+                 end: ik.HoverConfig, corridor: tuple[Box, ...], hold_s: float,
+                 gripper: str | None, mode: str, ik_ms: float, toppra: bool = True) -> SegmentResult:
+    opts = mission.planner
+    t0 = time.perf_counter()
+    boxes = _segment_boxes(mission, corridor)
+    _check_endpoint(vm, boxes, start, 0, name)
+    _check_endpoint(vm, boxes, end, -1, name)
+    s0, s1 = start.sigma, end.sigma
+    if np.max(np.abs(s1 - s0)) < 1e-9:  # nothing moves: a pure hold
+        return SegmentResult(index, name, gripper, start, end, None, boxes or (), 0.0, 0.0, 0.0,
+                             None, hold_s, {"ik": ik_ms, "spatial": 0.0, "temporal": 0.0,
+                                            "toppra": 0.0, "total": ik_ms})
+    qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name)
+    problem = spatial.SpatialProblem(s0, s1, qp_boxes, vm.eta_lower, vm.eta_upper,
+                                     spatial.breaks_for(s0[:3], s1[:3], qp_boxes))
+    sp = spatial.solve(problem, opts.order, opts.hover_derivatives, opts.weights, mode=mode,
+                       waypoint=name)
+    t1 = time.perf_counter()
+    T_tp = None
+    ttp = 0.0
+    if toppra:
+        tt = time.perf_counter()
+        T_tp = toppra_duration(vm, sp.path, mission.limits.tilt)
+        ttp = (time.perf_counter() - tt) * 1e3
+    t2 = time.perf_counter()
+    sc = SegmentConstraints(vm, mission.limits, boxes)
+    tr = temporal.solve(vm, sc, sp.path, mission.rate_hz, mode, name, T_toppra=None)
+    t3 = time.perf_counter()
+    spatial_ms = (t1 - t0) * 1e3
+    temporal_ms = (t3 - t2) * 1e3
+    timing = {"ik": ik_ms, "spatial": spatial_ms, "temporal": temporal_ms, "toppra": ttp,
+              "total": ik_ms + spatial_ms + temporal_ms}
+    return SegmentResult(index, name, gripper, start, end, sp.path, boxes or (), tr.T,
+                         tr.T_presolve, T_tp, tr.evaluation, hold_s, timing, sp.iterations)
+
+
+def _start_config(vm: VehicleModel, mission: Mission) -> ik.HoverConfig:
+    st = mission.start
+    if st.base_position is not None:
+        return ik.config_from_base(vm, st.base_position, float(st.yaw or 0.0), st.joints)
+    eta0 = np.clip(np.zeros(vm.k), vm.eta_lower, vm.eta_upper)
+    fixed = {}
+    if vm.desc.gripper is not None:
+        fixed[vm.desc.gripper.joint] = vm.desc.gripper.open
+    return ik.solve(vm, "start", st.tool_position, st.tool_quat, 0.0, eta0, fixed,
+                    _ik_weights(mission))
+
+
+def _ik_weights(mission: Mission) -> np.ndarray:
+    return np.asarray(mission.planner.weights)[3:]
+
+
+def plan_mission(mission: Mission, mode: str | None = None, toppra: bool = True) -> PlanResult:
+    """Plan every segment of a mission. Infeasibility is returned (status), not raised."""
+    mode = mode or mission.planner.mode
+    vm = VehicleModel(mission.vehicle)
+    t_all = time.perf_counter()
+    segments: list[SegmentResult] = []
+    try:
+        cfg = _start_config(vm, mission)
+        grip = vm.desc.gripper
+        grip_state = None
+        if grip is not None:
+            grip_state = "open" if abs(cfg.eta[grip.joint] - grip.open) <= \
+                abs(cfg.eta[grip.joint] - grip.closed) else "closed"
+        for wp in mission.waypoints:
+            t0 = time.perf_counter()
+            fixed = {grip.joint: cfg.eta[grip.joint]} if grip is not None else {}
+            end = ik.solve(vm, wp.name, wp.position, wp.quat, cfg.psi, cfg.eta, fixed,
+                           _ik_weights(mission))
+            ik_ms = (time.perf_counter() - t0) * 1e3
+            actuate = grip is not None and wp.gripper is not None and wp.gripper != grip_state
+            seg = plan_segment(vm, mission, len(segments), wp.name, cfg, end, wp.corridor,
+                               0.0 if actuate else wp.hold_s, grip_state, mode, ik_ms, toppra)
+            segments.append(seg)
+            cfg = end
+            if actuate:
+                eta = cfg.eta.copy()
+                eta[grip.joint] = grip.open if wp.gripper == "open" else grip.closed
+                end = ik.config_from_base(vm, cfg.p_eb, cfg.psi, eta)
+                end = ik.HoverConfig(end.p_ec, end.psi, end.eta, end.p_eb, end.tool_position,
+                                     end.tool_R, cfg.position_error_m, cfg.orientation_error_rad)
+                grip_state = wp.gripper
+                seg = plan_segment(vm, mission, len(segments), f"{wp.name}/gripper_{wp.gripper}",
+                                   cfg, end, wp.corridor[-1:] if wp.corridor else (), wp.hold_s,
+                                   grip_state, mode, 0.0, toppra)
+                segments.append(seg)
+                cfg = end
+    except InfeasibleError as e:
+        log.info("mission %s infeasible: %s", mission.name, e)
+        return PlanResult(mission, mode, "infeasible", tuple(segments), None, e,
+                          {"total": (time.perf_counter() - t_all) * 1e3})
+    t_plan = (time.perf_counter() - t_all) * 1e3
+    ts = time.perf_counter()
+    plan = sample_plan(vm, mission, segments)
+    return PlanResult(mission, mode, "ok", tuple(segments), plan, None,
+                      {"plan": t_plan, "sample": (time.perf_counter() - ts) * 1e3})
+
+
+# ------------------------------------------------------------------------------ sampling
+
+class Timeline:
+    """Piecewise description of the whole mission in time: moves and holds."""
+
+    def __init__(self, segments: list[SegmentResult] | tuple[SegmentResult, ...]):
+        self.segments = list(segments)
+        starts, t = [], 0.0
+        for s in self.segments:
+            starts.append(t)
+            t += s.T + s.hold_s
+        self.starts = np.array(starts)
+        self.total = t
+
+    def locate(self, t: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1)
+
+    def jets(self, t: np.ndarray, n_out: int) -> FlatJets:
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.total)
+        seg = self.locate(t)
+        out = [np.zeros((len(t), n_out)) for _ in range(5)]
+        for j in np.unique(seg):
+            sel = seg == j
+            s = self.segments[j]
+            tl = t[sel] - self.starts[j]
+            moving = (tl < s.T) & (s.path is not None) if s.T > 0 else np.zeros(len(tl), bool)
+            if np.any(moving):
+                jt = s.path.jets(tl[moving] / s.T, s.T)
+                idx = np.flatnonzero(sel)[moving]
+                for d in range(5):
+                    out[d][idx] = jt[d]
+            idx = np.flatnonzero(sel)[~moving]
+            out[0][idx] = s.end.sigma
+        return FlatJets(t, *out)
+
+
+def sample_plan(vm: VehicleModel, mission: Mission, segments) -> SampledPlan:
+    """Sample the whole mission at rate_hz (hover holds included) through the flatness map."""
+    tl = Timeline(segments)
+    n = int(np.floor(tl.total * mission.rate_hz + 1e-9))
+    t = np.arange(n + 1) / mission.rate_hz
+    n_out = 4 + vm.k
+    state = flat_map(vm, tl.jets(t, n_out))
+    kin = state.kin
+    kp = kinematics(vm, tl.jets(t + JERK_H, n_out))
+    km = kinematics(vm, tl.jets(np.maximum(t - JERK_H, 0.0), n_out))
+    dt = (t + JERK_H).clip(max=tl.total) - np.maximum(t - JERK_H, 0.0)
+    jerk = (kp.a - km.a) / np.where(dt > 0, dt, 1.0)[:, None]
+    jerk[dt <= 0] = 0.0
+    tool_p = np.empty((len(t), 3))
+    tool_R = np.empty((len(t), 3, 3))
+    for i in range(len(t)):
+        R_bt, p_bt = vm.tool_in_body(kin.eta[i])
+        tool_p[i] = kin.p[i] + kin.R[i] @ p_bt
+        tool_R[i] = kin.R[i] @ R_bt
+    from .flatness import rotation_to_quat
+
+    seg = tl.locate(t)
+    local = t - tl.starts[seg]
+    moving = np.array([local[i] < segments[seg[i]].T for i in range(len(t))])
+    grip = np.array([segments[j].gripper for j in seg], dtype=object)
+    infos = []
+    for j, s in enumerate(segments):
+        wp_q = rotation_to_quat(s.end.tool_R[None])[0]
+        infos.append(SegmentInfo(j, s.name, float(tl.starts[j]), float(tl.starts[j] + s.T),
+                                 float(tl.starts[j] + s.T + s.hold_s), s.gripper,
+                                 s.end.tool_position, wp_q, tuple(s.boxes)))
+    d = mission.vehicle
+    return SampledPlan(
+        mission_name=mission.name, rate_hz=mission.rate_hz, t=t, kin=kin, inp=state.inp,
+        base_jerk=jerk, tool_position=tool_p, tool_quat=rotation_to_quat(tool_R), segment=seg,
+        moving=moving, gripper=grip, segments=tuple(infos), mission_file=mission.file,
+        mission_text=mission.text, vehicle_file=d.file, vehicle_text=d.source_text,
+        mission_sha256=mission.sha256, vehicle_sha256=d.sha256)

@@ -1,0 +1,49 @@
+"""`amplan plant …` commands (registered by amplan.cli with `main.add_command(plant)`)."""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import AmplanError
+
+
+@click.group()
+def plant() -> None:
+    """The vehicle plant: an FMI 2.0 Co-Simulation FMU generated from a vehicle file."""
+
+
+@plant.command("build")
+@click.argument("vehicle", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Write the FMU here instead of the cache plants/build/<name>-<sha12>.fmu.")
+@click.option("--force", is_flag=True, help="Rebuild even if the cached FMU is current.")
+def build(vehicle: str, output: str | None, force: bool) -> None:
+    """Generate the plant FMU of VEHICLE (CasADi → C → gcc), cached by vehicle hash.
+
+    \b
+    Examples:
+      amplan plant build plants/am4dof_camera.yaml
+      amplan plant build plants/quad_boom.yaml -o plants/build/quad_boom.fmu
+    """
+    from pathlib import Path
+
+    from ..vehicle.description import load_vehicle
+    from .cache import ensure_fmu, is_current
+    from .fmu import BuildResult, build_fmu, model_identifier, read_build_info
+
+    try:
+        desc = load_vehicle(vehicle)
+        if output is None:
+            res = ensure_fmu(desc, force=force)
+        elif not force and is_current(output, desc):
+            info = read_build_info(output) or {}
+            res = BuildResult(Path(output), model_identifier(desc), info.get("guid", ""),
+                              info.get("key", ""), 0.0, cached=True)
+        else:
+            res = build_fmu(desc, output)
+    except AmplanError as e:
+        click.echo(f"amplan plant build: {e}", err=True)
+        sys.exit(e.exit_code)
+    state = "up to date" if res.cached else f"built in {res.seconds:.1f} s"
+    click.echo(f"{res.path} ({res.model_identifier}, {state})")

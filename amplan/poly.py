@@ -1,0 +1,89 @@
+"""Piecewise Bernstein polynomials on unit time, their derivatives and time dilation.
+
+A segment's path σ_u(s), s ∈ [0, 1], is made of P pieces; piece j spans [b_j, b_{j+1}] with local
+parameter u = (s − b_j)/h_j and control points X_j of shape (m + 1, n_out). With the duration
+T of the segment, σ(t) = σ_u(t/T) and σ⁽ᵈ⁾(t) = σ_u⁽ᵈ⁾(t/T)/Tᵈ (ARCHITECTURE.md).
+The Bernstein basis is well conditioned on [0, 1] and a piece lies in the convex hull of its
+control points, so box constraints on the path become bounds on control points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.special import comb
+
+
+@lru_cache(maxsize=None)
+def diff_matrix(m: int, d: int) -> np.ndarray:
+    """Δ_d (m + 1 − d, m + 1): control points of the d-th derivative of a degree-m curve."""
+    D = np.eye(m + 1)
+    for r in range(d):
+        n = m - r
+        step = n * (np.eye(n, n + 1, 1) - np.eye(n, n + 1))
+        D = step @ D
+    return D
+
+
+def bernstein(n: int, u: np.ndarray) -> np.ndarray:
+    """Bernstein basis of degree n at u (shape (N,)) → (N, n + 1)."""
+    u = np.asarray(u, dtype=float)[:, None]
+    i = np.arange(n + 1)[None, :]
+    return comb(n, i) * u ** i * (1.0 - u) ** (n - i)
+
+
+def eval_matrix(m: int, d: int, u: np.ndarray) -> np.ndarray:
+    """E (N, m + 1) with E @ X = d-th derivative (w.r.t. u) of the curve at u."""
+    if d > m:
+        return np.zeros((len(u), m + 1))
+    return bernstein(m - d, u) @ diff_matrix(m, d)
+
+
+@lru_cache(maxsize=None)
+def gram(n: int) -> np.ndarray:
+    """∫₀¹ b_i,n b_j,n du, shape (n + 1, n + 1)."""
+    i = np.arange(n + 1)
+    return comb(n, i)[:, None] * comb(n, i)[None, :] / ((2 * n + 1) * comb(2 * n, i[:, None] + i[None, :]))
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewisePath:
+    """Unit-time piecewise Bernstein path. ctrl: (P, m + 1, n_out); breaks: (P + 1,) from 0 to 1."""
+
+    ctrl: np.ndarray
+    breaks: np.ndarray
+
+    @property
+    def order(self) -> int:
+        return self.ctrl.shape[1] - 1
+
+    @property
+    def n_out(self) -> int:
+        return self.ctrl.shape[2]
+
+    def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Piece index and local parameter u for each s in [0, 1]."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+        j = np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.breaks) - 2)
+        h = self.breaks[j + 1] - self.breaks[j]
+        return j, (s - self.breaks[j]) / h
+
+    def eval(self, s: np.ndarray, d: int = 0) -> np.ndarray:
+        """d-th derivative w.r.t. s at s (N,) → (N, n_out)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        j, u = self.locate(s)
+        out = np.empty((len(s), self.n_out))
+        h = np.diff(self.breaks)
+        for piece in np.unique(j):
+            sel = j == piece
+            E = eval_matrix(self.order, d, u[sel])
+            out[sel] = (E @ self.ctrl[piece]) / h[piece] ** d
+        return out
+
+    def jets(self, s: np.ndarray, T: float, n: int = 5) -> list[np.ndarray]:
+        """[σ, σ̇, σ̈, …] (n arrays of shape (N, n_out)) at s for duration T (time derivatives)."""
+        return [self.eval(s, d) / T ** d for d in range(n)]
+
+    def piece_of(self, s: np.ndarray) -> np.ndarray:
+        return self.locate(s)[0]

@@ -1,0 +1,168 @@
+"""Spatial stage (paper §IV.C, eqs 11, 14; presolve eqs 16–17): the unit-time path.
+
+One Bernstein piece per corridor box, C⁴ between pieces, hover at both ends (derivatives 1…h
+zero ⇔ the first/last h + 1 control points equal the end values), joint limits and the corridor
+on p_ec tightened by d_am + d_CoM as bounds on control points (convex hull property).
+Objective: kinetic energy ∫₀¹ σ̇ᵀWσ̇ ds (the continuous form of eq. 14a) in `optimal` mode; in
+`presolve` mode the problem is the paper's feasibility problem (16)–(17) (its objective Σ c_ij
+is constant under the end constraints), made unique by the distance to the straight line.
+The CVXPY problem is built once per shape with Parameters (DPP) and re-solved with OSQP.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InfeasibleError
+from .mission.types import Box
+from .poly import PiecewisePath, diff_matrix, eval_matrix, gram
+
+log = logging.getLogger(__name__)
+BIG = 1.0e4  # m: "unbounded" corridor
+CONTINUITY = 4
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialResult:
+    path: PiecewisePath
+    boxes: tuple[Box, ...]       # tightened p_ec boxes, one per piece (E, m)
+    solver: str
+    status: str
+    iterations: int
+    objective: float
+    solve_ms: float
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialProblem:
+    """Segment data: end values σ (n_out,), boxes for p_ec (already tightened), joint bounds."""
+
+    start: np.ndarray
+    end: np.ndarray
+    boxes: tuple[Box, ...]
+    eta_lo: np.ndarray
+    eta_hi: np.ndarray
+    breaks: np.ndarray
+
+
+class _Built:
+    """A CVXPY problem for one shape (n_out, m, pieces, hover derivatives, mode, W)."""
+
+    def __init__(self, n_out: int, m: int, P: int, h: int, mode: str, weights: tuple):
+        import cvxpy as cp
+
+        self.n_out, self.m, self.P = n_out, m, P
+        k = n_out - 4
+        self.X = [cp.Variable((m + 1, n_out), name=f"X{j}") for j in range(P)]
+        self.start = cp.Parameter(n_out, name="start")
+        self.end = cp.Parameter(n_out, name="end")
+        self.lo = cp.Parameter((P, 3), name="lo")
+        self.hi = cp.Parameter((P, 3), name="hi")
+        self.eta_lo = cp.Parameter(k, name="eta_lo") if k else None
+        self.eta_hi = cp.Parameter(k, name="eta_hi") if k else None
+        cont = min(CONTINUITY, m - 1)
+        self.scale = cp.Parameter((P, cont + 1), nonneg=True, name="scale")  # 1/h_j^d
+        self.inv_h = cp.Parameter(P, nonneg=True, name="inv_h")
+        ones = np.ones((h + 1, 1))
+        cons = [self.X[0][: h + 1, :] == ones @ cp.reshape(self.start, (1, n_out), order="C"),
+                self.X[-1][m - h:, :] == ones @ cp.reshape(self.end, (1, n_out), order="C")]
+        E1 = [eval_matrix(m, d, np.array([1.0]))[0] for d in range(cont + 1)]
+        E0 = [eval_matrix(m, d, np.array([0.0]))[0] for d in range(cont + 1)]
+        for j in range(P - 1):
+            for d in range(cont + 1):
+                cons.append(self.scale[j, d] * (E1[d] @ self.X[j]) ==
+                            self.scale[j + 1, d] * (E0[d] @ self.X[j + 1]))
+        for j in range(P):
+            ones_m = np.ones((m + 1, 1))
+            cons += [self.X[j][:, :3] >= ones_m @ self.lo[j:j + 1, :],
+                     self.X[j][:, :3] <= ones_m @ self.hi[j:j + 1, :]]
+            if k:
+                cons += [self.X[j][:, 4:] >= ones_m @ cp.reshape(self.eta_lo, (1, k), order="C"),
+                         self.X[j][:, 4:] <= ones_m @ cp.reshape(self.eta_hi, (1, k), order="C")]
+        sw = np.sqrt(np.asarray(weights))
+        if mode == "optimal":
+            L = np.linalg.cholesky(gram(m - 1) + 1e-15 * np.eye(m)).T
+            D1 = diff_matrix(m, 1)
+            A = L @ D1
+            obj = sum(self.inv_h[j] * cp.sum_squares(A @ self.X[j] @ np.diag(sw)) for j in range(P))
+        else:
+            self.lin = [cp.Parameter((m + 1, n_out), name=f"lin{j}") for j in range(P)]
+            obj = sum(cp.sum_squares((self.X[j] - self.lin[j]) @ np.diag(sw)) for j in range(P))
+        self.problem = cp.Problem(cp.Minimize(obj), cons)
+        assert self.problem.is_dpp()
+
+
+_CACHE: dict[tuple, _Built] = {}
+
+
+def _built(n_out, m, P, h, mode, weights) -> _Built:
+    key = (n_out, m, P, h, mode, tuple(np.round(weights, 12)))
+    b = _CACHE.get(key)
+    if b is None:
+        b = _CACHE[key] = _Built(n_out, m, P, h, mode, key[-1])
+    return b
+
+
+def breaks_for(start_pec: np.ndarray, end_pec: np.ndarray, boxes: tuple[Box, ...]) -> np.ndarray:
+    """Piece breakpoints in [0, 1] proportional to the length of the polyline start → centres of
+    consecutive box overlaps → end."""
+    P = len(boxes)
+    if P == 1:
+        return np.array([0.0, 1.0])
+    pts = [start_pec]
+    for a, b in zip(boxes[:-1], boxes[1:]):
+        lo, hi = np.maximum(a.lo, b.lo), np.minimum(a.hi, b.hi)
+        pts.append((lo + hi) / 2)
+    pts.append(end_pec)
+    seg = np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1)
+    seg = np.maximum(seg, 1e-3 + 0.05 * seg.sum())
+    return np.concatenate([[0.0], np.cumsum(seg) / seg.sum()])
+
+
+def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.ndarray,
+          mode: str = "optimal", solver: str = "OSQP", waypoint: str = "") -> SpatialResult:
+    """Solve the spatial QP of one segment. Raises InfeasibleError when no path exists."""
+    import cvxpy as cp
+
+    n_out = len(problem.start)
+    P = len(problem.boxes)
+    b = _built(n_out, m, P, hover_derivatives, mode, weights)
+    b.start.value = problem.start
+    b.end.value = problem.end
+    b.lo.value = np.array([bx.lo for bx in problem.boxes])
+    b.hi.value = np.array([bx.hi for bx in problem.boxes])
+    if b.eta_lo is not None:
+        b.eta_lo.value = problem.eta_lo
+        b.eta_hi.value = problem.eta_hi
+    h = np.diff(problem.breaks)
+    cont = b.scale.shape[1]
+    b.scale.value = np.array([[1.0 / hj ** d for d in range(cont)] for hj in h])
+    b.inv_h.value = 1.0 / h
+    if mode != "optimal":
+        for j in range(P):
+            u = np.linspace(0.0, 1.0, m + 1)
+            s = problem.breaks[j] + u * h[j]
+            b.lin[j].value = problem.start[None, :] + s[:, None] * (problem.end - problem.start)[None, :]
+    t0 = time.perf_counter()
+    opts = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=50000, polish=True, warm_start=True) \
+        if solver == "OSQP" else {}
+    try:
+        b.problem.solve(solver=solver, **opts)
+    except cp.error.SolverError as e:
+        raise InfeasibleError(waypoint, "spatial", f"QP solver {solver} failed: {e}") from None
+    ms = (time.perf_counter() - t0) * 1e3
+    status = b.problem.status
+    if status not in ("optimal", "optimal_inaccurate"):
+        raise InfeasibleError(waypoint, "corridor",
+                              f"no path satisfies the corridor boxes and joint limits "
+                              f"(spatial QP {status})")
+    ctrl = np.array([X.value for X in b.X])
+    # snap the exactly-determined end control points (solver tolerance ~1e-9)
+    ctrl[0, : hover_derivatives + 1] = problem.start
+    ctrl[-1, m - hover_derivatives:] = problem.end
+    stats = b.problem.solver_stats
+    return SpatialResult(PiecewisePath(ctrl, problem.breaks), problem.boxes, solver, status,
+                         int(stats.num_iters or 0), float(b.problem.value), ms)

@@ -1,0 +1,69 @@
+"""summary.json (contract `amplan.summary/1`) and the per-segment console table."""
+from __future__ import annotations
+
+import json
+import math
+
+from .constraints import NAMES
+from .planner import PlanResult
+
+SCHEMA = "amplan.summary/1"
+
+
+def _num(x: float | None, nd: int = 6):
+    if x is None:
+        return None
+    x = float(x)
+    if not math.isfinite(x):
+        return None  # JSON has no inf: a constraint that cannot bind (e.g. no corridor)
+    return round(x, nd)
+
+
+def summary_dict(res: PlanResult) -> dict:
+    segs = []
+    for s in res.segments:
+        ev = s.evaluation
+        margins = {n: (_num(ev.margins[n].value) if ev is not None and n in ev.margins else None)
+                   for n in NAMES}
+        segs.append({
+            "name": s.name, "duration_s": _num(s.T, 3), "presolve_duration_s": _num(s.T_presolve, 3),
+            "toppra_duration_s": _num(s.T_toppra, 4), "hold_s": _num(s.hold_s, 3),
+            "binding_constraint": s.binding,
+            "binding_detail": (ev.margins[s.binding].detail if ev is not None else ""),
+            "margins": margins,
+            "tool_error": {"position_m": _num(s.end.position_error_m, 9),
+                           "orientation_rad": _num(s.end.orientation_error_rad, 9)},
+            "gripper": s.gripper,
+            "timing_ms": {k: _num(v, 3) for k, v in s.timing_ms.items()},
+        })
+    move = sum(s.T for s in res.segments)
+    out = {
+        "schema": SCHEMA, "mission": res.mission.name, "status": res.status, "mode": res.mode,
+        "planner": "flatness",
+        "vehicle": res.mission.vehicle.name,
+        "total_duration_s": _num(move + sum(s.hold_s for s in res.segments), 3),
+        "move_duration_s": _num(move, 3),
+        "segments": segs,
+    }
+    if res.error is not None:
+        out["infeasible"] = {"waypoint": res.error.waypoint, "constraint": res.error.constraint,
+                             "detail": res.error.detail}
+    return out
+
+
+def summary_json(res: PlanResult) -> str:
+    return json.dumps(summary_dict(res), indent=2, sort_keys=False) + "\n"
+
+
+def table(res: PlanResult) -> str:
+    """Short per-segment table for the console."""
+    rows = [f"{'segment':26s} {'T [s]':>7s} {'presolve':>8s} {'TOPPRA':>7s}  {'binding':24s} "
+            f"{'margin':>7s} {'ms':>7s}"]
+    for s in res.segments:
+        ev = s.evaluation
+        mg = ev.margins[s.binding].value if ev is not None else float("nan")
+        tp = f"{s.T_toppra:7.3f}" if s.T_toppra is not None else "      -"
+        bind = s.binding + (f" ({ev.margins[s.binding].detail})" if ev is not None else "")
+        rows.append(f"{s.name[:26]:26s} {s.T:7.3f} {s.T_presolve:8.3f} {tp}  {bind[:24]:24s} "
+                    f"{mg:7.3f} {s.timing_ms['total']:7.1f}")
+    return "\n".join(rows)

@@ -1,0 +1,171 @@
+"""Temporal stage (paper §IV.C–D): the duration T (time dilation) of a unit-time path.
+
+- presolve: the closed-form conservative bound of eq. (18) (thrust interval of Lemma 2 and the
+  tilt cone on p̈_ec) plus the joint-velocity bound, then bisection for body rates and base
+  velocity (paper IV.D); grown, if needed, until every Table I constraint holds.
+- optimal: the smallest T (1 ms resolution) at which every Table I constraint holds at every
+  control-rate sample, then re-checked on a 10× denser sampling and grown if anything is
+  violated in between.
+- toppra_bound: TOPPRA on the same flat-output path with the constraints it can express (total
+  thrust and a relaxed tilt as conic constraints on p̈_ec, joint velocities): a lower bound.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constraints import Evaluation, SegmentConstraints, control_samples
+from .errors import InfeasibleError
+from .poly import PiecewisePath
+from .vehicle.description import G
+from .vehicle.model import VehicleModel
+
+log = logging.getLogger(__name__)
+MS = 1e-3
+DENSE = 10
+T_MAX = 600.0  # s: a segment slower than this is treated as infeasible
+
+
+@dataclass(frozen=True, eq=False)
+class TemporalResult:
+    T: float                      # chosen duration (s)
+    T_presolve: float             # presolve duration (s), feasible
+    T_lower: float                # necessary lower bound used for the search (s)
+    evaluation: Evaluation        # dense-sample evaluation at T
+    iterations: int               # constraint evaluations used
+
+
+def _unit_grid(path: PiecewisePath, n: int = 201) -> np.ndarray:
+    return np.unique(np.concatenate([np.linspace(0, 1, n), path.breaks]))
+
+
+def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
+    """Closed-form T from eq. (18), Lemma 2 thrust bounds and joint velocities (s)."""
+    s = _unit_grid(path)
+    d1, d2 = path.eval(s, 1), path.eval(s, 2)
+    a = d2[:, :3]
+    x_max = np.inf  # x = 1/T²
+    f_lo, f_hi = vm.thrust_bounds_tightened
+    A2 = np.sum(a * a, axis=1)
+    bz = 2 * G * a[:, 2]
+    for F, upper in ((f_hi / vm.m_t, True), (max(f_lo, 0.0) / vm.m_t, False)):
+        # |a|² x² + 2 g a_z x + g² − F² (≤ 0 for the upper bound, ≥ 0 for the lower)
+        c = G * G - F * F
+        ok = A2 > 1e-15
+        disc = np.maximum(bz ** 2 - 4 * A2 * c, 0.0)
+        if upper:
+            roots = (-bz[ok] + np.sqrt(disc[ok])) / (2 * A2[ok])
+            if roots.size:
+                x_max = min(x_max, float(np.min(roots)))
+        else:
+            neg = ok & (bz ** 2 - 4 * A2 * c > 0)
+            roots = (-bz[neg] - np.sqrt(disc[neg])) / (2 * A2[neg])
+            roots = roots[roots > 0]
+            if roots.size:
+                x_max = min(x_max, float(np.min(roots)))
+    tan_t = math.tan(sc.limits.tilt)
+    coef = np.linalg.norm(a[:, :2], axis=1) - tan_t * a[:, 2]
+    pos = coef > 1e-15
+    if np.any(pos):
+        x_max = min(x_max, float(np.min(tan_t * G / coef[pos])))
+    T = 1.0 / math.sqrt(x_max) if np.isfinite(x_max) and x_max > 0 else 0.0
+    T = max(T, lower_bound(vm, sc, path))
+    return T
+
+
+def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
+    """Necessary T from joint velocities (exact: η̇ = η'/T)."""
+    if vm.k == 0:
+        return 0.0
+    d1 = path.eval(_unit_grid(path), 1)
+    return float(np.max(np.abs(d1[:, 4:]) / vm.eta_vel))
+
+
+class _Search:
+    def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float):
+        self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
+        self.cache: dict[tuple, Evaluation] = {}
+
+    def eval(self, T: float, density: int = 1, with_inputs: bool = True) -> Evaluation:
+        key = (round(T, 9), density, with_inputs)
+        if key not in self.cache:
+            self.count += 1
+            s = control_samples(T, self.rate, density)
+            kin_key = (round(T, 9), density, False)
+            ev = self.cache.get(kin_key) or self.sc.evaluate(self.path, T, s, with_inputs=False)
+            self.cache[kin_key] = ev
+            if with_inputs and ev.feasible:
+                ev = Evaluation(T, ev.t, {**ev.margins, **self.sc.input_margins(ev.kin)}, ev.kin)
+            self.cache[key] = ev
+        return self.cache[key]
+
+    def ok(self, T: float, density: int = 1, with_inputs: bool = True) -> bool:
+        return self.eval(T, density, with_inputs).feasible
+
+    def smallest_ms(self, lo: int, hi: int, density: int, with_inputs: bool = True) -> int:
+        """Bisection over integer milliseconds: lo infeasible (or a bound), hi feasible."""
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if self.ok(mid * MS, density, with_inputs):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    def grow_until(self, T: float, density: int, with_inputs: bool = True) -> float | None:
+        """Smallest feasible T' ≥ T found by geometric growth then bisection (ms grid)."""
+        ms = max(1, math.ceil(T / MS - 1e-9))
+        if self.ok(ms * MS, density, with_inputs):
+            return ms * MS
+        step, lo = 1, ms
+        while (lo + step) * MS <= T_MAX:
+            if self.ok((lo + step) * MS, density, with_inputs):
+                return self.smallest_ms(lo + step // 2 if step > 1 else lo, lo + step,
+                                        density, with_inputs) * MS
+            step *= 2
+        return None
+
+
+def _infeasible(waypoint: str, ev: Evaluation) -> InfeasibleError:
+    name = ev.binding
+    mg = ev.margins[name]
+    t = float(ev.t[mg.sample]) if len(ev.t) else 0.0
+    return InfeasibleError(waypoint, name,
+                           f"violated even at T = {ev.T:.0f} s (slowest considered): "
+                           f"{mg.detail} margin {mg.value:+.3g} at t = {t:.2f} s "
+                           f"(s = {t / ev.T:.3f} of the segment)")
+
+
+def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float,
+          mode: str, waypoint: str, T_toppra: float | None = None) -> TemporalResult:
+    """Choose T for one segment. Raises InfeasibleError naming the binding constraint."""
+    search = _Search(sc, path, rate_hz)
+    T_ps = presolve_bound(vm, sc, path)
+    # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
+    T_kin = search.grow_until(max(T_ps, MS), 1, with_inputs=False)
+    if T_kin is None:
+        raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False))
+    # ... then grown until every constraint holds (dense sampling)
+    T_ps_ok = search.grow_until(T_kin, DENSE)
+    if T_ps_ok is None:
+        raise _infeasible(waypoint, search.eval(T_MAX, DENSE))
+    T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
+    if mode == "presolve":
+        T = T_ps_ok
+    else:
+        lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
+        hi_ms = int(round(T_ps_ok / MS))
+        if lo_ms >= hi_ms:
+            lo_ms = max(0, hi_ms - 1)
+        T = search.smallest_ms(lo_ms, hi_ms, 1) * MS
+        # step down while the control-rate check still passes just below (non-monotone grids)
+        while T > 2 * MS and search.ok(T - MS, 1):
+            T -= MS
+        # dense re-check: grow until nothing is violated between samples
+        Td = search.grow_until(T, DENSE)
+        T = Td if Td is not None else T_ps_ok
+    ev = search.eval(T, DENSE)
+    return TemporalResult(T, T_ps_ok, T_lo, ev, search.count)

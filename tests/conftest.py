@@ -1,0 +1,88 @@
+"""Shared test helpers: shipped vehicles, polynomial σ-jets, an independent forward kinematics."""
+from __future__ import annotations
+
+from functools import lru_cache
+from math import factorial
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parent / "data"
+PLANTS = sorted(p.stem for p in (ROOT / "plants").glob("*.yaml"))
+G = 9.80665  # ARCHITECTURE.md, written here on purpose rather than imported
+
+
+@lru_cache(maxsize=None)
+def model(name: str):
+    """VehicleModel of plants/<name>.yaml (or a path), cached: building Pinocchio models costs."""
+    from amplan.vehicle import VehicleModel, load_vehicle
+
+    path = Path(name) if name.endswith(".yaml") else ROOT / "plants" / f"{name}.yaml"
+    return VehicleModel(load_vehicle(path))
+
+
+def random_poly(rng: np.random.Generator, vm, degree: int = 7, scale: float = 2.0) -> np.ndarray:
+    """Random coefficients (degree + 1, 4 + k), ascending powers; joints start mid-range.
+
+    Coefficient j is drawn with spread scale/j!, so every derivative stays O(scale) on [0, 1]
+    (far from free fall for scale ≲ 3).
+    """
+    c = rng.normal(size=(degree + 1, 4 + vm.k)) * scale
+    c /= np.array([factorial(j) for j in range(degree + 1)])[:, None]
+    c[0, 4:] = 0.5 * (vm.eta_lower + vm.eta_upper)
+    return c
+
+
+def poly_jets(coef: np.ndarray, t):
+    """FlatJets of the polynomial σ(t) = Σ coef[j] t^j at times t (N,)."""
+    from amplan.flatness import FlatJets
+
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    out, c = [], np.asarray(coef, dtype=float)
+    for _ in range(5):
+        out.append(np.stack([np.polynomial.polynomial.polyval(t, c[:, i])
+                             for i in range(c.shape[1])], axis=1))
+        c = c[1:] * np.arange(1, c.shape[0])[:, None] if c.shape[0] > 1 else np.zeros_like(c)
+    return FlatJets(t, *out)
+
+
+def axis_rotation(axis, angle: float) -> np.ndarray:
+    """Rodrigues: rotation by `angle` about the unit vector `axis`."""
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def fk(desc, eta):
+    """Forward kinematics in B from the description alone (no Pinocchio).
+
+    Returns (frames, coms): frames[i] = (R, p) of joint i's frame after its motion, in B;
+    coms[i] = position in B of link i's CoM.
+    """
+    R, p = np.eye(3), np.zeros(3)
+    frames, coms = [], []
+    for j, q in zip(desc.joints, eta):
+        p = p + R @ j.origin_p
+        R = R @ j.origin_R
+        if j.kind == "revolute":
+            R = R @ axis_rotation(j.axis, q)
+        else:
+            p = p + R @ (j.axis * q)
+        frames.append((R, p))
+        coms.append(p + R @ j.link.com)
+    return frames, coms
+
+
+def com_offset(desc, eta) -> np.ndarray:
+    """c(η): the whole vehicle's CoM in B, from `fk`."""
+    _, coms = fk(desc, eta)
+    m = desc.base.mass * desc.base.com + sum(j.link.mass * x for j, x in zip(desc.joints, coms))
+    return m / (desc.base.mass + sum(j.link.mass for j in desc.joints))
+
+
+def tool_pose(desc, eta):
+    """(R_bt, p_bt) of the tool frame, from `fk`."""
+    frames, _ = fk(desc, eta)
+    R, p = (np.eye(3), np.zeros(3)) if desc.tool.parent < 0 else frames[desc.tool.parent]
+    return R @ desc.tool.origin_R, p + R @ desc.tool.origin_p
