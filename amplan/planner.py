@@ -37,10 +37,7 @@ class SegmentResult:
     hold_s: float
     timing_ms: dict
     qp_iterations: int = 0
-
-    @property
-    def binding(self) -> str:
-        return self.evaluation.binding if self.evaluation is not None else "none"
+    binding: str = "none"          # what limits T (violated at T − 1 ms); "none" for a hold
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,7 +136,8 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
     timing = {"ik": ik_ms, "spatial": spatial_ms, "temporal": temporal_ms, "toppra": ttp,
               "total": ik_ms + spatial_ms + temporal_ms}
     return SegmentResult(index, name, gripper, start, end, sp.path, boxes or (), tr.T,
-                         tr.T_presolve, T_tp, tr.evaluation, hold_s, timing, sp.iterations)
+                         tr.T_presolve, T_tp, tr.evaluation, hold_s, timing, sp.iterations,
+                         tr.binding)
 
 
 def _start_config(vm: VehicleModel, mission: Mission) -> ik.HoverConfig:

@@ -36,6 +36,7 @@ class TemporalResult:
     T_lower: float                # necessary lower bound used for the search (s)
     evaluation: Evaluation        # dense-sample evaluation at T
     iterations: int               # constraint evaluations used
+    binding: str                  # the constraint that T − 1 ms violates (what limits T)
 
 
 def _unit_grid(path: PiecewisePath, n: int = 201) -> np.ndarray:
@@ -168,4 +169,15 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
         Td = search.grow_until(T, DENSE)
         T = Td if Td is not None else T_ps_ok
     ev = search.eval(T, DENSE)
-    return TemporalResult(T, T_ps_ok, T_lo, ev, search.count)
+    return TemporalResult(T, T_ps_ok, T_lo, ev, search.count, _binding(search, T, ev))
+
+
+def _binding(search: _Search, T: float, ev: Evaluation) -> str:
+    """The constraint violated just below T (control rate, else dense); else the smallest margin."""
+    if T > MS:
+        for density in (1, DENSE):
+            below = search.eval(T - MS, density)
+            bad = below.violations()
+            if bad:
+                return min(bad, key=lambda n: below.margins[n].value)
+    return ev.binding

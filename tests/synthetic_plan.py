@@ -52,7 +52,8 @@ def _waypoints(vm) -> list[tuple[np.ndarray, float, np.ndarray]]:
 
 
 def synthetic_plan(vehicle_yaml: str = "plants/am4dof_camera.yaml", rate_hz: float = 20,
-                   move_s: tuple[float, float] = (2.5, 3.0), hold_s: tuple[float, float] = (1.0, 0.5),
+                   move_s: tuple[float, float] = (2.5, 3.0),
+                   hold_s: tuple[float, float] = (1.0, 0.5),
                    feedforward: bool = True, mission_name: str = "synthetic two-segment"):
     """SampledPlan of two move+hold segments, sampled at rate_hz from t = 0 to the last hold end.
 
@@ -85,7 +86,8 @@ def synthetic_plan(vehicle_yaml: str = "plants/am4dof_camera.yaml", rate_hz: flo
         tau = np.clip((ts[inside] - t0) / T, 0.0, 1.0)
         d = sig[j + 1] - sig[j]
         for k in range(5):
-            jets[k][inside] = (sig[j] if k == 0 else 0.0) + np.outer(_smoothstep(tau, k) / T ** k, d)
+            base = sig[j] if k == 0 else 0.0
+            jets[k][inside] = base + np.outer(_smoothstep(tau, k) / T ** k, d)
         moving[inside] = ts[inside] < t1 - 1e-12
     fj = FlatJets(ts, *jets)
     if feedforward:

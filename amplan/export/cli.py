@@ -13,7 +13,8 @@ import click
 def _qos_words(qos: str) -> str:
     if not qos:
         return "(no offered_qos_profiles)"
-    rel = "reliable" if "reliability: 1" in qos or "reliability: reliable" in qos else "best-effort/other"
+    reliable = "reliability: 1" in qos or "reliability: reliable" in qos
+    rel = "reliable" if reliable else "best-effort/other"
     dur = "transient-local" if "durability: 1" in qos or "durability: transient_local" in qos \
         else "volatile"
     return f"{rel}, {dur}"
@@ -77,7 +78,8 @@ def _print(r: dict) -> None:
         echo("  (none recorded)")
     else:
         wn = max([len("name")] + [len(s["name"]) for s in r["segments"]])
-        echo(f"  {'index':>5}  {'name':<{wn}}  {'start s':>9}  {'move end s':>10}  {'end s':>9}  gripper")
+        echo(f"  {'index':>5}  {'name':<{wn}}  {'start s':>9}  {'move end s':>10}  "
+             f"{'end s':>9}  gripper")
         for s in r["segments"]:
             echo(f"  {s['index']:>5}  {s['name']:<{wn}}  {s['t_start']:>9.3f}  "
                  f"{s['t_move_end']:>10.3f}  {s['t_end']:>9.3f}  {s.get('gripper') or '-'}")

@@ -316,7 +316,7 @@ def read_mcap(path) -> PlanRecording:
         raise ExportError(name, "not an amplan plan file: no 'amplan' metadata record")
     has_ff = md.get("has_feedforward") == "true"
     by_topic = {ch.topic: cid for cid, ch in s.channels.items()}
-    needed = list(_PER_SAMPLE) + [ros.ROBOT_DESCRIPTION, ros.MARKERS] + (list(_FEEDFORWARD) if has_ff else [])
+    needed = [*_PER_SAMPLE, ros.ROBOT_DESCRIPTION, ros.MARKERS, *(_FEEDFORWARD if has_ff else ())]
     missing = [t for t in needed if t not in by_topic]
     if missing:
         raise ExportError(name, f"not a complete amplan plan file: missing topics {missing}")
@@ -356,8 +356,9 @@ def read_mcap(path) -> PlanRecording:
             for i, m in enumerate(msgs):
                 if m.header.frame_id != frame or _stamp(m.header) != log_ns[i]:
                     raise ExportError(name, f"inconsistent plan file: {topic} message {i} has "
-                                            f"header ({m.header.frame_id!r}, {_stamp(m.header)} ns), "
-                                            f"expected ({frame!r}, {log_ns[i]} ns)")
+                                            f"header ({m.header.frame_id!r}, "
+                                            f"{_stamp(m.header)} ns), expected ({frame!r}, "
+                                            f"{log_ns[i]} ns)")
         return msgs
 
     poses = [m for _, m in pose]

@@ -133,7 +133,7 @@ def wrap_pi(x: np.ndarray) -> np.ndarray:
 
 
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
-    """World vectors ENU (x east, y north, z up) → NED: (x, y, z) → (y, x, −z). Shape (..., 3)."""
+    """World vectors ENU (x east, y north, z up) → NED: (x, y, z) → (y, x, −z). (..., 3)."""
     v = np.asarray(v, dtype=float)
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 

@@ -123,7 +123,8 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
         unknown = ~np.isin(seg, indices)
         if unknown.any():
             i = int(np.argmax(unknown))
-            problems.append(f"segment: index {seg[i]!r} at {when(i)} is not a segment {indices}")
+            problems.append(f"segment: index {seg[i].item()!r} at {when(i)} is not a segment "
+                            f"{indices}")
     if np.asarray(plan.moving).shape != (N,):
         problems.append(f"moving: expected shape {(N,)}, found {np.asarray(plan.moving).shape}")
     grip = np.asarray(plan.gripper, dtype=object)
@@ -159,7 +160,8 @@ def _types() -> SimpleNamespace:
     names = {
         "Time": "builtin_interfaces/msg/Time", "Duration": "builtin_interfaces/msg/Duration",
         "Header": "std_msgs/msg/Header", "String": "std_msgs/msg/String",
-        "ColorRGBA": "std_msgs/msg/ColorRGBA", "Float64MultiArray": "std_msgs/msg/Float64MultiArray",
+        "ColorRGBA": "std_msgs/msg/ColorRGBA",
+        "Float64MultiArray": "std_msgs/msg/Float64MultiArray",
         "MultiArrayLayout": "std_msgs/msg/MultiArrayLayout",
         "MultiArrayDimension": "std_msgs/msg/MultiArrayDimension",
         "Point": "geometry_msgs/msg/Point", "Quaternion": "geometry_msgs/msg/Quaternion",
@@ -172,7 +174,8 @@ def _types() -> SimpleNamespace:
         "TransformStamped": "geometry_msgs/msg/TransformStamped",
         "JointState": "sensor_msgs/msg/JointState", "TFMessage": "tf2_msgs/msg/TFMessage",
         "CompressedImage": "sensor_msgs/msg/CompressedImage",
-        "Marker": "visualization_msgs/msg/Marker", "MarkerArray": "visualization_msgs/msg/MarkerArray",
+        "Marker": "visualization_msgs/msg/Marker",
+        "MarkerArray": "visualization_msgs/msg/MarkerArray",
         "MeshFile": "visualization_msgs/msg/MeshFile",
         "TrajectorySetpoint": "px4_msgs/msg/TrajectorySetpoint",
         "OffboardControlMode": "px4_msgs/msg/OffboardControlMode",
@@ -417,7 +420,8 @@ def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0,
             "t_end": float(s.t_end)}))
         transforms = [M.TransformStamped(
             header=hw, child_frame_id=ros.BODY_FRAME,
-            transform=M.Transform(translation=vec(p[i]), rotation=M.Quaternion(*map(float, quat[i]))))]
+            transform=M.Transform(translation=vec(p[i]),
+                                  rotation=M.Quaternion(*map(float, quat[i]))))]
         for (parent, child, _, pr), q in zip(edges, edge_quats):
             transforms.append(M.TransformStamped(
                 header=M.Header(stamp=st, frame_id=parent), child_frame_id=child,

@@ -1,0 +1,403 @@
+"""Vehicle descriptions, the Pinocchio model built from them, validation messages, URDF in/out."""
+from __future__ import annotations
+
+import itertools
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from amplan.errors import InputError, VehicleError
+from amplan.vehicle import VehicleModel, load_vehicle
+from amplan.vehicle.description import parse_vehicle
+from amplan.vehicle.urdf import vehicle_urdf
+from amplan.yamlio import parse_yaml
+
+from conftest import DATA, G, PLANTS, ROOT, com_offset, model, tool_pose
+
+GRIPPER = (ROOT / "plants" / "am3dof_gripper.yaml").read_text()
+
+
+def raw(name):
+    return yaml.safe_load((ROOT / "plants" / f"{name}.yaml").read_text())
+
+
+def parse_text(text: str, name: str = "v.yaml"):
+    return parse_vehicle(parse_yaml(text, name))
+
+
+def random_q(vm, rng):
+    q = pin.randomConfiguration(vm.model, np.r_[-np.ones(7), vm.eta_lower],
+                                np.r_[np.ones(7), vm.eta_upper])
+    return q, rng.normal(size=vm.model.nv), rng.normal(size=vm.model.nv)
+
+
+# ------------------------------------------------------------------ shipped vehicles
+@pytest.mark.parametrize("name", PLANTS)
+def test_shipped_vehicle_mass_properties(name):
+    r = raw(name)
+    vm = model(name)
+    d = vm.desc
+    links = [j["link"]["mass"] for j in (r.get("arm") or {}).get("joints", [])]
+    m = r["base"]["mass"] + sum(links)
+    assert d.total_mass == pytest.approx(m, rel=1e-15)
+    assert vm.m_t == pytest.approx(m, rel=1e-15)
+    assert vm.hover_thrust == pytest.approx(m * G, rel=1e-15)
+    assert d.k == len(links) and d.n_rotors == r["rotors"]["count"]
+    # c(η) and the tool pose against the independent forward kinematics
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        eta = rng.uniform(vm.eta_lower, vm.eta_upper)
+        np.testing.assert_allclose(vm.com_offset(eta), com_offset(d, eta), atol=1e-15)
+        R, p = vm.tool_in_body(eta)
+        R0, p0 = tool_pose(d, eta)
+        np.testing.assert_allclose(R, R0, atol=1e-15)
+        np.testing.assert_allclose(p, p0, atol=1e-15)
+
+
+def test_shipped_masses_are_the_documented_ones():
+    assert {n: round(model(n).m_t, 12) for n in PLANTS} == {
+        "am3dof_gripper": 3.2, "am4dof_camera": 3.2, "quad_1dof": 3.15, "quad_boom": 2.8}
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_rotor_layout_and_allocation(name):
+    vm = model(name)
+    r = raw(name)["rotors"]
+    n = r["count"]
+    pos = np.array([x.position for x in vm.desc.rotors])
+    spin = np.array([x.spin for x in vm.desc.rotors])
+    np.testing.assert_allclose(np.linalg.norm(pos[:, :2], axis=1), r["arm_length"], rtol=1e-15)
+    angles = np.sort(np.mod(np.arctan2(pos[:, 1], pos[:, 0]), 2 * np.pi))
+    start = np.pi / n if r.get("layout", "x") == "x" else 0.0
+    np.testing.assert_allclose(angles, start + 2 * np.pi * np.arange(n) / n, atol=1e-12)
+    assert spin.sum() == 0 and all(spin[i] != spin[(i + 1) % n] for i in range(n))
+
+    D = vm.allocation
+    assert D.shape == (4, n)
+    assert np.linalg.matrix_rank(D) == 4
+    np.testing.assert_allclose(D @ vm.allocation_pinv, np.eye(4), atol=1e-12)
+    P = vm.allocation_pinv @ D
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    # D f against the physics written out: Σ r_i × f_i e3, and a CCW rotor's CW reaction torque
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        f = rng.uniform(0, 15, n)
+        tau = sum(np.cross(pos[i], [0, 0, f[i]]) for i in range(n))
+        tau = tau + np.array([0, 0, -vm.desc.moment_ratio * (spin * f).sum()])
+        np.testing.assert_allclose(D @ f, np.r_[f.sum(), tau], atol=1e-12)
+    assert (spin[np.array([x.spin for x in vm.desc.rotors]) > 0] == 1).all()
+    first = r.get("first_spin", "ccw")
+    assert spin[0] == (1 if first == "ccw" else -1)
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_tightened_thrust_bounds_are_tight_and_sufficient(name):
+    vm = model(name)
+    lo, hi = vm.thrust_bounds_tightened
+    assert 0 <= lo < vm.hover_thrust < hi <= vm.f_max.sum()
+    tmax = vm.desc.body_torque_max
+    corners = [np.array(s) * tmax for s in itertools.product([-1, 1], repeat=3)]
+
+    def rotor_range(ft):
+        fs = np.array([vm.allocation_pinv @ np.r_[ft, t] for t in corners])
+        return fs.min(), (fs - vm.f_max).max()
+
+    for ft in np.linspace(lo, hi, 7):
+        fmin, over = rotor_range(ft)
+        assert fmin >= -1e-9 and over <= 1e-9
+    assert rotor_range(lo * (1 - 1e-6))[0] < 0  # tight: just outside, some rotor goes negative
+    assert rotor_range(hi * (1 + 1e-6))[1] > 0
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_d_com_bounds_the_com_offset(name):
+    vm = model(name)
+    d = vm.d_com
+    assert d.shape == (3,) and (d >= 0).all()
+    assert d[0] > 0 and d[2] > 0  # every shipped vehicle's CoM sits forward of and below B
+    rng = np.random.default_rng(3)
+    if vm.k:
+        eta = rng.uniform(vm.eta_lower, vm.eta_upper, size=(1500, vm.k))
+        corners = np.array(list(itertools.product(*zip(vm.eta_lower, vm.eta_upper))))
+        eta = np.vstack([eta, corners])
+        c = vm.arm_jets(eta, 0 * eta, 0 * eta).c
+    else:
+        c = com_offset(vm.desc, np.zeros(0))[None]
+    cmax = np.abs(c).max(axis=0)
+    assert (d >= cmax - 1e-15).all()
+    assert (d <= 1.05 * cmax + 1e-12).all()
+
+
+def test_default_body_torque_max_is_the_rotor_capacity():
+    text = GRIPPER.replace("body_torque_max: [1.5, 1.5, 0.15]\n", "")
+    d = parse_text(text)
+    arm = 0.25 * np.sqrt(0.5)  # x layout: |x| = |y| = L/√2
+    np.testing.assert_allclose(d.body_torque_max, [2 * 18 * arm, 2 * 18 * arm, 0.016 * 2 * 18],
+                               rtol=1e-12)
+
+
+def test_load_vehicle_names_the_file_on_disk(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text(GRIPPER.replace("mass: 2.75", "mass: -2.75"))
+    with pytest.raises(VehicleError) as ei:
+        load_vehicle(p)
+    (prob,) = ei.value.problems
+    assert prob.file == str(p) and prob.line == 8 and prob.field == "base.mass"
+    assert str(ei.value) == f"{p}:8: base.mass: expected a number > 0, found -2.75"
+    assert ei.value.exit_code == 2 and isinstance(ei.value, ValueError)
+
+
+# ------------------------------------------------------------------ validation messages
+J0 = "      link: {name: upper_arm, mass: 0.16, com: [0.07, 0, 0], inertia: [5.0e-5, 2.8e-4, 2.8e-4]}"
+BAD = [
+    # id, old text, new text, field, expected ⊂, found ⊂, line marker (default: new text)
+    ("negative mass", "mass: 2.75", "mass: -1", "base.mass", "a number > 0", "-1", None),
+    ("zero mass", "mass: 2.75", "mass: 0", "base.mass", "a number > 0", "0", None),
+    ("negative link mass", J0, J0.replace("mass: 0.16", "mass: -0.16"),
+     "arm.joints[0].link.mass", "a number > 0", "-0.16", None),
+    ("non-PD inertia", "inertia: [0.030, 0.030, 0.052]", "inertia: [0.030, -0.030, 0.052]",
+     "base.inertia", "positive-definite", "eigenvalues [-0.03, 0.03, 0.052]", None),
+    ("non-PD products of inertia", "inertia: [0.030, 0.030, 0.052]",
+     "inertia: [0.030, 0.030, 0.052, 0.04, 0, 0]", "base.inertia", "positive-definite",
+     "eigenvalues [-0.01,", None),
+    ("triangle inequality", "inertia: [0.030, 0.030, 0.052]", "inertia: [0.010, 0.010, 0.052]",
+     "base.inertia", "triangle inequality", "0.01 + 0.01 < 0.052", None),
+    ("lower > upper", "lower: -0.5, upper: 2.0", "lower: 2.0, upper: -0.5",
+     "arm.joints[0].limits", "lower < upper", "lower 2 ≥ upper -0.5", None),
+    ("lower = upper", "lower: -2.2, upper: 2.2", "lower: 1.0, upper: 1.0",
+     "arm.joints[1].limits", "lower < upper", "lower 1 ≥ upper 1", None),
+    ("unknown rotor key", "time_constant: 0.03", "time_constant: 0.03\n  firts_spin: ccw",
+     "rotors.firts_spin", "did you mean 'first_spin'?", "unknown key 'firts_spin'", "firts_spin"),
+    ("unknown top key", "d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, 0.50, 0.30]\ngripers: {}",
+     "gripers", "did you mean 'gripper'?", "unknown key 'gripers'", "gripers"),
+    ("unknown joint key", "      origin: {xyz: [0.14, 0.0, 0.0]}\n      limits: {lower: -2.2",
+     "      origin: {xyz: [0.14, 0.0, 0.0]}\n      limit: 1\n      limits: {lower: -2.2",
+     "arm.joints[1].limit", "did you mean 'limits'?", "unknown key 'limit'", "limit: 1"),
+    ("odd rotor count", "count: 4", "count: 5", "rotors.count", "an even integer ≥ 4", "5", None),
+    ("too few rotors", "count: 4", "count: 2", "rotors.count", "an even integer ≥ 4", "2", None),
+    ("float rotor count", "count: 4", "count: 4.0", "rotors.count", "an even integer", "4.0", None),
+    ("odd explicit rotors", "layout: x\n  count: 4\n  arm_length: 0.25",
+     "layout: explicit\n  positions:\n    - {position: [0.2, 0.2, 0], spin: ccw}\n"
+     "    - {position: [-0.2, 0.2, 0], spin: cw}\n    - {position: [-0.2, -0.2, 0], spin: ccw}\n"
+     "    - {position: [0.2, -0.2, 0], spin: cw}\n    - {position: [0.3, 0, 0], spin: cw}",
+     "rotors.positions", "an even number of rotors", "5 rotors", "positions:"),
+    ("unpaired spins", "layout: x\n  count: 4\n  arm_length: 0.25",
+     "layout: explicit\n  positions:\n    - {position: [0.2, 0.2, 0], spin: ccw}\n"
+     "    - {position: [-0.2, 0.2, 0], spin: ccw}\n    - {position: [-0.2, -0.2, 0], spin: ccw}\n"
+     "    - {position: [0.2, -0.2, 0], spin: cw}",
+     "rotors.positions", "as many ccw as cw", "3 ccw, 1 cw", "positions:"),
+    ("mass as string", "mass: 2.75", "mass: heavy", "base.mass", "a number > 0",
+     "string 'heavy'", None),
+    ("mass as boolean", "mass: 2.75", "mass: true", "base.mass", "a number > 0", "boolean true", None),
+    ("axis as string", "axis: [1, 0, 0]", "axis: x", "arm.joints[2].axis", "a list",
+     "string 'x'", None),
+    ("axis too short", "axis: [1, 0, 0]", "axis: [1, 0]", "arm.joints[2].axis", "a list of 3 items",
+     "2 items", None),
+    ("zero axis", "axis: [1, 0, 0]", "axis: [0, 0, 0]", "arm.joints[2].axis", "non-zero 3-vector",
+     "the zero vector", None),
+    ("limits as list", "limits: {lower: -2.6, upper: 2.6, velocity: 5.5, effort: 2.5}",
+     "limits: [-2.6, 2.6]", "arm.joints[2].limits", "a mapping", "a list of 2", None),
+    ("joints as mapping", "arm:\n  joints:\n", "arm:\n  joints: {}\n  old_joints:\n",
+     "arm.joints", "a list", "a mapping", "joints: {}"),
+    ("rotors as number", "rotors:\n  layout: x", "rotors: 5\nold_rotors:\n  layout: x",
+     "rotors", "a mapping", "5", "rotors: 5"),
+    ("unknown layout", "layout: x", "layout: hex", "rotors.layout", "one of ['x', 'plus', 'explicit']",
+     "string 'hex'", None),
+    ("joint type typo", "type: prismatic", "type: prismatik", "arm.joints[3].type",
+     "did you mean 'prismatic'?", "string 'prismatik'", None),
+    ("name as number", "name: am3dof_gripper", "name: 12", "name", "a non-empty string", "12", None),
+    ("NaN mass", "mass: 2.75", "mass: .nan", "base.mass", "a finite number > 0", "nan", None),
+    ("inf thrust", "max_thrust: 18.0", "max_thrust: .inf", "rotors.max_thrust", "a finite number > 0",
+     "inf", None),
+    ("-inf CoM", J0, J0.replace("com: [0.07, 0, 0]", "com: [-.inf, 0, 0]"),
+     "arm.joints[0].link.com[0]", "a finite number", "-inf", None),
+    ("integer too large for a float", "mass: 2.75", "mass: 1" + "0" * 400, "base.mass",
+     "a finite number > 0", "an integer of 401 digits", None),
+    ("negative d_am", "d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, -0.50, 0.30]", "d_am[1]",
+     "a number > 0", "-0.5", None),
+    ("zero velocity limit", "velocity: 0.1", "velocity: 0", "arm.joints[3].limits.velocity",
+     "a number > 0", "0", None),
+    ("short body_torque_max", "body_torque_max: [1.5, 1.5, 0.15]", "body_torque_max: [1.5, 1.5]",
+     "body_torque_max", "a list of 3 items", "2 items", None),
+    ("missing base mass", "  mass: 2.75\n", "", "base.mass", "this required field", "nothing", "base:"),
+    ("missing d_am", "d_am: [0.50, 0.50, 0.30]\n", "", "d_am", "this required field", "nothing",
+     "name:"),
+    ("missing effort", "velocity: 5.5, effort: 2.5}", "velocity: 5.5}",
+     "arm.joints[2].limits.effort", "this required field", "nothing", None),
+    ("missing max_thrust", "  max_thrust: 18.0\n", "", "rotors.max_thrust", "this required field",
+     "nothing", "rotors:"),
+    ("bad tool parent", "parent: wrist_roll", "parent: wrist_rol", "tool.parent",
+     "'base' or a joint name ['shoulder_pitch', 'elbow_pitch', 'wrist_roll', 'gripper_finger']",
+     "'wrist_rol'", None),
+    ("tool moves with the fingers", "parent: wrist_roll", "parent: gripper_finger", "tool.parent",
+     "a joint before the gripper joint", "gripper_finger", None),
+    ("unknown gripper joint", "joint: gripper_finger", "joint: finger", "gripper.joint",
+     "a joint name ['shoulder_pitch', 'elbow_pitch', 'wrist_roll', 'gripper_finger']", "'finger'",
+     None),
+    ("gripper open beyond limit", "open: 0.04", "open: 0.05", "gripper.open",
+     "a number in [0, 0.04]", "0.05", None),
+    ("duplicate joint name", "name: elbow_pitch", "name: shoulder_pitch", "arm.joints[1].name",
+     "unique joint names", "duplicate 'shoulder_pitch'", "name: shoulder_pitch\n      type: revolute\n      axis: [0, 1, 0]\n      origin: {xyz: [0.14"),
+    ("arm joints and urdf", "arm:\n  joints:", "arm:\n  urdf: arm.urdf\n  joints:", "arm",
+     "either joints or urdf", "both", "arm:"),
+    ("missing urdf file", "arm:\n  joints:", "arm:\n  urdf: no_such_arm.urdf\n  old_joints:",
+     "arm.urdf", "a readable URDF file", "no such file", "urdf:"),
+]
+
+
+def line_of(text: str, marker: str) -> int:
+    return text.count("\n", 0, text.index(marker)) + 1
+
+
+@pytest.mark.parametrize("case", BAD, ids=[b[0] for b in BAD])
+def test_each_invalid_field_has_its_own_message(case):
+    _, old, new, field, expected, found, marker = case
+    assert GRIPPER.count(old) >= 1
+    text = GRIPPER.replace(old, new, 1)
+    with pytest.raises(VehicleError) as ei:
+        parse_text(text)
+    probs = [p for p in ei.value.problems if p.field == field]
+    assert probs, f"no problem for {field}: {[str(p) for p in ei.value.problems]}"
+    p = probs[0]
+    assert p.file == "v.yaml"
+    assert p.line == line_of(text, marker or new), str(p)
+    assert expected in p.expected, str(p)
+    assert found in p.found, str(p)
+    assert f"v.yaml:{p.line}: {field}: expected {p.expected}, found {p.found}" in str(ei.value)
+    # one fault, one message (sections renamed old_* to break them add their own "unknown key")
+    others = [q for q in ei.value.problems
+              if q is not p and not q.field.startswith(("old_", "arm.old_"))]
+    assert not others, [str(q) for q in ei.value.problems]
+
+
+def test_all_problems_are_reported_at_once():
+    text = (GRIPPER.replace("mass: 2.75", "mass: -1").replace("count: 4", "count: 5")
+            .replace("lower: -0.5, upper: 2.0", "lower: 2.0, upper: 1.0")
+            .replace("moment_ratio: 0.016", "moment_ratio: 0.016\n  heigth: 0.0")
+            .replace("joint: gripper_finger", "joint: finger")
+            .replace("inertia: [1.0e-4, 6.0e-5, 1.0e-4]", "inertia: [1.0e-4, 6.0e-5, 1.0]")
+            .replace("d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, .nan, 0.30]"))
+    with pytest.raises(VehicleError) as ei:
+        parse_text(text)
+    fields = [p.field for p in ei.value.problems]
+    assert sorted(fields) == sorted(["base.mass", "rotors.count", "arm.joints[0].limits",
+                                     "rotors.heigth", "gripper.joint",
+                                     "arm.joints[2].link.inertia", "d_am[1]"])
+    assert all(p.line is not None and p.file == "v.yaml" for p in ei.value.problems)
+    assert len(str(ei.value).splitlines()) == 7
+
+
+@pytest.mark.parametrize("text,found", [("- 1\n- 2\n", "a list of 2"), ("42\n", "42"),
+                                        ("null\n", "nothing (null)")])
+def test_document_that_is_not_a_mapping(text, found):
+    with pytest.raises(VehicleError, match=re.escape(f"v.yaml:1: (document): expected a mapping, found {found}")):
+        parse_text(text)
+
+
+# ------------------------------------------------------------------ URDF arm == YAML arm
+def test_urdf_arm_equals_yaml_arm():
+    a = model("am4dof_camera")
+    b = model(str(DATA / "am4dof_urdf.yaml"))
+    assert b.desc.joint_names == a.desc.joint_names
+    assert [j.kind for j in b.desc.joints] == [j.kind for j in a.desc.joints]
+    assert b.m_t == pytest.approx(a.m_t, rel=1e-15)
+    # the URDF root link merged into the base gives the plant's base exactly
+    assert b.desc.base.mass == pytest.approx(2.7, rel=1e-15)
+    np.testing.assert_allclose(b.desc.base.com, 0.0, atol=1e-17)
+    np.testing.assert_allclose(b.desc.base.inertia, a.desc.base.inertia, atol=1e-15)
+    for ja, jb in zip(a.desc.joints, b.desc.joints):
+        assert (jb.lower, jb.upper, jb.velocity, jb.effort) == (ja.lower, ja.upper, ja.velocity,
+                                                                ja.effort)
+        assert jb.link.mass == pytest.approx(ja.link.mass, rel=1e-14)
+    rng = np.random.default_rng(4)
+    da, db = a.model.createData(), b.model.createData()
+    for _ in range(25):
+        eta = rng.uniform(a.eta_lower, a.eta_upper)
+        np.testing.assert_allclose(b.com_offset(eta), a.com_offset(eta), atol=1e-15)
+        np.testing.assert_allclose(b.com_offset(eta), com_offset(b.desc, eta), atol=1e-15)
+        for (Ra, pa), (Rb, pb) in zip([a.tool_in_body(eta)], [b.tool_in_body(eta)]):
+            np.testing.assert_allclose(Rb, Ra, atol=1e-14)
+            np.testing.assert_allclose(pb, pa, atol=1e-15)
+        q, v, acc = random_q(a, rng)
+        np.testing.assert_allclose(pin.rnea(b.model, db, q, v, acc), pin.rnea(a.model, da, q, v, acc),
+                                   atol=1e-12)
+        np.testing.assert_allclose(pin.crba(b.model, db, q), pin.crba(a.model, da, q), atol=1e-14)
+    np.testing.assert_allclose(b.d_com, a.d_com, atol=1e-14)
+
+
+URDF_LINK = ('<link name="{n}"><inertial><origin xyz="0.1 0 0"/><mass value="0.1"/>'
+             '<inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>')
+URDF_JOINT = ('<joint name="{n}" type="{t}"><parent link="{p}"/><child link="{c}"/>'
+              '<axis xyz="0 1 0"/><limit lower="-1" upper="1" velocity="1" effort="{e}"/></joint>')
+
+
+def urdf_vehicle(tmp_path, links, joints, parent="j1"):
+    body = "".join(URDF_LINK.format(n=n) for n in links) + "".join(
+        URDF_JOINT.format(n=n, t=t, p=p, c=c, e=e) for n, t, p, c, e in joints)
+    (tmp_path / "arm.urdf").write_text(f'<?xml version="1.0"?><robot name="a">{body}</robot>')
+    text = (ROOT / "plants" / "quad_boom.yaml").read_text().replace(
+        "tool:\n", "arm:\n  urdf: arm.urdf\ntool:\n").replace("parent: base", f"parent: {parent}")
+    (tmp_path / "v.yaml").write_text(text)
+    return tmp_path / "v.yaml"
+
+
+def test_urdf_arm_loads(tmp_path):
+    v = urdf_vehicle(tmp_path, ["r", "a", "b"], [("j1", "revolute", "r", "a", 1),
+                                                 ("j2", "prismatic", "a", "b", 2)], parent="j2")
+    d = load_vehicle(v)
+    assert d.joint_names == ["j1", "j2"] and [j.kind for j in d.joints] == ["revolute", "prismatic"]
+    assert d.total_mass == pytest.approx(2.8 + 0.3)  # root link merged into the base
+    assert d.tool.parent == 1
+
+
+@pytest.mark.parametrize("links,joints,field,expected", [
+    (["r", "a", "b"], [("j1", "revolute", "r", "a", 1), ("j2", "revolute", "r", "b", 1)],
+     "joint j2", "a serial chain"),
+    (["r", "a"], [("j1", "revolute", "r", "a", 0)], "joint j1", "effort > 0"),
+    (["r", "a"], [("j1", "floating", "r", "a", 1)], "joint j1", "revolute or prismatic"),
+])
+def test_invalid_urdf_arm_is_reported(tmp_path, links, joints, field, expected):
+    v = urdf_vehicle(tmp_path, links, joints)
+    with pytest.raises(VehicleError) as ei:
+        load_vehicle(v)
+    (p,) = ei.value.problems  # no follow-up noise about tool.parent naming a joint
+    assert p.file == str(tmp_path / "arm.urdf") and p.field == field and expected in p.expected
+
+
+def test_unreadable_urdf_is_reported(tmp_path):
+    (tmp_path / "arm.urdf").write_text("<robot name='a'><link name='x'></robot>")
+    text = GRIPPER.replace("arm:\n  joints:", "arm:\n  urdf: arm.urdf\n  old:")
+    (tmp_path / "v.yaml").write_text(text)
+    with pytest.raises(VehicleError) as ei:
+        load_vehicle(tmp_path / "v.yaml")
+    fields = {p.field: p for p in ei.value.problems}
+    assert set(fields) == {"arm.old", ""}, [str(p) for p in ei.value.problems]
+    assert fields[""].file == str(tmp_path / "arm.urdf") and "a valid URDF" in fields[""].expected
+
+
+# ------------------------------------------------------------------ URDF out
+@pytest.mark.parametrize("name", PLANTS + [str(DATA / "am4dof_urdf.yaml")])
+def test_vehicle_urdf_loads_back_into_pinocchio(name):
+    vm = model(name)
+    text = vehicle_urdf(vm.desc)
+    m = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+    m.gravity = pin.Motion(np.array([0.0, 0.0, -G]), np.zeros(3))
+    d = m.createData()
+    assert [m.names[i] for i in range(2, m.njoints)] == vm.desc.joint_names
+    assert sum(i.mass for i in m.inertias) == pytest.approx(vm.m_t, rel=1e-9)
+    assert m.existFrame("base_link") and m.existFrame("tool")
+    rng = np.random.default_rng(6)
+    dv = vm.model.createData()
+    for _ in range(10):
+        q, v, a = random_q(vm, rng)
+        np.testing.assert_allclose(pin.centerOfMass(m, d, q), pin.centerOfMass(vm.model, dv, q),
+                                   atol=1e-9)
+        pin.framesForwardKinematics(m, d, q)
+        pin.framesForwardKinematics(vm.model, dv, q)
+        T1, T2 = d.oMf[m.getFrameId("tool")], dv.oMf[vm.tool_frame]
+        np.testing.assert_allclose(T1.homogeneous, T2.homogeneous, atol=1e-8)
+        np.testing.assert_allclose(pin.rnea(m, d, q, v, a), pin.rnea(vm.model, dv, q, v, a),
+                                   atol=1e-6)
