@@ -87,6 +87,13 @@ def _dot(a, b):
     return np.einsum("ni,ni->n", a, b)
 
 
+def _cross(a, b):
+    """Row-wise cross product of (N, 3) arrays (np.cross is slow on small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _unit(a):
     return a / np.linalg.norm(a, axis=1, keepdims=True)
 
@@ -154,8 +161,8 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
     dyc = -dpsi[:, None] * xc
     ddyc = -ddpsi[:, None] * xc - (dpsi ** 2)[:, None] * yc
 
-    xb = _unit(np.cross(yc, z))
-    yb = np.cross(z, xb)
+    xb = _unit(_cross(yc, z))
+    yb = _cross(z, xb)
     R = np.stack([xb, yb, z], axis=2)  # columns
     ybyc = _dot(yb, yc)  # = cos φ > 0 away from singularity
     zyc = _dot(z, yc)
@@ -167,11 +174,11 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
 
     # z̈ = R(ω × v + [α_y, −α_x, 0]) with v = ω × e3 = [ω_y, −ω_x, 0]
     v_ = np.stack([wy, -wx, zeros], axis=1)
-    u = np.einsum("nji,nj->ni", R, ddz) - np.cross(omega, v_)
+    u = np.einsum("nji,nj->ni", R, ddz) - _cross(omega, v_)
     ay, ax = u[:, 0], -u[:, 1]
     # (x_b·y_c)'' = 0 with ẍ_b = R(α × e1 + ω × (ω × e1)), ẋ_b = ω_z y_b − ω_y z_b
     dxb = wz[:, None] * yb - wy[:, None] * z
-    w_w_e1 = np.cross(omega, np.cross(omega, np.broadcast_to([1.0, 0.0, 0.0], omega.shape)))
+    w_w_e1 = _cross(omega, _cross(omega, np.broadcast_to([1.0, 0.0, 0.0], omega.shape)))
     term = _dot(np.einsum("nij,nj->ni", R, w_w_e1), yc)
     az = (ay * zyc - term - 2 * _dot(dxb, dyc) - _dot(xb, ddyc)) / ybyc
     alpha = np.stack([ax, ay, az], axis=1)
@@ -186,9 +193,9 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
         return np.einsum("nij,nj->ni", R, x)
 
     p = s0[:, :3] - rot(c)
-    v = s1[:, :3] - rot(np.cross(omega, c) + dc)
-    acc = s2[:, :3] - rot(np.cross(alpha, c) + np.cross(omega, np.cross(omega, c))
-                          + 2 * np.cross(omega, dc) + ddc)
+    v = s1[:, :3] - rot(_cross(omega, c) + dc)
+    acc = s2[:, :3] - rot(_cross(alpha, c) + _cross(omega, _cross(omega, c))
+                          + 2 * _cross(omega, dc) + ddc)
     return FlatKinematics(
         t=jets.t, p_ec=s0[:, :3], v_ec=s1[:, :3], a_ec=s2[:, :3], p=p, v=v, a=acc, R=R,
         quat=rotation_to_quat(R), rpy=rotation_to_rpy(R), omega=omega, alpha=alpha,
@@ -202,7 +209,9 @@ def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):
     v_loc = R.T @ kin.v[i]
     w = kin.omega[i]
     v = np.concatenate([v_loc, w, kin.deta[i]])
-    a = np.concatenate([R.T @ kin.a[i] - np.cross(w, v_loc), kin.alpha[i], kin.ddeta[i]])
+    wxv = np.array([w[1] * v_loc[2] - w[2] * v_loc[1], w[2] * v_loc[0] - w[0] * v_loc[2],
+                    w[0] * v_loc[1] - w[1] * v_loc[0]])
+    a = np.concatenate([R.T @ kin.a[i] - wxv, kin.alpha[i], kin.ddeta[i]])
     return q, v, a
 
 

@@ -121,12 +121,12 @@ class _Search:
         ms = max(1, math.ceil(T / MS - 1e-9))
         if self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        step, lo = 1, ms
-        while (lo + step) * MS <= T_MAX:
-            if self.ok((lo + step) * MS, density, with_inputs):
-                return self.smallest_ms(lo + step // 2 if step > 1 else lo, lo + step,
-                                        density, with_inputs) * MS
-            step *= 2
+        lo = ms
+        while lo * MS < T_MAX:
+            hi = min(int(math.ceil(lo * 1.5)) + 1, int(T_MAX / MS))
+            if self.ok(hi * MS, density, with_inputs):
+                return self.smallest_ms(lo, hi, density, with_inputs) * MS
+            lo = hi
         return None
 
 

@@ -6,6 +6,7 @@ rejected, aliases are expanded with a node budget (no "billion laughs"), files h
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,17 @@ _STD_TAGS = {
 }
 
 Path_ = tuple  # a field path: ("arm", "joints", 2, "limits")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads YAML 1.2 floats: PyYAML (YAML 1.1) turns 1e-4, 1.0e4 and 1E5
+    into strings because it wants a dot and a signed exponent."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def fmt_path(path: Path_) -> str:
@@ -162,7 +174,7 @@ def parse_yaml(text: bytes | str, name: str) -> Doc:
     raw = text.encode() if isinstance(text, str) else text
     doc = Doc(file=name, data=None, text=raw)
     try:
-        loader = yaml.SafeLoader(raw.decode("utf-8"))
+        loader = _Loader(raw.decode("utf-8"))
     except UnicodeDecodeError as e:
         raise InputError([Problem(name, None, "", "UTF-8 text", f"undecodable bytes ({e.reason})")]) from None
     try:

@@ -273,8 +273,9 @@ def test_read_mcap_returns_the_plan(case):
     assert rec.has_feedforward and rec.planner == "flatness" and rec.rate_hz == plan.rate_hz
     assert rec.mission_name == plan.mission_name
     md = rec.metadata
-    assert md["mission_sha256"] == hashlib.sha256(rec.mission_yaml).hexdigest() == plan.mission_sha256
-    assert md["vehicle_sha256"] == hashlib.sha256(rec.vehicle_yaml).hexdigest() == plan.vehicle_sha256
+    sha = hashlib.sha256
+    assert md["mission_sha256"] == sha(rec.mission_yaml).hexdigest() == plan.mission_sha256
+    assert md["vehicle_sha256"] == sha(rec.vehicle_yaml).hexdigest() == plan.vehicle_sha256
     assert md["start_time_ns"] == str(START_NS) and md["amplan_version"]
     assert md["world_frame"].startswith("world: ENU") and "NED" in md["px4_frames"]
 
@@ -341,7 +342,8 @@ def test_ned_consistency_between_topics(case):
     yawspeed = np.array([m.yawspeed for m in sp])
     np.testing.assert_array_equal(yawspeed, (-wz).astype(f32))
     # against the ZYX Euler rates: ω_world,z = ψ̇ − φ̇·sin θ (ENU), so
-    # yawspeed_ned = −(ψ̇ − φ̇ sin θ); ENU yaw decreasing (clockwise seen from above) is a positive NED yawspeed
+    # yawspeed_ned = −(ψ̇ − φ̇ sin θ); ENU yaw decreasing (clockwise seen from above) is a
+    # positive NED yawspeed
     rpy = np.unwrap(plan.kin.rpy, axis=0)
     dphi, dpsi = np.gradient(rpy[:, 0], plan.t), np.gradient(rpy[:, 2], plan.t)
     fast = np.abs(dpsi) > 0.1
@@ -709,3 +711,40 @@ def test_foxglove_libraries_parse_every_schema_and_message(fixture, request):
     joint = out["topics"]["/amplan/joint_setpoint"]["last"]
     assert joint["name"] == c.vm.desc.joint_names and joint["position"] == plan.kin.eta[-1].tolist()
     assert out["topics"]["/robot_description"]["first"]["data"] == vehicle_urdf(c.vm.desc)
+
+
+def test_mission_adds_its_corridor_and_fills_missing_texts(camera, tmp_path):
+    from types import SimpleNamespace
+
+    from amplan.mission.types import Box
+
+    plan = dataclasses.replace(camera.plan, mission_text=b"", mission_sha256="", mission_file="")
+    text = b"name: from the mission object\n"
+    mission = SimpleNamespace(
+        text=text, file="tasks/m.yaml", sha256=hashlib.sha256(text).hexdigest(),
+        limits=SimpleNamespace(corridor=Box(np.array([-3.0, -2.0, 0.2]), np.array([3.0, 4.0, 3.0]))))
+    out = write_mcap(plan, camera.vm, tmp_path / "m.mcap", start_time_ns=START_NS, mission=mission)
+    assert out == tmp_path / "m.mcap"
+    markers = read_any(out)["/amplan/markers"][0][1].markers
+    box = [m for m in markers if m.ns == "mission_corridor"]
+    assert len(box) == 1 and xyz(box[0].pose.position) == [0.0, 1.0, 1.6]
+    assert xyz(box[0].scale) == [6.0, 6.0, 2.8]
+    rec = read_mcap(out)
+    assert rec.mission_yaml == text and rec.metadata["mission_file"] == "tasks/m.yaml"
+    assert rec.metadata["mission_sha256"] == mission.sha256
+
+
+def test_vehicle_without_arm_round_trips(tmp_path):
+    """k = 0 (fixed boom, Case 1): the TF chain is base_link → tool only."""
+    from amplan.export import read_mcap, write_mcap
+    from amplan.mission.loader import load_missions
+    from amplan.planner import plan_mission
+    from amplan.vehicle.model import VehicleModel
+
+    m = load_missions("tasks/case1_boom.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    assert res.status == "ok"
+    path = write_mcap(res.plan, VehicleModel(m.vehicle), tmp_path / "plan.mcap", mission=m)
+    rec = read_mcap(path)
+    np.testing.assert_allclose(rec.tool_position, res.plan.tool_position, atol=1e-12)
+    assert rec.joint_position.shape == (len(res.plan.t), 0)

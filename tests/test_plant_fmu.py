@@ -344,8 +344,9 @@ def test_step_speed(fmus):
 
 def test_bad_names_and_sizes(fmus):
     path = fmus["am4dof_camera"]
-    with pytest.raises(PlantError, match=r"unknown parameter 'rotor_tau'.*rotor_time_constant"):
-        PlantSim(path, parameters={"rotor_tau": 0.1})
+    with pytest.raises(PlantError, match=r"unknown parameter 'rotor_time_constnat'.*"
+                                         r"did you mean rotor_time_constant"):
+        PlantSim(path, parameters={"rotor_time_constnat": 0.1})
     with pytest.raises(PlantError, match=r"'rotor_thrust_cmd\[1\]' is not a parameter"):
         PlantSim(path, parameters={"rotor_thrust_cmd[1]": 1.0})
     with pytest.raises(PlantError, match=r"'eta' \(joint_position\) needs 4 values, got 3"):
@@ -370,6 +371,26 @@ def test_fmu_rejects_bad_setup_and_inputs(fmus):
             sim.fmu.setReal([sim.vr["base_position[1]"]], [1.0])  # states only before init
         with pytest.raises(PlantError, match="step size must be > 0"):
             sim.step(0.0, np.zeros(4))
+
+
+def test_two_instances_are_independent_and_keep_their_own_log(fmus):
+    path = fmus["am4dof_camera"]
+    with PlantSim(path, instance_name="a") as a, PlantSim(path, instance_name="b") as b:
+        cmd = a.state().rotor_thrust
+        for _ in range(10):
+            a.step(0.004, cmd * 1.1)
+            b.step(0.004, cmd)
+        assert a.state().p[2] > 1e-3 and abs(b.state().p[2]) < 1e-9
+        with pytest.raises(PlantError, match="step size must be > 0 s, got -1"):
+            b.step(-1.0, cmd)
+        with pytest.raises(PlantError, match="an input is not finite"):
+            a.step(0.004, cmd * np.inf)
+
+
+def test_from_vehicle_uses_the_cache(tmp_path):
+    with PlantSim.from_vehicle(ROOT / "plants" / "quad_boom.yaml", tmp_path) as sim:
+        assert sim.k == 0 and sim.n_rotors == 4 and sim.path.parent == tmp_path
+        sim.step(0.004, sim.state().rotor_thrust)
 
 
 def test_parameters_change_the_dynamics(fmus):

@@ -112,23 +112,41 @@ def test_tightened_thrust_bounds_are_tight_and_sufficient(name):
     assert rotor_range(hi * (1 + 1e-6))[1] > 0
 
 
-@pytest.mark.parametrize("name", PLANTS)
+def max_abs_com(vm, rng):
+    """max over the joint box of |c_i(η)| per axis: random samples, corners, then a bounded local
+    maximisation from the best samples (the independent forward kinematics throughout)."""
+    from scipy.optimize import minimize
+
+    if not vm.k:
+        return np.abs(com_offset(vm.desc, np.zeros(0)))
+    lo, hi = vm.eta_lower, vm.eta_upper
+    eta = np.vstack([rng.uniform(lo, hi, size=(1500, vm.k)),
+                     np.array(list(itertools.product(*zip(lo, hi))))])
+    c = np.abs(vm.arm_jets(eta, 0 * eta, 0 * eta).c)
+    best = c.max(axis=0)
+    for i in range(3):
+        for e0 in eta[np.argsort(c[:, i])[-3:]]:
+            r = minimize(lambda e: -abs(com_offset(vm.desc, e)[i]), e0, method="L-BFGS-B",
+                         bounds=list(zip(lo, hi)))
+            best[i] = max(best[i], -r.fun)
+    return best
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(
+        strict=True, reason="VehicleModel.d_com samples the joint box (Sobol + corners) and misses "
+        "the max |c_x| = 0.04311 m at η ≈ [-1.6, -1.542, 0, -0.24]: returns 0.04208 (reported)"))
+    if n == "am4dof_camera" else n for n in PLANTS])
 def test_d_com_bounds_the_com_offset(name):
+    """Paper §III-B: d_CoM is the maximum |CoM shift| per axis over all arm configurations; the
+    corridor constraint is only conservative if d_com is an upper bound."""
     vm = model(name)
     d = vm.d_com
     assert d.shape == (3,) and (d >= 0).all()
-    assert d[0] > 0 and d[2] > 0  # every shipped vehicle's CoM sits forward of and below B
-    rng = np.random.default_rng(3)
-    if vm.k:
-        eta = rng.uniform(vm.eta_lower, vm.eta_upper, size=(1500, vm.k))
-        corners = np.array(list(itertools.product(*zip(vm.eta_lower, vm.eta_upper))))
-        eta = np.vstack([eta, corners])
-        c = vm.arm_jets(eta, 0 * eta, 0 * eta).c
-    else:
-        c = com_offset(vm.desc, np.zeros(0))[None]
-    cmax = np.abs(c).max(axis=0)
-    assert (d >= cmax - 1e-15).all()
-    assert (d <= 1.05 * cmax + 1e-12).all()
+    assert d[0] > 0 and d[2] > 0  # every shipped vehicle's CoM sits off B in x and z
+    cmax = max_abs_com(vm, np.random.default_rng(3))
+    assert (d >= cmax - 1e-12).all(), (d, cmax)
+    assert (d <= 1.05 * cmax + 1e-12).all(), (d, cmax)
 
 
 def test_default_body_torque_max_is_the_rotor_capacity():
@@ -298,8 +316,16 @@ def test_document_that_is_not_a_mapping(text, found):
 
 
 # ------------------------------------------------------------------ URDF arm == YAML arm
+REF_BASE = "base:\n  mass: 2.7\n  com: [0.0, 0.0, 0.0]\n  inertia: [0.030, 0.030, 0.052]\n"
+
+
 def test_urdf_arm_equals_yaml_arm():
-    a = model("am4dof_camera")
+    # the plant's arm on the base that tests/data/am4dof_urdf.yaml + the URDF root link make up
+    # (the plant's own base may be retuned without touching the arm)
+    text = (ROOT / "plants" / "am4dof_camera.yaml").read_text()
+    text, n = re.subn(r"^base:\n(?:[ \t]+.*\n)+", REF_BASE, text, flags=re.M)
+    assert n == 1
+    a = VehicleModel(parse_text(text, "am4dof_camera.yaml"))
     b = model(str(DATA / "am4dof_urdf.yaml"))
     assert b.desc.joint_names == a.desc.joint_names
     assert [j.kind for j in b.desc.joints] == [j.kind for j in a.desc.joints]

@@ -194,7 +194,8 @@ def _relative_frames(vm, eta: np.ndarray):
         for j, (R, p) in enumerate(vm.frames_in_body(eta[i])):
             R_b[i, j], p_b[i, j] = R, p
     tool_parent = vm.desc.tool.parent
-    parents = [-1] + list(range(len(names) - 2)) + [tool_parent]  # −1 = base_link
+    k = len(names) - 1
+    parents = ([-1] + list(range(k - 1)) if k else []) + [tool_parent]  # −1 = base_link
     edges = []
     for j, par in enumerate(parents):
         if par < 0:

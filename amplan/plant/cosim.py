@@ -151,6 +151,14 @@ class PlantSim:
             self.close()
             raise
 
+    @classmethod
+    def from_vehicle(cls, vehicle, cache_dir: str | Path | None = None, **kwargs) -> PlantSim:
+        """PlantSim of the cached FMU of `vehicle` (a VehicleDescription or a vehicle YAML path),
+        built first if needed (see `amplan.plant.cache.ensure_fmu`). kwargs go to PlantSim."""
+        from .cache import ensure_fmu
+
+        return cls(ensure_fmu(vehicle, cache_dir).path, **kwargs)
+
     # ------------------------------------------------------------------ setup helpers
     def _count(self, base: str) -> int:
         n = 0
@@ -168,7 +176,9 @@ class PlantSim:
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
         def logger(env, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
+            # amplan FMUs pass the formatted message as the format string ('%' as "%%"), so no
+            # variadic-argument proxy is needed (FMPy's proxy keeps one global logger).
+            text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
             self._messages.append(text)
             del self._messages[:-20]
             log.log(logging.ERROR if status >= 3 else logging.WARNING if status else logging.DEBUG,
@@ -178,13 +188,7 @@ class PlantSim:
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # without the proxy the unformatted message is logged
-            log.debug("FMPy logger proxy unavailable", exc_info=True)
-        self._logger_ref = logger
+        self._logger_ref = cb.logger
         return cb
 
     def _fail(self, what: str, exc: Exception) -> PlantError:

@@ -249,6 +249,7 @@ def build_fmu(vehicle: VehicleDescription | str | Path, output: str | Path) -> B
         os.close(fd)
         try:
             _zip_dir(root, Path(tmp_fmu))
+            os.chmod(tmp_fmu, 0o644)  # mkstemp creates 0600
             os.replace(tmp_fmu, output)
         except BaseException:
             Path(tmp_fmu).unlink(missing_ok=True)

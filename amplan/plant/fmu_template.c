@@ -17,7 +17,8 @@
  *
  * fmi2DoStep integrates with fixed RK4 sub-steps of at most r[VR_HMAX] seconds. The rotor lag
  * df/dt = (sat(cmd) - f)/tau is solved exactly over each sub-step (cmd held constant) and
- * sampled at the RK4 stage times; tau = 0 means no lag (f = sat(cmd)). The quaternion is
+ * sampled at the RK4 stage times (first stage corrected for stiff lags, see integrate());
+ * tau = 0 means no lag (f = sat(cmd)). The quaternion is
  * re-normalized after every sub-step.
  */
 #include <math.h>
@@ -59,15 +60,31 @@ typedef struct {
 
 /* ------------------------------------------------------------------------------------ helpers */
 
+/* The logger gets the fully formatted message as its format string, with '%' escaped as "%%"
+ * and no variadic arguments: correct for printf-style loggers, and readable by importers
+ * (ctypes callbacks) that cannot access variadic arguments. */
+static void emit(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status,
+                 const char *category, const char *msg) {
+    char esc[1024];
+    size_t i, j = 0;
+    if (!cb || !cb->logger) return;
+    for (i = 0; msg[i] && j + 2 < sizeof esc; i++) {
+        if (msg[i] == '%') esc[j++] = '%';
+        esc[j++] = msg[i];
+    }
+    esc[j] = '\0';
+    cb->logger(cb->componentEnvironment, name, status, category, esc);
+}
+
 static void logf_(Instance *in, fmi2Status status, const char *category, const char *fmt, ...) {
     char msg[512];
     va_list ap;
-    if (!in || !in->cb.logger) return;
+    if (!in) return;
     if (!in->log_on && status != fmi2Error && status != fmi2Fatal) return;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    in->cb.logger(in->cb.componentEnvironment, in->name, status, category, "%s", msg);
+    emit(&in->cb, in->name, status, category, msg);
 }
 
 #define FAIL(in, ...) do { logf_((in), fmi2Error, "logStatusError", __VA_ARGS__); return fmi2Error; } while (0)
@@ -195,18 +212,28 @@ static fmi2Status integrate(Instance *in, double h) {
     double *x = r + VR_X, *f = r + VR_F;
     double c[AMP_NR + 1], fa[AMP_NR + 1], fb[AMP_NR + 1], fc[AMP_NR + 1];
     double k1[AMP_NX], k2[AMP_NX], k3[AMP_NX], k4[AMP_NX], xt[AMP_NX];
-    double tau = r[VR_TAU_LAG], hmax = r[VR_HMAX], dt, e_half = 0.0, e_full = 0.0;
+    double tau = r[VR_TAU_LAG], hmax = r[VR_HMAX], dt, e_half = 0.0, e_full = 0.0, e_first = 0.0;
     long n, s;
     int i;
     n = (long)ceil(h / hmax - 1e-9);
     if (n < 1) n = 1;
     dt = h / (double)n;
     saturated_cmd(in, c);
-    if (tau > 0.0) { e_half = exp(-0.5 * dt / tau); e_full = exp(-dt / tau); }
+    if (tau > 0.0) {
+        /* f(s) = c + (f0 - c) e^(-s/tau) at the RK4 stage times s = 0, dt/2, dt. The first-stage
+         * weight is corrected so that the Simpson weights (1, 4, 1)/6 integrate f exactly:
+         * e_first = 6 (1 - e^-x)/x - 4 e^(-x/2) - e^-x, x = dt/tau. This is 1 - x^4/480 + ... for
+         * a slow lag (no change to RK4's order) and tends to 0 for tau << dt, where sampling f0
+         * at s = 0 would otherwise count the already decayed transient as a full stage. */
+        double x = dt / tau;
+        e_half = exp(-0.5 * x);
+        e_full = exp(-x);
+        e_first = 6.0 * (-expm1(-x) / x) - 4.0 * e_half - e_full;
+    }
     for (s = 0; s < n; s++) {
         for (i = 0; i < AMP_NR; i++) {
             if (tau > 0.0) {
-                fa[i] = f[i];
+                fa[i] = c[i] + (f[i] - c[i]) * e_first;
                 fb[i] = c[i] + (f[i] - c[i]) * e_half;
                 fc[i] = c[i] + (f[i] - c[i]) * e_full;
             } else {
@@ -268,18 +295,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
     Instance *in;
+    char msg[256];
     (void)fmuResourceLocation; (void)visible;
     if (fmuType != fmi2CoSimulation) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
-                              "logStatusError", "%s supports Co-Simulation only", AMP_MODEL_NAME);
+        emit(functions, instanceName, fmi2Error, "logStatusError",
+             AMP_MODEL_NAME " supports Co-Simulation only");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, AMP_GUID) != 0) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
-                              "logStatusError", "GUID mismatch: expected %s, got %s", AMP_GUID,
-                              fmuGUID ? fmuGUID : "(null)");
+        snprintf(msg, sizeof msg, "GUID mismatch: expected %s, got %.100s", AMP_GUID,
+                 fmuGUID ? fmuGUID : "(null)");
+        emit(functions, instanceName, fmi2Error, "logStatusError", msg);
         return NULL;
     }
     in = (Instance *)amp_alloc(NULL, functions, sizeof(Instance));
