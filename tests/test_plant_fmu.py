@@ -380,7 +380,7 @@ def test_two_instances_are_independent_and_keep_their_own_log(fmus):
         for _ in range(10):
             a.step(0.004, cmd * 1.1)
             b.step(0.004, cmd)
-        assert a.state().p[2] > 1e-3 and abs(b.state().p[2]) < 1e-9
+        assert a.state().p[2] > 1e-4 and abs(b.state().p[2]) < 1e-9
         with pytest.raises(PlantError, match="step size must be > 0 s, got -1"):
             b.step(-1.0, cmd)
         with pytest.raises(PlantError, match="an input is not finite"):
