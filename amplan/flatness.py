@@ -202,7 +202,7 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
         eta=eta, deta=deta, ddeta=ddeta, arm=arm, f_t=vm.m_t * n)
 
 
-def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):
+def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):  # one sample (tests, tools)
     """Pinocchio (q, v, a) of sample i (see vehicle.model for the conventions)."""
     R = kin.R[i]
     q = np.concatenate([kin.p[i], kin.quat[i], kin.eta[i]])
@@ -215,15 +215,27 @@ def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):
     return q, v, a
 
 
+def pin_states(vm: VehicleModel, kin: FlatKinematics):
+    """Pinocchio (q, v, a) of every sample, shapes (N, 7 + k), (N, 6 + k), (N, 6 + k)."""
+    RT = np.transpose(kin.R, (0, 2, 1))
+    v_loc = np.einsum("nij,nj->ni", RT, kin.v)
+    q = np.hstack([kin.p, kin.quat, kin.eta])
+    v = np.hstack([v_loc, kin.omega, kin.deta])
+    a_lin = np.einsum("nij,nj->ni", RT, kin.a) - _cross(kin.omega, v_loc)
+    a = np.hstack([a_lin, kin.alpha, kin.ddeta])
+    return q, v, a
+
+
 def inputs(vm: VehicleModel, kin: FlatKinematics) -> FlatInputs:
     """Inverse dynamics (Pinocchio RNEA, one call per sample) → f_t, τ_b, τ_η, rotor thrusts."""
     import pinocchio as pin
 
-    N = kin.t.shape[0]
+    q, v, a = pin_states(vm, kin)
+    N = q.shape[0]
     tau = np.empty((N, 6 + vm.k))
+    rnea, model, data = pin.rnea, vm.model, vm.data
     for i in range(N):
-        q, v, a = pin_state(vm, kin, i)
-        tau[i] = pin.rnea(vm.model, vm.data, q, v, a)
+        tau[i] = rnea(model, data, q[i], v[i], a[i])
     f_t = kin.f_t
     lateral = np.linalg.norm(tau[:, :2], axis=1) / f_t
     thrust_res = np.abs(tau[:, 2] - f_t) / f_t

@@ -116,17 +116,19 @@ class _Search:
                 lo = mid
         return hi
 
-    def grow_until(self, T: float, density: int, with_inputs: bool = True) -> float | None:
-        """Smallest feasible T' ≥ T found by geometric growth then bisection (ms grid)."""
+    def grow_until(self, T: float, density: int, with_inputs: bool = True,
+                   fine: bool = False) -> float | None:
+        """Smallest feasible T' ≥ T (ms grid): growth then bisection. The growth is ×1.5 per
+        step, or with `fine` +1, +2, +4 … ms (a violation between samples needs only a little)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
         if self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        lo = ms
-        while lo * MS < T_MAX:
-            hi = min(int(math.ceil(lo * 1.5)) + 1, int(T_MAX / MS))
+        lo, step, top = ms, 1, int(T_MAX / MS)
+        while lo < top:
+            hi = min(lo + step if fine else int(math.ceil(lo * 1.5)) + 1, top)
             if self.ok(hi * MS, density, with_inputs):
                 return self.smallest_ms(lo, hi, density, with_inputs) * MS
-            lo = hi
+            lo, step = hi, step * 2
         return None
 
 
@@ -150,7 +152,8 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     if T_kin is None:
         raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False))
     # ... then grown until every constraint holds (dense sampling)
-    T_ps_ok = search.grow_until(T_kin, DENSE)
+    T_full = search.grow_until(T_kin, 1)
+    T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
         raise _infeasible(waypoint, search.eval(T_MAX, DENSE))
     T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
@@ -166,7 +169,7 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
         while T > 2 * MS and search.ok(T - MS, 1):
             T -= MS
         # dense re-check: grow until nothing is violated between samples
-        Td = search.grow_until(T, DENSE)
+        Td = search.grow_until(T, DENSE, fine=True)
         T = Td if Td is not None else T_ps_ok
     ev = search.eval(T, DENSE)
     return TemporalResult(T, T_ps_ok, T_lo, ev, search.count, _binding(search, T, ev))

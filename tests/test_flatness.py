@@ -131,7 +131,8 @@ class T2:
                           lambda x: x * (1 - x ** 2) ** -1.5)
 
     def arctan(self):
-        return self.unary(np.arctan, lambda x: 1 / (1 + x ** 2), lambda x: -2 * x / (1 + x ** 2) ** 2)
+        return self.unary(np.arctan, lambda x: 1 / (1 + x ** 2),
+                          lambda x: -2 * x / (1 + x ** 2) ** 2)
 
 
 def euler_oracle(acc, jerk, snap, psi, dpsi, ddpsi):
@@ -352,7 +353,7 @@ def test_forward_dynamics_reproduces_planned_accelerations(name):
         for n in range(kin.t.shape[0]):
             q, v, a = my_pin_state(kin, n)
             q2, v2, a2 = pin_state(vm, kin, n)
-            assert np.allclose(q[3:7], q2[3:7], atol=1e-12) or np.allclose(q[3:7], -q2[3:7], atol=1e-12)
+            assert min(np.abs(q[3:7] - q2[3:7]).max(), np.abs(q[3:7] + q2[3:7]).max()) < 1e-12
             np.testing.assert_allclose(v2, v, atol=1e-12)
             np.testing.assert_allclose(a2, a, atol=1e-11)
             tau = np.r_[0.0, 0.0, inp.f_t[n], inp.tau_b[n], inp.tau_eta[n]]

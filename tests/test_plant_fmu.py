@@ -7,6 +7,7 @@ hover statics; energy conservation of the unforced system; the analytic first-or
 from __future__ import annotations
 
 import logging
+import re
 import subprocess
 import sys
 import time
@@ -364,6 +365,8 @@ def test_fmu_rejects_bad_setup_and_inputs(fmus):
     with pytest.raises(PlantError, match="base_quaternion has zero norm"):
         PlantSim(path, InitialState(quat=[0, 0, 0, 0]))
     with PlantSim(path) as sim:
+        with pytest.raises(PlantError, match=r"inputs need 4 rotor thrusts and 4 joint efforts"):
+            sim.step(0.004, [1.0, 2.0, 3.0])
         with pytest.raises(PlantError, match="fmi2DoStep.*an input is not finite"):
             sim.step(0.004, [np.nan, 1, 1, 1])
     with PlantSim(path) as sim:
@@ -391,6 +394,21 @@ def test_from_vehicle_uses_the_cache(tmp_path):
     with PlantSim.from_vehicle(ROOT / "plants" / "quad_boom.yaml", tmp_path) as sim:
         assert sim.k == 0 and sim.n_rotors == 4 and sim.path.parent == tmp_path
         sim.step(0.004, sim.state().rotor_thrust)
+
+
+def test_guid_mismatch_is_reported(fmus, tmp_path):
+    import zipfile
+
+    src = zipfile.ZipFile(fmus["quad_boom"])
+    bad = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(bad, "w") as zf:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb'guid="[^"]+"', b'guid="{00000000-0000-0000-0000-000000000000}"', data)
+            zf.writestr(item, data)
+    with pytest.raises(PlantError, match=r"fmi2Instantiate failed.*GUID mismatch: expected \{"):
+        PlantSim(bad)
 
 
 def test_parameters_change_the_dynamics(fmus):

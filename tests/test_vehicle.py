@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from amplan.errors import InputError, VehicleError
+from amplan.errors import VehicleError
 from amplan.vehicle import VehicleModel, load_vehicle
 from amplan.vehicle.description import parse_vehicle
 from amplan.vehicle.urdf import vehicle_urdf
@@ -91,6 +91,21 @@ def test_rotor_layout_and_allocation(name):
     assert (spin[np.array([x.spin for x in vm.desc.rotors]) > 0] == 1).all()
     first = r.get("first_spin", "ccw")
     assert spin[0] == (1 if first == "ccw" else -1)
+
+
+@pytest.mark.parametrize("layout", ["x", "plus"])
+@pytest.mark.parametrize("count", [4, 6, 8])
+def test_generated_rotor_layouts(count, layout):
+    text = GRIPPER.replace("count: 4", f"count: {count}\n  height: 0.05").replace(
+        "layout: x", f"layout: {layout}").replace("time_constant: 0.03", "first_spin: cw")
+    d = parse_text(text)
+    pos = np.array([r.position for r in d.rotors])
+    # rotor i at angle (i + ½)·2π/n for x (arms straddle the x axis), i·2π/n for plus
+    a = 2 * np.pi * (np.arange(count) + (0.5 if layout == "x" else 0.0)) / count
+    np.testing.assert_allclose(pos, np.column_stack([0.25 * np.cos(a), 0.25 * np.sin(a),
+                                                     np.full(count, 0.05)]), atol=1e-15)
+    assert [r.spin for r in d.rotors] == [-1, 1] * (count // 2)
+    assert d.rotor_time_constant == 0.02  # the default
 
 
 @pytest.mark.parametrize("name", PLANTS)
@@ -258,7 +273,8 @@ BAD = [
     ("gripper open beyond limit", "open: 0.04", "open: 0.05", "gripper.open",
      "a number in [0, 0.04]", "0.05", None),
     ("duplicate joint name", "name: elbow_pitch", "name: shoulder_pitch", "arm.joints[1].name",
-     "unique joint names", "duplicate 'shoulder_pitch'", "name: shoulder_pitch\n      type: revolute\n      axis: [0, 1, 0]\n      origin: {xyz: [0.14"),
+     "unique joint names", "duplicate 'shoulder_pitch'",
+     "name: shoulder_pitch\n      type: revolute\n      axis: [0, 1, 0]\n      origin: {xyz: [0.14"),
     ("arm joints and urdf", "arm:\n  joints:", "arm:\n  urdf: arm.urdf\n  joints:", "arm",
      "either joints or urdf", "both", "arm:"),
     ("missing urdf file", "arm:\n  joints:", "arm:\n  urdf: no_such_arm.urdf\n  old_joints:",
@@ -311,7 +327,8 @@ def test_all_problems_are_reported_at_once():
 @pytest.mark.parametrize("text,found", [("- 1\n- 2\n", "a list of 2"), ("42\n", "42"),
                                         ("null\n", "nothing (null)")])
 def test_document_that_is_not_a_mapping(text, found):
-    with pytest.raises(VehicleError, match=re.escape(f"v.yaml:1: (document): expected a mapping, found {found}")):
+    msg = f"v.yaml:1: (document): expected a mapping, found {found}"
+    with pytest.raises(VehicleError, match=re.escape(msg)):
         parse_text(text)
 
 
@@ -348,8 +365,8 @@ def test_urdf_arm_equals_yaml_arm():
             np.testing.assert_allclose(Rb, Ra, atol=1e-14)
             np.testing.assert_allclose(pb, pa, atol=1e-15)
         q, v, acc = random_q(a, rng)
-        np.testing.assert_allclose(pin.rnea(b.model, db, q, v, acc), pin.rnea(a.model, da, q, v, acc),
-                                   atol=1e-12)
+        np.testing.assert_allclose(pin.rnea(b.model, db, q, v, acc),
+                                   pin.rnea(a.model, da, q, v, acc), atol=1e-12)
         np.testing.assert_allclose(pin.crba(b.model, db, q), pin.crba(a.model, da, q), atol=1e-14)
     np.testing.assert_allclose(b.d_com, a.d_com, atol=1e-14)
 
@@ -357,12 +374,14 @@ def test_urdf_arm_equals_yaml_arm():
 URDF_LINK = ('<link name="{n}"><inertial><origin xyz="0.1 0 0"/><mass value="0.1"/>'
              '<inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>')
 URDF_JOINT = ('<joint name="{n}" type="{t}"><parent link="{p}"/><child link="{c}"/>'
-              '<axis xyz="0 1 0"/><limit lower="-1" upper="1" velocity="1" effort="{e}"/></joint>')
+              '<origin xyz="0.1 0.02 -0.03" rpy="0.2 -0.3 0.4"/><axis xyz="{a}"/>'
+              '<limit lower="-1" upper="1" velocity="1" effort="{e}"/></joint>')
 
 
-def urdf_vehicle(tmp_path, links, joints, parent="j1"):
+def urdf_vehicle(tmp_path, links, joints, parent="j1", axes=()):
+    axes = list(axes) + ["0 1 0"] * len(joints)
     body = "".join(URDF_LINK.format(n=n) for n in links) + "".join(
-        URDF_JOINT.format(n=n, t=t, p=p, c=c, e=e) for n, t, p, c, e in joints)
+        URDF_JOINT.format(n=n, t=t, p=p, c=c, e=e, a=a) for (n, t, p, c, e), a in zip(joints, axes))
     (tmp_path / "arm.urdf").write_text(f'<?xml version="1.0"?><robot name="a">{body}</robot>')
     text = (ROOT / "plants" / "quad_boom.yaml").read_text().replace(
         "tool:\n", "arm:\n  urdf: arm.urdf\ntool:\n").replace("parent: base", f"parent: {parent}")
@@ -371,12 +390,33 @@ def urdf_vehicle(tmp_path, links, joints, parent="j1"):
 
 
 def test_urdf_arm_loads(tmp_path):
-    v = urdf_vehicle(tmp_path, ["r", "a", "b"], [("j1", "revolute", "r", "a", 1),
-                                                 ("j2", "prismatic", "a", "b", 2)], parent="j2")
+    kinds = ["revolute", "prismatic", "revolute", "prismatic", "revolute"]
+    axes = ["1 0 0", "0 0 1", "0 1 0", "0 -1 0", "0.6 0 -0.8"]
+    links = ["r", "a", "b", "c", "d", "e"]
+    joints = [(f"j{i + 1}", kinds[i], links[i], links[i + 1], i + 1) for i in range(5)]
+    v = urdf_vehicle(tmp_path, links, joints, parent="j5", axes=axes)
     d = load_vehicle(v)
-    assert d.joint_names == ["j1", "j2"] and [j.kind for j in d.joints] == ["revolute", "prismatic"]
-    assert d.total_mass == pytest.approx(2.8 + 0.3)  # root link merged into the base
-    assert d.tool.parent == 1
+    assert d.joint_names == [f"j{i}" for i in range(1, 6)] and [j.kind for j in d.joints] == kinds
+    assert [j.effort for j in d.joints] == [1, 2, 3, 4, 5]
+    assert d.total_mass == pytest.approx(2.8 + 0.6)  # root link merged into the base
+    assert d.base.com[0] == pytest.approx(0.1 * 0.1 / 2.9 + 2.8 * 0.02 / 2.9)
+    assert d.tool.parent == 4
+    # the arm against Pinocchio's own reading of the URDF (fixed base at B)
+    ref = pin.buildModelFromUrdf(str(tmp_path / "arm.urdf"))
+    rd = ref.createData()
+    vm = VehicleModel(d)
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        eta = rng.uniform(-1, 1, 5)
+        pin.forwardKinematics(ref, rd, eta)
+        pin.framesForwardKinematics(vm.model, vm.data, vm.q_body(eta))
+        for i in range(5):
+            M = vm.data.oMf[vm.link_frames[i]]
+            np.testing.assert_allclose(M.homogeneous, rd.oMi[i + 1].homogeneous, atol=1e-14)
+        # quad_boom base 2.8 kg at [0.02, 0, -0.01]; root link and 5 links 0.1 kg at x = 0.1
+        coms = [np.array([0.1, 0, 0])] + [rd.oMi[i].act(np.array([0.1, 0, 0])) for i in range(1, 6)]
+        c_ref = (2.8 * np.array([0.02, 0.0, -0.01]) + 0.1 * sum(coms)) / 3.4
+        np.testing.assert_allclose(vm.com_offset(eta), c_ref, atol=1e-15)
 
 
 @pytest.mark.parametrize("links,joints,field,expected", [

@@ -128,6 +128,13 @@ def test_alias_bomb_rejected_quickly():
     assert "YAML nodes" in p.expected and "alias bomb" in p.found
 
 
+def test_node_budget_is_max_nodes(monkeypatch):
+    monkeypatch.setattr(yamlio, "MAX_NODES", 100)
+    assert len(parse_yaml("a: [" + ", ".join(["1"] * 98) + "]\n", "t.yaml").data["a"]) == 98
+    p = problem("a: [" + ", ".join(["1"] * 99) + "]\n")  # 1 + 1 + 99 nodes
+    assert p.expected.startswith("at most 100 YAML nodes") and p.field == "a[98]"
+
+
 def test_small_aliases_are_expanded():
     doc = parse_yaml("a: &v [1, 2]\nb: *v\nc: {k: *v}\n", "t.yaml")
     assert doc.data == {"a": [1, 2], "b": [1, 2], "c": {"k": [1, 2]}}

@@ -118,6 +118,10 @@ class PlantSim:
         self.model_description = md
         self.vr: dict[str, int] = {v.name: v.valueReference for v in md.modelVariables}
         self._var = {v.name: v for v in md.modelVariables}
+        missing = [n for n in ("base_position[1]", "rotor_thrust_cmd[1]", "kinetic_energy",
+                               "potential_energy") if n not in self.vr]
+        if missing:
+            raise PlantError(f"{self.path}: not an amplan plant FMU (no {', '.join(missing)})")
         self.n_rotors = self._count("rotor_thrust_cmd")
         self.k = self._count("joint_effort")
         in_names = self._names("rotor_thrust_cmd", self.n_rotors) + self._names("joint_effort", self.k)
@@ -137,15 +141,14 @@ class PlantSim:
         self._out = (ctypes.c_double * len(out_names))()
         self._out_np = np.ctypeslib.as_array(self._out)
 
-        self._dir = extract(str(self.path))
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=instance_name)
-        self._callbacks = self._make_callbacks()
-        self._fmu.instantiate(callbacks=self._callbacks)
-        self._status = ctypes.c_int(0)
         self.t = float(start_time)
         try:
+            self._dir = extract(str(self.path))
+            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+            self._callbacks = self._make_callbacks()
+            self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
             self._initialize(initial_state, parameters, start_time)
         except BaseException:
             self.close()
@@ -197,6 +200,8 @@ class PlantSim:
         return PlantError(f"{self.path.name}: {head}{detail}")
 
     def _call(self, what: str, fn, *args):
+        if self._messages:
+            self._messages.clear()
         try:
             return fn(*args)
         except PlantError:
@@ -264,10 +269,9 @@ class PlantSim:
              joint_effort: Sequence[float] | np.ndarray | None = None) -> None:
         """Hold the inputs for dt seconds and advance: rotor_cmd (2n,) N, joint_effort (k,)
         N·m or N (None keeps the previous efforts)."""
-        nr = self.n_rotors
-        self._in_np[:nr] = rotor_cmd
-        if joint_effort is not None and self.k:
-            self._in_np[nr:] = joint_effort
+        self._put_inputs(rotor_cmd, joint_effort)
+        if self._messages:
+            self._messages.clear()
         f = self._fmu
         try:
             f.fmi2SetReal(f.component, self._vr_in, len(self._in), self._in)
@@ -276,12 +280,21 @@ class PlantSim:
             raise self._fail("fmi2DoStep", e) from None
         self.t += dt
 
+    def _put_inputs(self, rotor_cmd, joint_effort) -> None:
+        nr = self.n_rotors
+        try:
+            self._in_np[:nr] = rotor_cmd
+            if joint_effort is not None and self.k:
+                self._in_np[nr:] = joint_effort
+        except ValueError:
+            raise PlantError(f"{self.path.name}: inputs need {nr} rotor thrusts and {self.k} "
+                             f"joint efforts, got shapes {np.shape(rotor_cmd)} and "
+                             f"{np.shape(joint_effort)}") from None
+
     def set_inputs(self, rotor_cmd: Sequence[float] | np.ndarray,
                    joint_effort: Sequence[float] | np.ndarray | None = None) -> None:
         """Set the inputs without stepping (the calculated outputs, e.g. accelerations, follow)."""
-        self._in_np[:self.n_rotors] = rotor_cmd
-        if joint_effort is not None and self.k:
-            self._in_np[self.n_rotors:] = joint_effort
+        self._put_inputs(rotor_cmd, joint_effort)
         f = self._fmu
         self._call("fmi2SetReal", f.fmi2SetReal, f.component, self._vr_in, len(self._in), self._in)
 

@@ -231,7 +231,7 @@ def build_functions(desc: VehicleDescription) -> PlantFunctions:
     def on_state(*exprs):
         return [ca.substitute(e, ca.vec(Rs), ca.vec(R_of_q)) for e in exprs]
 
-    xdot, Mq, hq, Qgq, Tq, Vq = on_state(xdot_R, M, h, Qg, T, V)
+    xdot, Mq, Qgq, Tq, Vq = on_state(xdot_R, M, Qg, T, V)
     p_t, R_t = on_state(x[0:3] + Rs @ p_bt, Rs @ R_bt)
     opts = {"cse": True}
     dyn = ca.Function("amplan_dyn", [x, f, tau, P], [xdot], ["x", "f", "tau", "P"], ["xdot"], opts)

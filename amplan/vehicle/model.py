@@ -81,17 +81,19 @@ class VehicleModel:
         import pinocchio as pin
 
         N = eta.shape[0]
-        c = np.empty((N, 3))
-        dc = np.empty((N, 3))
-        ddc = np.empty((N, 3))
-        v = np.zeros(6 + self.k)
-        a = np.zeros(6 + self.k)
+        out = np.empty((N, 3, 3))
+        q = np.zeros((N, 7 + self.k))
+        q[:, 6] = 1.0
+        q[:, 7:] = eta
+        v = np.zeros((N, 6 + self.k))
+        v[:, 6:] = deta
+        a = np.zeros((N, 6 + self.k))
+        a[:, 6:] = ddeta
+        com, model, data = pin.centerOfMass, self.model, self.data
         for i in range(N):
-            v[6:] = deta[i]
-            a[6:] = ddeta[i]
-            pin.centerOfMass(self.model, self.data, self.q_body(eta[i]), v, a)
-            c[i], dc[i], ddc[i] = self.data.com[0], self.data.vcom[0], self.data.acom[0]
-        return ArmJets(c, dc, ddc)
+            com(model, data, q[i], v[i], a[i])
+            out[i, 0], out[i, 1], out[i, 2] = data.com[0], data.vcom[0], data.acom[0]
+        return ArmJets(out[:, 0], out[:, 1], out[:, 2])
 
     def com_offset(self, eta: np.ndarray) -> np.ndarray:
         """c(η) in B, shape (3,) for one configuration η of shape (k,)."""
