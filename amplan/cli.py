@@ -1,6 +1,7 @@
 """amplan command line: parse, call, print, exit code (0 ok, 1 infeasible/failed, 2 bad input)."""
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -68,45 +69,106 @@ def _load_all(paths: tuple[str, ...]):
 @click.option("--mode", type=click.Choice(["optimal", "presolve"]), default=None,
               help="Temporal/spatial mode (default: the mission's planner.mode, else optimal).")
 @click.option("--no-verify", is_flag=True, help="Skip the FMU co-simulation check.")
+@click.option("--feedforward", type=click.Choice(["none", "velocity", "full"]), default=None,
+              help="Feedforward of the verification (default: the mission's verify.feedforward).")
+@click.option("--no-plots", is_flag=True, help="Do not write plots/*.png.")
 @click.option("--no-toppra", is_flag=True, help="Skip the TOPPRA cross-check.")
 @click.option("--start-time", default=0, type=int, show_default=True,
               help="Mission start time written in the MCAP (ns).")
-def plan(missions, output, mode, no_verify, no_toppra, start_time):
-    """Plan MISSIONS (files or folders of *.yaml) and write summary.json (and plan.mcap)."""
-    from .atomic import write_text
-    from .planner import plan_mission
-    from .summary import summary_json, table
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+              help="Missions planned in parallel worker processes (default: number of CPUs; "
+                   "1 = in this process).")
+@click.option("--dask", "dask_address", metavar="ADDRESS", default=None,
+              help="Submit the missions to this Dask scheduler (e.g. tcp://host:8786) instead of "
+                   "local processes; files are written here.")
+@click.option("--junit", type=click.Path(dir_okay=False), default=None,
+              help="Write a JUnit XML report (one testcase per mission) to this file.")
+def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, start_time, jobs,
+         dask_address, junit):
+    """Plan MISSIONS (files, folders of *.yaml, files holding `missions:` lists).
+
+    Per mission: OUTPUT/<mission>/summary.json, plan.mcap, verify.json (unless --no-verify) and
+    plots/*.png (unless --no-plots). Missions are independent: one infeasible mission does not
+    stop the others. Exit code: the worst mission's (0 ok, 1 infeasible or failing
+    verification, 2 bad input — then nothing is planned or written).
+
+    \b
+    Examples:
+      amplan plan tasks/ -j 2 --junit outputs/junit.xml
+      amplan plan tasks/recon_4dof.yaml --no-verify --no-plots
+      amplan plan tasks/ --dask tcp://scheduler:8786
+    """
+    from .batch import BatchOptions, BatchSetupError, default_jobs, outcome_line, outcome_table, \
+        run_batch, write_junit
 
     try:
         loaded = _load_all(missions)
     except InputError as e:
         _fail_input(e)
-    worst = 0
-    for m in loaded:
-        res = plan_mission(m, mode=mode, toppra=not no_toppra)
-        out = Path(output) / m.safe_name
-        write_text(out / "summary.json", summary_json(res))
-        click.echo(f"{m.name}: {res.status}  ({m.file})")
-        click.echo(table(res))
-        if res.status != "ok":
-            click.echo(f"  infeasible: {res.error}", err=True)
-            worst = max(worst, 1)
-            continue
-        try:
-            from .export import write_mcap
-        except ImportError:  # export not available yet
-            write_mcap = None
-        if write_mcap is not None and res.plan is not None:
-            from .vehicle.model import VehicleModel
+    opts = BatchOptions(output=Path(output), mode=mode, start_time_ns=start_time,
+                        toppra=not no_toppra, verify=not no_verify, feedforward=feedforward,
+                        plots=not no_plots)
+    level = logging.getLogger().getEffectiveLevel()
+    quiet, verbose = level >= logging.ERROR, level <= logging.INFO
+    bar = None
+    if not quiet and sys.stderr.isatty() and len(loaded) > 1:
+        bar = click.progressbar(length=len(loaded), label="planning", file=sys.stderr,
+                                show_pos=True, item_show_func=lambda s: s)
 
-            write_mcap(res.plan, VehicleModel(m.vehicle), out / "plan.mcap", start_time_ns=start_time,
-                       mission=m)
-            click.echo(f"  wrote {out / 'summary.json'}, {out / 'plan.mcap'}")
-        else:
-            click.echo(f"  wrote {out / 'summary.json'}")
-        total = sum(s.T + s.hold_s for s in res.segments)
-        click.echo(f"  total {total:.2f} s, {len(res.plan.t)} samples at {m.rate_hz:g} Hz")
-    sys.exit(worst)
+    def on_done(o, n_done, n_total):
+        if bar is not None:
+            bar.update(1, o.name)
+        elif not quiet:
+            click.echo(f"[{n_done}/{n_total}] {outcome_line(o)}", err=True)
+        if verbose and o.segment_table:
+            click.echo(o.segment_table, err=True)
+        if quiet and o.exit_code:
+            click.echo(f"error: {outcome_line(o)}", err=True)
+
+    try:
+        with bar if bar is not None else contextlib.nullcontext():
+            result = run_batch(loaded, opts, jobs=jobs or default_jobs(),
+                               dask_address=dask_address, on_done=on_done)
+    except BatchSetupError as e:
+        _fail_input(e)
+    if junit:
+        write_junit(junit, result)
+    if not quiet:
+        click.echo(outcome_table(result.outcomes))
+        bad = [o for o in result.outcomes if o.exit_code]
+        click.echo(f"{len(result.outcomes)} missions, {len(bad)} failed, "
+                   f"{result.wall_s:.1f} s wall ({result.where}); outputs in {output}"
+                   + (f"; JUnit report {junit}" if junit else ""))
+    sys.exit(result.exit_code)
+
+
+@main.command()
+@click.argument("baseline", type=click.Path())
+@click.argument("new", type=click.Path())
+@click.option("--rtol", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
+              help="Relative tolerance: durations and tracking errors may grow by this fraction, "
+                   "margins drop by this much (absolute), before it is a regression.")
+def compare(baseline, new, rtol):
+    """Compare the outputs of two runs (BASELINE_DIR, NEW_DIR) mission by mission.
+
+    Reads every <mission>/summary.json (and verify.json when present). Regressions: a mission
+    missing or no longer feasible, longer durations, margins below 0 or dropping by more than
+    RTOL, tracking errors growing beyond RTOL, verification no longer passing. Exit 1 on a
+    regression, 0 otherwise, 2 when an input cannot be read.
+
+    \b
+    Examples:
+      amplan compare ci/baseline outputs
+      amplan compare ci/baseline outputs --rtol 0.05
+    """
+    from .compare import compare_dirs, comparison_table
+
+    try:
+        cmp = compare_dirs(Path(baseline), Path(new), rtol=rtol)
+    except InputError as e:
+        _fail_input(e)
+    click.echo(comparison_table(cmp))
+    sys.exit(1 if cmp.regressions else 0)
 
 
 @main.command()
@@ -174,6 +236,11 @@ def _register_optional():
     try:
         from .export.cli import inspect as inspect_cmd
         main.add_command(inspect_cmd)
+    except ImportError:
+        pass
+    try:
+        from .verify_cli import verify as verify_cmd
+        main.add_command(verify_cmd)
     except ImportError:
         pass
 

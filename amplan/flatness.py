@@ -139,7 +139,11 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
     """
     s0, s1, s2, s3, s4 = jets.s0, jets.s1, jets.s2, jets.s3, jets.s4
     a = s2[:, :3] + G * E3
-    bad = a[:, 2] <= FREE_FALL_TOL * G
+    if not np.all(np.isfinite(s0)) or not np.all(np.isfinite(s4)) or not np.all(np.isfinite(s2)) \
+            or not np.all(np.isfinite(s1)) or not np.all(np.isfinite(s3)):
+        i = int(np.argmax(~np.all(np.isfinite(np.hstack([s0, s1, s2, s3, s4])), axis=1)))
+        raise SingularityError("non-finite flat outputs", float(jets.t[i]), "NaN or inf in σ-jets")
+    bad = ~(a[:, 2] > FREE_FALL_TOL * G)
     if np.any(bad):
         i = int(np.argmax(bad))
         raise SingularityError("free fall / tilt ≥ π/2", float(jets.t[i]),

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,6 +157,61 @@ def _ik_weights(mission: Mission) -> np.ndarray:
     return np.asarray(mission.planner.weights)[3:]
 
 
+@dataclass(frozen=True, eq=False)
+class HoverStep:
+    """One segment of a mission before planning: the hover configurations it connects.
+
+    name: the waypoint name, or `<wp>/gripper_<cmd>` for the gripper actuation segment that
+    follows a waypoint changing the gripper state (base and yaw fixed, only the gripper joint
+    moves). corridor: the waypoint's boxes (the last one for an actuation segment). hold_s: the
+    hold after the move (0 before an actuation segment, which then holds). gripper: the command
+    in force during the segment ('open' | 'closed' | None). ik_ms: time spent in IK.
+    """
+
+    name: str
+    start: ik.HoverConfig
+    end: ik.HoverConfig
+    corridor: tuple[Box, ...]
+    hold_s: float
+    gripper: str | None
+    ik_ms: float
+
+
+def hover_steps(vm: VehicleModel, mission: Mission) -> Iterator[HoverStep]:
+    """The mission's segments as hover-to-hover steps, solved lazily (IK of waypoint i + 1 runs
+    only after the consumer has handled step i). Raises InfeasibleError from the IK.
+
+    Shared by the flatness planner and the kinematic baseline (amplan.baseline) so both plan
+    the same segment list between the same hover configurations.
+    """
+    cfg = _start_config(vm, mission)
+    grip = vm.desc.gripper
+    grip_state = None
+    if grip is not None:
+        grip_state = "open" if abs(cfg.eta[grip.joint] - grip.open) <= \
+            abs(cfg.eta[grip.joint] - grip.closed) else "closed"
+    for wp in mission.waypoints:
+        t0 = time.perf_counter()
+        fixed = {grip.joint: cfg.eta[grip.joint]} if grip is not None else {}
+        end = ik.solve(vm, wp.name, wp.position, wp.quat, cfg.psi, cfg.eta, fixed,
+                       _ik_weights(mission))
+        ik_ms = (time.perf_counter() - t0) * 1e3
+        actuate = grip is not None and wp.gripper is not None and wp.gripper != grip_state
+        yield HoverStep(wp.name, cfg, end, wp.corridor, 0.0 if actuate else wp.hold_s,
+                        grip_state, ik_ms)
+        cfg = end
+        if actuate:
+            eta = cfg.eta.copy()
+            eta[grip.joint] = grip.open if wp.gripper == "open" else grip.closed
+            end = ik.config_from_base(vm, cfg.p_eb, cfg.psi, eta)
+            end = ik.HoverConfig(end.p_ec, end.psi, end.eta, end.p_eb, end.tool_position,
+                                 end.tool_R, cfg.position_error_m, cfg.orientation_error_rad)
+            grip_state = wp.gripper
+            yield HoverStep(f"{wp.name}/gripper_{wp.gripper}", cfg, end,
+                            wp.corridor[-1:] if wp.corridor else (), wp.hold_s, grip_state, 0.0)
+            cfg = end
+
+
 def plan_mission(mission: Mission, mode: str | None = None, toppra: bool = True) -> PlanResult:
     """Plan every segment of a mission. Infeasibility is returned (status), not raised."""
     mode = mode or mission.planner.mode
@@ -163,35 +219,10 @@ def plan_mission(mission: Mission, mode: str | None = None, toppra: bool = True)
     t_all = time.perf_counter()
     segments: list[SegmentResult] = []
     try:
-        cfg = _start_config(vm, mission)
-        grip = vm.desc.gripper
-        grip_state = None
-        if grip is not None:
-            grip_state = "open" if abs(cfg.eta[grip.joint] - grip.open) <= \
-                abs(cfg.eta[grip.joint] - grip.closed) else "closed"
-        for wp in mission.waypoints:
-            t0 = time.perf_counter()
-            fixed = {grip.joint: cfg.eta[grip.joint]} if grip is not None else {}
-            end = ik.solve(vm, wp.name, wp.position, wp.quat, cfg.psi, cfg.eta, fixed,
-                           _ik_weights(mission))
-            ik_ms = (time.perf_counter() - t0) * 1e3
-            actuate = grip is not None and wp.gripper is not None and wp.gripper != grip_state
-            seg = plan_segment(vm, mission, len(segments), wp.name, cfg, end, wp.corridor,
-                               0.0 if actuate else wp.hold_s, grip_state, mode, ik_ms, toppra)
-            segments.append(seg)
-            cfg = end
-            if actuate:
-                eta = cfg.eta.copy()
-                eta[grip.joint] = grip.open if wp.gripper == "open" else grip.closed
-                end = ik.config_from_base(vm, cfg.p_eb, cfg.psi, eta)
-                end = ik.HoverConfig(end.p_ec, end.psi, end.eta, end.p_eb, end.tool_position,
-                                     end.tool_R, cfg.position_error_m, cfg.orientation_error_rad)
-                grip_state = wp.gripper
-                seg = plan_segment(vm, mission, len(segments), f"{wp.name}/gripper_{wp.gripper}",
-                                   cfg, end, wp.corridor[-1:] if wp.corridor else (), wp.hold_s,
-                                   grip_state, mode, 0.0, toppra)
-                segments.append(seg)
-                cfg = end
+        for st in hover_steps(vm, mission):
+            segments.append(plan_segment(vm, mission, len(segments), st.name, st.start, st.end,
+                                         st.corridor, st.hold_s, st.gripper, mode, st.ik_ms,
+                                         toppra))
     except InfeasibleError as e:
         log.info("mission %s infeasible: %s", mission.name, e)
         return PlanResult(mission, mode, "infeasible", tuple(segments), None, e,

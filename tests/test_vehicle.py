@@ -147,11 +147,7 @@ def max_abs_com(vm, rng):
     return best
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(
-        strict=True, reason="VehicleModel.d_com samples the joint box (Sobol + corners) and misses "
-        "the max |c_x| = 0.04311 m at η ≈ [-1.6, -1.542, 0, -0.24]: returns 0.04208 (reported)"))
-    if n == "am4dof_camera" else n for n in PLANTS])
+@pytest.mark.parametrize("name", PLANTS)
 def test_d_com_bounds_the_com_offset(name):
     """Paper §III-B: d_CoM is the maximum |CoM shift| per axis over all arm configurations; the
     corridor constraint is only conservative if d_com is an upper bound."""

@@ -172,7 +172,8 @@ class VehicleModel:
     def d_com(self) -> np.ndarray:
         """Max |c(η)| per axis in B over the joint box (paper's d_CoM), m. Shape (3,).
 
-        Evaluated on the box corners plus a fixed low-discrepancy sample (deterministic).
+        Evaluated on the box corners plus a fixed low-discrepancy sample, the best samples of each
+        axis refined by a bounded local maximisation (deterministic), plus 2 %.
         """
         if self.k == 0:
             return np.abs(self.com_offset(np.zeros(0)))
@@ -182,9 +183,17 @@ class VehicleModel:
         pts = qmc.Sobol(self.k, scramble=False).random_base2(10)
         corners = np.array(np.meshgrid(*[[0.0, 1.0]] * self.k)).reshape(self.k, -1).T
         pts = np.vstack([pts, corners, np.full((1, self.k), 0.5)])
-        best = np.zeros(3)
-        for u in pts:
-            best = np.maximum(best, np.abs(self.com_offset(lo + u * (hi - lo))))
+        from scipy.optimize import minimize
+
+        vals = np.array([self.com_offset(lo + u * (hi - lo)) for u in pts])
+        best = np.abs(vals).max(axis=0)
+        # refine the best samples of each axis and sign with a bounded local maximisation
+        for ax in range(3):
+            for sign in (1.0, -1.0):
+                for idx in np.argsort(-sign * vals[:, ax])[:3]:
+                    r = minimize(lambda e: -sign * self.com_offset(e)[ax], lo + pts[idx] * (hi - lo),
+                                 method="L-BFGS-B", bounds=list(zip(lo, hi)))
+                    best[ax] = max(best[ax], abs(self.com_offset(r.x)[ax]))
         return best * 1.02
 
     def summary(self) -> dict:

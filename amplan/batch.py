@@ -1,0 +1,472 @@
+"""Batch planning: many missions, each independent, in this process, local worker processes or a
+Dask cluster; the final table and the JUnit report.
+
+One worker function, `run_mission(mission, options)`, does everything for one mission:
+
+    plan → summary.json, plan.mcap (atomic) → verify (verify.json) → plots (with the tracking)
+
+and returns a small picklable `MissionOutcome`. With `options.ship_files` false it writes into
+`options.output/<safe_name>/` directly (this process, or local worker processes that share the
+file system); with it true (Dask: the worker may run on another machine) it works in a temporary
+folder and returns the files' bytes in the outcome, and `run_batch` writes them atomically where
+the client runs. Either way the files are the same bytes.
+
+Missions are independent: an infeasible mission, a failed verification or an unexpected error in
+one mission never stops the others; the batch exit code is the worst mission's (0 ok,
+1 infeasible / verification failed / error, 2 bad input).
+
+`amplan.report.make_plots` and `amplan.verify.run_verify` are optional: when they cannot be
+imported, that step is skipped and the outcome carries a warning (the client logs it once).
+"""
+from __future__ import annotations
+
+import importlib
+import logging
+import multiprocessing
+import os
+import socket
+import tempfile
+import threading
+import time
+import traceback
+import xml.etree.ElementTree as ET
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field, replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .errors import AmplanError, InputError
+
+log = logging.getLogger(__name__)
+
+#: Files of outputs/<mission>/ that a run owns: a stale one (an earlier run's plan.mcap of a
+#: mission that is now infeasible, an earlier verify.json when this run did not verify) is removed.
+OWNED_FILES = ("summary.json", "plan.mcap", "verify.json")
+#: Modules imported once by the forkserver before it forks workers (imports only, no solver or
+#: model state in use: the workers start warm without inheriting anything mid-use).
+PRELOAD = ["amplan.batch", "amplan.planner", "amplan.summary", "amplan.export"]
+
+# One mission at a time per process: Dask workers may run several tasks in threads of one
+# process, and matplotlib's pyplot, CVXPY's canonicalisation caches and Pinocchio data are not
+# meant to be shared between threads.
+_LOCK = threading.Lock()
+
+
+class BatchSetupError(InputError):
+    """The batch cannot start (e.g. the Dask scheduler is unreachable). Exit code 2."""
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """What to do with each mission (the same for every mission of a batch).
+
+    output: folder of the per-mission folders (outputs/<safe_name>/).
+    mode: "optimal" | "presolve" | None (each mission's planner.mode).
+    start_time_ns: MCAP time origin (ns). feedforward: verify's mode (None: the mission's).
+    ship_files: return the files' bytes in the outcome instead of writing them (Dask).
+    """
+
+    output: Path = Path("outputs")
+    mode: str | None = None
+    start_time_ns: int = 0
+    toppra: bool = True
+    verify: bool = True
+    feedforward: str | None = None
+    plots: bool = True
+    ship_files: bool = False
+
+
+@dataclass(frozen=True)
+class MissionOutcome:
+    """The result of one mission, small and picklable.
+
+    status: "ok" | "infeasible" | "error" (planning); verify_passed: True/False, None when
+    verification did not run. exit_code: 0, 1 (infeasible, verify failed, error) or 2.
+    binding: ((segment name, binding constraint), ...) in segment order; for an infeasible
+    mission the last entry is (waypoint, constraint) of the failure. limiting: what limits the
+    mission, 'constraint@segment' of its longest move (or of the failure). timings: seconds per step (plan, write, verify,
+    plots) and wall (the whole mission). files: {relative path: bytes} when shipped, else None.
+    warnings: steps skipped (optional module missing, plots failed). segment_table: the
+    per-segment console table.
+    """
+
+    name: str
+    safe_name: str
+    file: str
+    vehicle: str
+    status: str
+    exit_code: int
+    total_duration_s: float | None = None
+    binding: tuple[tuple[str, str], ...] = ()
+    limiting: str = "-"
+    verify_passed: bool | None = None
+    verify_message: str = ""
+    message: str = ""
+    timings: dict = field(default_factory=dict)
+    files: dict | None = field(default=None, repr=False)
+    warnings: tuple[str, ...] = ()
+    segment_table: str = ""
+
+    @property
+    def verify_verdict(self) -> str:
+        """'pass' | 'FAIL' | '-' (not run)."""
+        if self.verify_passed is None:
+            return "-"
+        return "pass" if self.verify_passed else "FAIL"
+
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Outcomes in the order the missions were given; wall_s the whole batch (s)."""
+
+    outcomes: tuple[MissionOutcome, ...]
+    wall_s: float
+    where: str   # "in-process" | "N local processes" | "dask <address>"
+
+    @property
+    def exit_code(self) -> int:
+        return max((o.exit_code for o in self.outcomes), default=0)
+
+
+# ---------------------------------------------------------------------------------- the worker
+
+def _optional(module: str, attr: str, warnings: list[str]):
+    """amplan.<module>.<attr>, or None (and a warning) when it cannot be imported."""
+    try:
+        return getattr(importlib.import_module(f"amplan.{module}"), attr)
+    except (ImportError, AttributeError) as e:
+        warnings.append(f"amplan.{module}.{attr} is not available ({type(e).__name__}: {e}); "
+                        f"{'verification' if module == 'verify' else 'plots'} skipped")
+        return None
+
+
+def _remove_stale(out: Path, keep: set[str]) -> None:
+    for name in OWNED_FILES:
+        if name not in keep:
+            try:
+                (out / name).unlink()
+                log.debug("removed stale %s", out / name)
+            except FileNotFoundError:
+                pass
+
+
+def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> dict:
+    """Plan one mission and write its files into `out`; returns the outcome's fields."""
+    from .atomic import write_text
+    from .export import write_mcap
+    from .planner import plan_mission
+    from .summary import summary_dict, summary_json, table
+    from .vehicle.model import VehicleModel
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    res = plan_mission(mission, mode=opts.mode, toppra=opts.toppra)
+    timings["plan_s"] = time.perf_counter() - t
+    summary = summary_dict(res)
+    t = time.perf_counter()
+    write_text(out / "summary.json", summary_json(res))
+    written = {"summary.json"}
+    fields: dict = {"status": res.status, "exit_code": 0 if res.status == "ok" else 1,
+                    "segment_table": table(res), "timings": timings}
+    binding = [(s.name, s.binding) for s in res.segments]
+    longest = max(res.segments, key=lambda s: s.T, default=None)
+    limiting = f"{longest.binding}@{longest.name}" if longest is not None and longest.T > 0 \
+        else "none"
+    tracking = None
+    if res.status != "ok":
+        err = res.error
+        binding.append((err.waypoint, err.constraint))
+        fields.update(binding=tuple(binding), limiting=f"{err.constraint}@{err.waypoint}",
+                      message=str(err))
+        timings["write_s"] = time.perf_counter() - t
+    else:
+        fields.update(binding=tuple(binding), limiting=limiting,
+                      total_duration_s=summary["total_duration_s"])
+        write_mcap(res.plan, VehicleModel(mission.vehicle), out / "plan.mcap",
+                   start_time_ns=opts.start_time_ns, mission=mission)
+        written.add("plan.mcap")
+        timings["write_s"] = time.perf_counter() - t
+        if opts.verify:
+            tracking = _verify(mission, opts, out, fields, timings, written, warnings)
+    _remove_stale(out, written)
+
+    if opts.plots:
+        make_plots = _optional("report", "make_plots", warnings)
+        if make_plots is not None:
+            t = time.perf_counter()
+            try:
+                make_plots(res, out / "plots", tracking=tracking)
+            except Exception as e:  # plots are a by-product: never fail the mission for them
+                log.debug("plots failed", exc_info=True)
+                warnings.append(f"{mission.name}: plots failed ({type(e).__name__}: {e})")
+            timings["plots_s"] = time.perf_counter() - t
+    return fields
+
+
+def _verify(mission, opts: BatchOptions, out: Path, fields: dict, timings: dict, written: set,
+            warnings: list[str]):
+    """Run amplan.verify on out/plan.mcap (when the module exists); returns the tracking."""
+    run_verify = _optional("verify", "run_verify", warnings)
+    if run_verify is None:
+        return None
+    t = time.perf_counter()
+    tracking = None
+    try:
+        vo = run_verify(out / "plan.mcap", out / "verify.json", mission=mission,
+                        feedforward=opts.feedforward)
+    except AmplanError as e:
+        fields.update(verify_passed=False, verify_message=f"verification error: {e}", exit_code=1)
+    else:
+        tracking = vo.tracking
+        written.add("verify.json")
+        fields.update(verify_passed=bool(vo.passed), exit_code=0 if vo.passed else 1,
+                      verify_message=vo.message or _failures(vo.report))
+    timings["verify_s"] = time.perf_counter() - t
+    return tracking
+
+
+def _failures(report: dict | None) -> str:
+    if not isinstance(report, dict):
+        return ""
+    f = report.get("failures")
+    if isinstance(f, list) and f:
+        return "; ".join(str(x) for x in f)
+    return "within tolerance" if report.get("passed") else "verification failed"
+
+
+def _read_tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file() and not p.name.startswith(".")}
+
+
+def run_mission(mission, opts: BatchOptions) -> MissionOutcome:
+    """Plan, write, verify and plot one mission (see the module docstring). Never raises for a
+    problem of this mission: it is reported in the outcome (status, exit_code, message)."""
+    with _LOCK:
+        t0 = time.perf_counter()
+        warnings: list[str] = []
+        base = dict(name=mission.name, safe_name=mission.safe_name, file=str(mission.file),
+                    vehicle=mission.vehicle.name)
+        files = None
+        try:
+            if opts.ship_files:
+                with tempfile.TemporaryDirectory(prefix="amplan-") as tmp:
+                    out = Path(tmp) / mission.safe_name
+                    fields = _plan_into(mission, opts, out, warnings)
+                    files = _read_tree(out)
+            else:
+                fields = _plan_into(mission, opts, Path(opts.output) / mission.safe_name, warnings)
+        except Exception as e:
+            log.error("%s: %s: %s\n%s", mission.name, type(e).__name__, e, traceback.format_exc())
+            fields = {"status": "error", "exit_code": 2 if isinstance(e, InputError) else 1,
+                      "message": f"{type(e).__name__}: {e}", "timings": {}}
+        timings = dict(fields.pop("timings"))
+        timings["wall_s"] = time.perf_counter() - t0
+        return MissionOutcome(**base, **fields, timings=timings, files=files,
+                              warnings=tuple(warnings))
+
+
+def _init_worker(level: int) -> None:
+    """Logging in a local worker process (the parent's configuration is not inherited)."""
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s [%(processName)s]: %(message)s")
+    for noisy in ("cvxpy", "toppra", "matplotlib"):
+        logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
+
+
+# ---------------------------------------------------------------------------------- the client
+
+def default_jobs() -> int:
+    """CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _mp_context():
+    """forkserver (a clean server process that imported amplan once; workers fork from it,
+    never from a process with solver or model state in use), else spawn."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _store(outcome: MissionOutcome, output: Path) -> MissionOutcome:
+    """Write the shipped files of an outcome atomically under output/<safe_name>/."""
+    if outcome.files is None:
+        return outcome
+    from .atomic import write_bytes
+
+    out = Path(output) / outcome.safe_name
+    for rel, data in outcome.files.items():
+        write_bytes(out / rel, data)
+    if outcome.status != "error":
+        _remove_stale(out, set(outcome.files))
+    return replace(outcome, files=None)
+
+
+def _crashed(mission, message: str) -> MissionOutcome:
+    return MissionOutcome(mission.name, mission.safe_name, str(mission.file), mission.vehicle.name,
+                          "error", 1, message=message)
+
+
+def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
+              dask_address: str | None = None,
+              on_done: Callable[[MissionOutcome, int, int], None] | None = None,
+              log_level: int | None = None) -> BatchResult:
+    """Run every mission; returns the outcomes in the given order.
+
+    jobs: local worker processes (1: in this process). dask_address: a Dask scheduler
+    (e.g. tcp://host:8786) to submit to instead. on_done(outcome, n_done, n_total) is called in
+    this process as each mission finishes (in completion order). log_level: for local workers
+    (default: this process's root level). Raises BatchSetupError when the cluster is unreachable.
+    """
+    missions = list(missions)
+    n = len(missions)
+    results: list[MissionOutcome | None] = [None] * n
+    t0 = time.perf_counter()
+    done = 0
+
+    def finish(i: int, outcome: MissionOutcome) -> None:
+        nonlocal done
+        outcome = _store(outcome, opts.output)
+        for w in outcome.warnings:
+            if w not in seen:
+                seen.add(w)
+                log.warning("%s", w)
+        results[i] = outcome
+        done += 1
+        if on_done is not None:
+            on_done(outcome, done, n)
+
+    seen: set[str] = set()
+    if dask_address:
+        where = f"dask {dask_address}"
+        _run_dask(missions, replace(opts, ship_files=True), dask_address, finish)
+    elif jobs <= 1 or n <= 1:
+        where = "in-process"
+        for i, m in enumerate(missions):
+            finish(i, run_mission(m, replace(opts, ship_files=False)))
+    else:
+        workers = min(jobs, n)
+        where = f"{workers} local processes"
+        local = replace(opts, output=Path(opts.output).resolve(), ship_files=False)
+        level = logging.getLogger().getEffectiveLevel() if log_level is None else log_level
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                                 initializer=_init_worker, initargs=(level,)) as ex:
+            futures = {ex.submit(run_mission, m, local): i for i, m in enumerate(missions)}
+            for f in as_completed(futures):
+                i = futures[f]
+                try:
+                    outcome = f.result()
+                except BrokenProcessPool as e:
+                    outcome = _crashed(missions[i], f"worker process died: {e}")
+                finish(i, outcome)
+    return BatchResult(tuple(results), time.perf_counter() - t0, where)
+
+
+def _run_dask(missions, opts: BatchOptions, address: str, finish) -> None:
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError as e:
+        raise BatchSetupError(f"--dask: the 'distributed' package is not installed ({e})") from None
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise BatchSetupError(f"--dask: cannot connect to the Dask scheduler at {address}: "
+                              f"{type(e).__name__}: {e}") from None
+    with client:
+        log.info("dask: %s, %d workers", address, len(client.scheduler_info().get("workers", {})))
+        futures = {}
+        for i, m in enumerate(missions):
+            f = client.submit(run_mission, m, opts, pure=False,
+                              key=f"amplan-{m.safe_name}-{os.getpid()}-{time.monotonic_ns()}")
+            futures[f.key] = (i, f)
+        for f in dask_completed([f for _, f in futures.values()]):
+            i, _ = futures[f.key]
+            try:
+                outcome = f.result()
+            except Exception as e:  # the task died on the worker (e.g. worker lost)
+                outcome = _crashed(missions[i], f"dask task failed: {type(e).__name__}: {e}")
+            finish(i, outcome)
+
+
+# ---------------------------------------------------------------------------------- reporting
+
+def outcome_line(o: MissionOutcome) -> str:
+    """One line for the progress log."""
+    dur = f"{o.total_duration_s:.2f} s" if o.total_duration_s is not None else "-"
+    ver = "" if o.verify_passed is None else f", verify {o.verify_verdict}"
+    why = f": {o.message}" if o.message else ""
+    return (f"{o.name}: {o.status}{why} ({dur}{ver}, "
+            f"{o.timings.get('wall_s', 0.0):.1f} s wall)")
+
+
+def outcome_table(outcomes: Sequence[MissionOutcome]) -> str:
+    """The final table: every mission with status, duration, binding constraint, verify verdict,
+    wall time."""
+    w = max([len("mission")] + [len(o.name) for o in outcomes])
+    rows = [f"{'mission':{w}s}  {'status':10s} {'duration [s]':>12s}  {'binding':32s} "
+            f"{'verify':6s} {'wall [s]':>8s}"]
+    for o in outcomes:
+        dur = f"{o.total_duration_s:12.3f}" if o.total_duration_s is not None else f"{'-':>12s}"
+        rows.append(f"{o.name:{w}s}  {o.status:10s} {dur}  {o.limiting[:32]:32s} "
+                    f"{o.verify_verdict:6s} {o.timings.get('wall_s', 0.0):8.2f}")
+    return "\n".join(rows)
+
+
+def failure_text(o: MissionOutcome) -> str | None:
+    """Why a mission failed (None when it passed)."""
+    if o.status == "infeasible":
+        return o.message or "infeasible"
+    if o.status == "error":
+        return o.message or "error"
+    if o.verify_passed is False:
+        return f"verification failed: {o.verify_message or 'tolerance exceeded'}"
+    return None
+
+
+def junit_xml(outcomes: Sequence[MissionOutcome], wall_s: float | None = None,
+              suite: str = "amplan.plan") -> bytes:
+    """JUnit XML: one testsuite, one testcase per mission (classname amplan.<vehicle>, name the
+    mission, time its wall time); <failure> for an infeasible mission or a failed verification
+    (message: the reason), <error> for an unexpected error."""
+    fails = sum(1 for o in outcomes if o.status != "error" and failure_text(o) is not None)
+    errors = sum(1 for o in outcomes if o.status == "error")
+    total = sum(o.timings.get("wall_s", 0.0) for o in outcomes) if wall_s is None else wall_s
+    attrs = {"tests": str(len(outcomes)), "failures": str(fails), "errors": str(errors),
+             "skipped": "0", "time": f"{total:.3f}"}
+    root = ET.Element("testsuites", {"name": "amplan", **attrs})
+    ts = ET.SubElement(root, "testsuite", {
+        "name": suite, **attrs, "hostname": socket.gethostname(),
+        "timestamp": datetime.now(timezone.utc).replace(microsecond=0).isoformat()})
+    for o in outcomes:
+        tc = ET.SubElement(ts, "testcase", {"classname": f"amplan.{o.vehicle}", "name": o.name,
+                                            "time": f"{o.timings.get('wall_s', 0.0):.3f}",
+                                            "file": o.file})
+        why = failure_text(o)
+        if why is not None:
+            kind = ("error" if o.status == "error" else
+                    "infeasible" if o.status == "infeasible" else "verify")
+            el = ET.SubElement(tc, "error" if o.status == "error" else "failure",
+                               {"message": why, "type": kind})
+            el.text = why
+        out = [outcome_line(o)]
+        if o.segment_table:
+            out.append(o.segment_table)
+        ET.SubElement(tc, "system-out").text = "\n".join(out) + "\n"
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def write_junit(path: str | Path, result: BatchResult) -> Path:
+    """Write the JUnit report of a batch atomically; returns the path."""
+    from .atomic import write_bytes
+
+    write_bytes(path, junit_xml(result.outcomes, result.wall_s))
+    return Path(path)

@@ -1,0 +1,304 @@
+"""amplan verify: fly a plan.mcap in closed loop against the plant FMU and measure tracking.
+
+The plan is read back from the MCAP file (not from memory). A flight stack is emulated:
+setpoints are consumed at their MCAP rate with a zero-order hold (as PX4 does with offboard
+setpoints); a geometric SE(3) tracking controller on the base (Lee, Leok & McClamroch 2010) and
+joint servos run at 250 Hz; the rotor allocation f = D⁺[f_t, τ_b] saturates to [0, f_max]; the
+plant is the vehicle's FMU (CasADi forward dynamics, RK4 ≤ 1 ms inside fmi2DoStep).
+
+Feedforward modes:
+- none: position setpoints only (the base and joint loops see zero desired velocity); integral
+  action in every loop holds static loads, like PX4's and a servo's PID;
+- velocity: + base and joint velocity setpoints (the paper's "velocity FF");
+- full: + base acceleration, attitude and body-rate setpoints, the planned thrust vector
+  f_t R_d e3, body torques τ_b and joint efforts τ_η from the flatness map.
+
+Gains (documented, tuned once for the shipped vehicles), with J the rigid-body inertia about the
+base origin and I_j = 1/(M⁻¹)_jj the effective joint inertia at the start configuration (Pinocchio CRBA; the
+other joints and the floating base free):
+position ω_n = 2 rad/s, ζ = 0.9, integral 0.4 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
+ω_n³/20 (none/velocity only); joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20 (none/velocity).
+Tracking errors are sampled at the MCAP sample times (actual state interpolated linearly
+between the two 250 Hz steps around each sample time).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import AmplanError, InputError
+from .verify_types import Tracking, VerifyOutcome
+
+log = logging.getLogger(__name__)
+SCHEMA = "amplan.verify/1"
+CONTROL_HZ = 250.0
+FEEDFORWARD = ("none", "velocity", "full")
+
+
+class VerifyError(AmplanError, RuntimeError):
+    """The co-simulation could not run (bad plan file, plant failure)."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    pos_wn: float = 2.0
+    pos_zeta: float = 0.9
+    pos_ki: float = 0.4
+    att_wn: float = 14.0
+    att_zeta: float = 0.8
+    joint_wn: float = 25.0
+    joint_zeta: float = 1.0
+    integral_div: float = 20.0
+
+
+def _quat_to_R(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _vee(S: np.ndarray) -> np.ndarray:
+    return np.array([S[2, 1], S[0, 2], S[1, 0]])
+
+
+def _R_from_z_yaw(z: np.ndarray, psi: float) -> np.ndarray:
+    yc = np.array([-math.sin(psi), math.cos(psi), 0.0])
+    xb = np.cross(yc, z)
+    xb /= np.linalg.norm(xb)
+    yb = np.cross(z, xb)
+    return np.column_stack([xb, yb, z])
+
+
+def _load_vehicle(rec):
+    from .vehicle.description import load_vehicle, parse_vehicle
+    from .yamlio import parse_yaml
+
+    f = rec.metadata.get("vehicle_file", "")
+    sha = rec.metadata.get("vehicle_sha256", "")
+    if f and Path(f).is_file():
+        desc = load_vehicle(f)
+        if desc.sha256 == sha:
+            return desc
+        log.warning("%s changed since planning; using the copy attached to the MCAP", f)
+    if not rec.vehicle_yaml:
+        raise VerifyError(f"{rec.path}: no vehicle description (file or attachment)")
+    return parse_vehicle(parse_yaml(rec.vehicle_yaml, f or "vehicle.yaml"))
+
+
+def _tolerances(rec, mission) -> dict:
+    from .mission.types import VerifyOptions
+
+    if mission is not None:
+        v = mission.verify
+    else:
+        v = VerifyOptions()
+        f = rec.metadata.get("mission_file", "")
+        try:
+            from .mission import load_missions
+
+            if f and Path(f).is_file():
+                for m in load_missions(f):
+                    if m.name == rec.mission_name:
+                        v = m.verify
+                        break
+        except InputError as e:
+            log.warning("cannot read the mission's verify tolerances from %s: %s", f, e)
+    return {"feedforward": v.feedforward, "tool_rms_m": v.tool_rms_m, "tool_max_m": v.tool_max_m,
+            "base_rms_m": v.base_rms_m, "base_max_m": v.base_max_m,
+            "final_tool_error_m": v.final_tool_error_m}
+
+
+def _scaled_parameters(desc, mass_scale: float, inertia_scale: float) -> dict:
+    params = {"base.mass": desc.base.mass * mass_scale}
+    idx = [(1, 1), (2, 2), (3, 3), (1, 2), (1, 3), (2, 3)]
+    for (i, j) in idx:
+        params[f"base.inertia[{i},{j}]"] = desc.base.inertia[i - 1, j - 1] * inertia_scale
+    for n, jt in enumerate(desc.joints, start=1):
+        params[f"link[{n}].mass"] = jt.link.mass * mass_scale
+        for (i, j) in idx:
+            params[f"link[{n}].inertia[{i},{j}]"] = jt.link.inertia[i - 1, j - 1] * inertia_scale
+    return params
+
+
+def _stats(err: np.ndarray) -> tuple[float, float]:
+    n = np.linalg.norm(err, axis=1)
+    return (float(np.sqrt(np.mean(n ** 2))) if n.size else 0.0, float(n.max()) if n.size else 0.0)
+
+
+def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforward: str | None = None,
+               plant: Path | None = None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
+               progress: Callable[[float], None] | None = None, gains: Gains = Gains()) -> VerifyOutcome:
+    """Co-simulate the plan in `mcap_path` and write verify.json (atomically) to `out_json`."""
+    import pinocchio as pin
+
+    from .export import read_mcap
+    from .plant.cache import ensure_fmu
+    from .plant.cosim import InitialState, PlantSim
+    from .vehicle.description import G
+    from .vehicle.model import VehicleModel
+
+    rec = read_mcap(mcap_path)
+    desc = _load_vehicle(rec)
+    vm = VehicleModel(desc)
+    tol = _tolerances(rec, mission)
+    ff = feedforward or tol.pop("feedforward")
+    tol.pop("feedforward", None)
+    if ff not in FEEDFORWARD:
+        raise InputError(f"--feedforward: expected one of {list(FEEDFORWARD)}, found {ff!r}")
+    if ff == "full" and not rec.has_feedforward:
+        log.info("%s carries no feedforward (kinematic plan): flying it with velocity feedforward",
+                 mcap_path)
+        ff = "velocity"
+    fmu_path = Path(plant) if plant is not None else ensure_fmu(desc).path
+    k, nrot = vm.k, vm.desc.n_rotors
+    N = rec.n_samples
+    rate = rec.rate_hz
+    dt = 1.0 / CONTROL_HZ
+    t_end = float(rec.t[-1])
+    n_steps = int(math.ceil(t_end / dt - 1e-9))
+
+    # nominal model quantities for the controller (it does not know the mismatch)
+    m_t = vm.m_t
+    q0 = np.concatenate([rec.base_position[0], rec.base_quat[0], rec.joint_position[0]])
+    M0 = pin.crba(vm.model, vm.data, q0)
+    M0 = np.triu(M0) + np.triu(M0, 1).T
+    J = M0[3:6, 3:6]
+    # effective joint inertia with the other joints and the floating base free: 1/(M⁻¹)_jj
+    Ij = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
+    Kp, Kv, Ki = gains.pos_wn ** 2, 2 * gains.pos_zeta * gains.pos_wn, gains.pos_ki
+    KR = J * gains.att_wn ** 2
+    Kw = J * 2 * gains.att_zeta * gains.att_wn
+    KRi = J * gains.att_wn ** 3 / gains.integral_div if ff != "full" else np.zeros((3, 3))
+    Kjp = Ij * gains.joint_wn ** 2
+    Kjd = Ij * 2 * gains.joint_zeta * gains.joint_wn
+    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div if ff != "full" else np.zeros(k)
+    Dp = vm.allocation_pinv
+    fmax = vm.f_max
+
+    if rec.rotor_thrust is not None:
+        f0 = rec.rotor_thrust[0]
+    else:
+        from .flatness import hover_inputs
+
+        f0 = hover_inputs(vm, rec.joint_position[0]).rotor_thrust[0]
+    init = InitialState(p=rec.base_position[0], quat=rec.base_quat[0], v=rec.base_velocity[0],
+                        omega=rec.body_rates[0], eta=rec.joint_position[0],
+                        deta=rec.joint_velocity[0], rotor_thrust=np.clip(f0, 0, fmax))
+    params = _scaled_parameters(desc, mass_scale, inertia_scale)
+    Rd_all = np.array([_quat_to_R(q) for q in rec.base_quat])
+    yaw_all = np.arctan2(Rd_all[:, 1, 0], Rd_all[:, 0, 0])
+
+    base_err = np.zeros((N, 3))
+    tool_err = np.zeros((N, 3))
+    sat = np.zeros(N, dtype=bool)
+    sat_time = 0.0
+    ip = np.zeros(3)
+    iR = np.zeros(3)
+    ij = np.zeros(k)
+    e3 = np.array([0.0, 0.0, 1.0])
+    wall0 = time.perf_counter()
+    try:
+        sim = PlantSim(fmu_path, initial_state=init, parameters=params)
+    except AmplanError:
+        raise
+    with sim:
+        s = sim.state()
+        prev = (0.0, s.p.copy(), s.tool_position.copy())
+        base_err[0] = s.p - rec.base_position[0]
+        tool_err[0] = s.tool_position - rec.tool_position[0]
+        next_i = 1
+        tnow = 0.0
+        for n in range(n_steps):
+            i = min(int(math.floor(tnow * rate + 1e-9)), N - 1)   # zero-order hold
+            R = s.R
+            w = s.omega
+            ep = s.p - rec.base_position[i]
+            ev = s.v - (rec.base_velocity[i] if ff != "none" else 0.0)
+            ip = np.clip(ip + ep * dt, -0.5, 0.5)
+            acc = -Kp * ep - Kv * ev - Ki * ip
+            if ff == "full":
+                F = m_t * acc + rec.thrust[i] * Rd_all[i][:, 2]
+            else:
+                F = m_t * (acc + G * e3)
+            if F[2] <= 0.1 * m_t * G:
+                F[2] = 0.1 * m_t * G
+            Rdes = _R_from_z_yaw(F / np.linalg.norm(F), yaw_all[i])
+            f_t = float(F @ R[:, 2])
+            eR = 0.5 * _vee(Rdes.T @ R - R.T @ Rdes)
+            wdes = rec.body_rates[i] if ff == "full" else np.zeros(3)
+            ew = w - R.T @ Rdes @ wdes
+            iR = np.clip(iR + eR * dt, -0.5, 0.5)
+            tau = -KR @ eR - Kw @ ew - KRi @ iR
+            tau = tau + (rec.torque[i] if ff == "full" else np.cross(w, J @ w))
+            cmd = Dp @ np.concatenate([[f_t], tau])
+            clipped = np.clip(cmd, 0.0, fmax)
+            saturated = bool(np.any(np.abs(clipped - cmd) > 1e-9))
+            if k:
+                ejp = rec.joint_position[i] - s.eta
+                ejv = (rec.joint_velocity[i] if ff != "none" else 0.0) - s.deta
+                ij = np.clip(ij + ejp * dt, -0.5, 0.5)
+                eff = Kjp * ejp + Kjd * ejv + Kji * ij
+                if ff == "full":
+                    eff = eff + rec.joint_effort[i]
+                eff = np.clip(eff, -vm.eta_effort, vm.eta_effort)
+            else:
+                eff = np.zeros(0)
+            sim.step(dt, clipped, eff)
+            tnow = (n + 1) * dt
+            s = sim.state()
+            if saturated:
+                sat_time += dt
+            while next_i < N and rec.t[next_i] <= tnow + 1e-12:
+                t0p, p0, tool0 = prev
+                a = (rec.t[next_i] - t0p) / (tnow - t0p)
+                base_err[next_i] = p0 + a * (s.p - p0) - rec.base_position[next_i]
+                tool_err[next_i] = tool0 + a * (s.tool_position - tool0) - rec.tool_position[next_i]
+                sat[next_i] = saturated
+                next_i += 1
+            prev = (tnow, s.p.copy(), s.tool_position.copy())
+            if progress is not None and n % 250 == 0:
+                progress(tnow / max(t_end, 1e-9))
+            if not np.all(np.isfinite(s.p)) or np.linalg.norm(ep) > 50.0:
+                raise VerifyError(f"{mcap_path}: the co-simulation diverged at t = {tnow:.2f} s "
+                                  f"(base error {np.linalg.norm(ep):.1f} m)")
+    wall = time.perf_counter() - wall0
+    tool_rms, tool_max = _stats(tool_err)
+    base_rms, base_max = _stats(base_err)
+    final = float(np.linalg.norm(tool_err[-1]))
+    segs = []
+    for row in rec.segments:
+        sel = rec.segment == row.index
+        tr, tm = _stats(tool_err[sel])
+        br, bm = _stats(base_err[sel])
+        segs.append({"index": int(row.index), "name": row.name, "tool_rms_m": round(tr, 6),
+                     "tool_max_m": round(tm, 6), "base_rms_m": round(br, 6), "base_max_m": round(bm, 6)})
+    checks = {"tool_rms_m": tool_rms, "tool_max_m": tool_max, "base_rms_m": base_rms,
+              "base_max_m": base_max, "final_tool_error_m": final}
+    failed = [f"{k_} {v:.4f} m > {tol[k_]:.4f} m" for k_, v in checks.items() if v > tol[k_]]
+    report = {
+        "schema": SCHEMA, "passed": not failed, "feedforward": ff, "plant": str(fmu_path),
+        "mission": rec.mission_name, "planner": rec.metadata.get("planner", ""),
+        "tool_rms_m": round(tool_rms, 6), "tool_max_m": round(tool_max, 6),
+        "base_rms_m": round(base_rms, 6), "base_max_m": round(base_max, 6),
+        "final_tool_error_m": round(final, 6), "rotor_saturation_s": round(sat_time, 4),
+        "realtime_factor": round(t_end / wall, 1) if wall > 0 else None,
+        "duration_s": round(t_end, 4), "mass_scale": mass_scale, "inertia_scale": inertia_scale,
+        "control_rate_hz": CONTROL_HZ, "setpoint_rate_hz": rate,
+        "tolerances": {k_: float(v) for k_, v in tol.items()},
+        "failures": failed, "segments": segs,
+    }
+    if out_json is not None:
+        from .atomic import write_text
+
+        write_text(out_json, json.dumps(report, indent=2) + "\n")
+    tracking = Tracking(rec.t, base_err, tool_err, rec.segment, sat)
+    return VerifyOutcome(not failed, report, tracking,
+                         "; ".join(failed) if failed else "within tolerance")

@@ -1,0 +1,60 @@
+"""`amplan verify PLAN.mcap`: closed-loop co-simulation of a plan with the plant FMU."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import AmplanError, InputError
+
+
+@click.command()
+@click.argument("plan", type=click.Path())
+@click.option("--plant", type=click.Path(), default=None,
+              help="Plant FMU to fly (default: the vehicle's cached FMU, built on demand).")
+@click.option("--feedforward", type=click.Choice(["none", "velocity", "full"]), default=None,
+              help="Feedforward used by the emulated flight stack (default: the mission's).")
+@click.option("--mass-scale", type=float, default=1.0, show_default=True,
+              help="Scale the plant's masses (model mismatch).")
+@click.option("--inertia-scale", type=float, default=1.0, show_default=True,
+              help="Scale the plant's inertias (model mismatch).")
+@click.option("-o", "--output", type=click.Path(), default=None,
+              help="verify.json path (default: next to the MCAP file).")
+def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
+    """Fly PLAN (an amplan plan.mcap) against the vehicle's FMU and write verify.json.
+
+    \b
+    Example:
+      amplan verify outputs/recon_4dof/plan.mcap --feedforward velocity
+    """
+    from .verify import run_verify
+
+    path = Path(plan)
+    if not path.is_file():
+        click.echo(f"error: {path}: expected a plan.mcap file, found no such file", err=True)
+        sys.exit(2)
+    if mass_scale <= 0 or inertia_scale <= 0:
+        click.echo("error: --mass-scale/--inertia-scale: expected > 0", err=True)
+        sys.exit(2)
+    out = Path(output) if output else path.with_name("verify.json")
+    try:
+        res = run_verify(path, out, feedforward=feedforward, plant=Path(plant) if plant else None,
+                         mass_scale=mass_scale, inertia_scale=inertia_scale)
+    except InputError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except AmplanError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(e.exit_code or 1)
+    r = res.report
+    click.echo(f"{r['mission']}: {'passed' if res.passed else 'FAILED'} (feedforward {r['feedforward']}, "
+               f"plant {Path(r['plant']).name})")
+    click.echo(f"  tool rms {r['tool_rms_m'] * 1e3:.1f} mm, max {r['tool_max_m'] * 1e3:.1f} mm, final "
+               f"{r['final_tool_error_m'] * 1e3:.1f} mm; base rms {r['base_rms_m'] * 1e3:.1f} mm, "
+               f"max {r['base_max_m'] * 1e3:.1f} mm; rotor saturation {r['rotor_saturation_s']:.2f} s; "
+               f"{r['realtime_factor']}× real time")
+    for f in r["failures"]:
+        click.echo(f"  exceeds tolerance: {f}", err=True)
+    click.echo(f"  wrote {out}")
+    sys.exit(0 if res.passed else 1)
