@@ -352,26 +352,31 @@ def plan_waypoint_mission(mission: Mission, duration_scale: dict[int, float] | N
         return WaypointPlanResult(mission, PLANNER, status, tuple(segments), plan, error, timing,
                                   limits=lim)
 
+    # all hover configurations first (IK only), so that the options can be checked against the
+    # segment count before anything is planned; an IK failure still reports the segments before it
+    steps, ik_error = [], None
     try:
         for step in hover_steps(vm, mission):
-            i = len(segments)
-            req = None
-            if durations is not None:
-                if i >= len(durations):
-                    raise ValueError(f"durations: {len(durations)} given, but the mission has "
-                                     f"more segments (segment {i} '{step.name}')")
-                req = float(durations[i])
+            steps.append(step)
+    except InfeasibleError as e:
+        ik_error = e
+    if ik_error is None:
+        if durations is not None and len(durations) != len(steps):
+            raise ValueError(f"durations: {len(durations)} given for {len(steps)} segments")
+        unknown = sorted(i for i in scale if not 0 <= i < len(steps))
+        if unknown:
+            raise ValueError(f"duration_scale: segment indices {unknown} out of range "
+                             f"0..{len(steps) - 1}")
+    try:
+        for i, step in enumerate(steps):
+            req = float(durations[i]) if durations is not None and i < len(durations) else None
             segments.append(plan_waypoint_segment(vm, mission, lim, i, step, req,
                                                   float(scale.get(i, 1.0))))
+        if ik_error is not None:
+            raise ik_error
     except InfeasibleError as e:
         log.info("mission %s infeasible (waypoint baseline): %s", mission.name, e)
         return result("infeasible", None, e, {"total": (time.perf_counter() - t_all) * 1e3})
-    if durations is not None and len(durations) != len(segments):
-        raise ValueError(f"durations: {len(durations)} given for {len(segments)} segments")
-    unknown = sorted(i for i in scale if not 0 <= i < len(segments))
-    if unknown:
-        raise ValueError(f"duration_scale: segment indices {unknown} out of range "
-                         f"0..{len(segments) - 1}")
     t_plan = (time.perf_counter() - t_all) * 1e3
     ts = time.perf_counter()
     plan = sample_waypoint_plan(vm, mission, segments)

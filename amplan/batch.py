@@ -46,7 +46,8 @@ log = logging.getLogger(__name__)
 OWNED_FILES = ("summary.json", "plan.mcap", "verify.json")
 #: Modules imported once by the forkserver before it forks workers (imports only, no solver or
 #: model state in use: the workers start warm without inheriting anything mid-use).
-PRELOAD = ["amplan.batch", "amplan.planner", "amplan.summary", "amplan.export"]
+PRELOAD = ["amplan.batch", "amplan.planner", "amplan.summary", "amplan.export", "pinocchio",
+           "cvxpy", "toppra", "matplotlib"]
 
 # One mission at a time per process: Dask workers may run several tasks in threads of one
 # process, and matplotlib's pyplot, CVXPY's canonicalisation caches and Pinocchio data are not
@@ -376,7 +377,7 @@ def _run_dask(missions, opts: BatchOptions, address: str, finish) -> None:
     except ImportError as e:
         raise BatchSetupError(f"--dask: the 'distributed' package is not installed ({e})") from None
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = Client(address, timeout="10s")
     except (OSError, TimeoutError, ValueError) as e:
         raise BatchSetupError(f"--dask: cannot connect to the Dask scheduler at {address}: "
                               f"{type(e).__name__}: {e}") from None
@@ -399,12 +400,11 @@ def _run_dask(missions, opts: BatchOptions, address: str, finish) -> None:
 # ---------------------------------------------------------------------------------- reporting
 
 def outcome_line(o: MissionOutcome) -> str:
-    """One line for the progress log."""
+    """One line for the log: name, status, file, duration, what limits it, verdict, wall time."""
     dur = f"{o.total_duration_s:.2f} s" if o.total_duration_s is not None else "-"
     ver = "" if o.verify_passed is None else f", verify {o.verify_verdict}"
-    why = f": {o.message}" if o.message else ""
-    return (f"{o.name}: {o.status}{why} ({dur}{ver}, "
-            f"{o.timings.get('wall_s', 0.0):.1f} s wall)")
+    return (f"{o.name}: {o.status}  ({o.file}) {dur}, {o.limiting}{ver}, "
+            f"{o.timings.get('wall_s', 0.0):.1f} s wall")
 
 
 def outcome_table(outcomes: Sequence[MissionOutcome]) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import sys
+import textwrap
 from pathlib import Path
 
 import click
@@ -98,8 +99,8 @@ def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, st
       amplan plan tasks/recon_4dof.yaml --no-verify --no-plots
       amplan plan tasks/ --dask tcp://scheduler:8786
     """
-    from .batch import BatchOptions, BatchSetupError, default_jobs, outcome_line, outcome_table, \
-        run_batch, write_junit
+    from .batch import BatchOptions, BatchSetupError, default_jobs, failure_text, outcome_line, \
+        outcome_table, run_batch, write_junit
 
     try:
         loaded = _load_all(missions)
@@ -113,17 +114,20 @@ def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, st
     bar = None
     if not quiet and sys.stderr.isatty() and len(loaded) > 1:
         bar = click.progressbar(length=len(loaded), label="planning", file=sys.stderr,
-                                show_pos=True, item_show_func=lambda s: s)
+                                show_pos=True, show_eta=False, item_show_func=lambda s: s)
 
     def on_done(o, n_done, n_total):
+        # on a terminal: a progress bar (details after it); otherwise (CI) a line per mission
         if bar is not None:
             bar.update(1, o.name)
-        elif not quiet:
-            click.echo(f"[{n_done}/{n_total}] {outcome_line(o)}", err=True)
-        if verbose and o.segment_table:
-            click.echo(o.segment_table, err=True)
-        if quiet and o.exit_code:
-            click.echo(f"error: {outcome_line(o)}", err=True)
+            return
+        if not quiet:
+            click.echo(f"[{n_done}/{n_total}] {outcome_line(o)}")
+            if verbose and o.segment_table:
+                click.echo(textwrap.indent(o.segment_table, "    "))
+        why = failure_text(o)
+        if why:
+            click.echo(f"  {o.name}: {why}", err=True)
 
     try:
         with bar if bar is not None else contextlib.nullcontext():
@@ -131,13 +135,20 @@ def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, st
                                dask_address=dask_address, on_done=on_done)
     except BatchSetupError as e:
         _fail_input(e)
+    if bar is not None:
+        for o in result.outcomes:
+            if verbose and o.segment_table:
+                click.echo(f"{o.name}:\n" + textwrap.indent(o.segment_table, "    "))
+            why = failure_text(o)
+            if why:
+                click.echo(f"  {o.name}: {why}", err=True)
     if junit:
         write_junit(junit, result)
     if not quiet:
         click.echo(outcome_table(result.outcomes))
-        bad = [o for o in result.outcomes if o.exit_code]
-        click.echo(f"{len(result.outcomes)} missions, {len(bad)} failed, "
-                   f"{result.wall_s:.1f} s wall ({result.where}); outputs in {output}"
+        bad = sum(1 for o in result.outcomes if o.exit_code)
+        click.echo(f"{len(result.outcomes)} missions, {bad} failed, {result.wall_s:.1f} s wall "
+                   f"({result.where}); outputs in {output}"
                    + (f"; JUnit report {junit}" if junit else ""))
     sys.exit(result.exit_code)
 

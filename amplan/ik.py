@@ -89,6 +89,22 @@ def _wrap_near(psi: float, ref: float) -> float:
     return ref + (psi - ref + np.pi) % (2 * np.pi) - np.pi
 
 
+def _closest_on_manifold(x, x_prev, w, lo, hi, resid):
+    """Among the configurations with the same tool orientation (redundant arm), the one closest
+    to the previous configuration: min ‖w (x − x_prev)‖² s.t. orientation residual = 0 (SLSQP)."""
+    from scipy.optimize import minimize
+
+    bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b)
+              for a, b in zip(lo, hi)]
+    r = minimize(lambda z: float(np.sum((w * (z - x_prev)) ** 2)), x,
+                 jac=lambda z: 2 * w * w * (z - x_prev), method="SLSQP", bounds=bounds,
+                 constraints=[{"type": "eq", "fun": lambda z: resid(z, 0.0)[:3]}],
+                 options={"ftol": 1e-14, "maxiter": 200})
+    if r.success and np.linalg.norm(resid(r.x, 0.0)[:3]) <= ORIENTATION_TOL:
+        return r.x
+    return x
+
+
 def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarray,
           prev_psi: float, prev_eta: np.ndarray, fixed: dict[int, float] | None = None,
           weights: np.ndarray | None = None) -> HoverConfig:
@@ -149,6 +165,9 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
         if best[2] <= ORIENTATION_TOL:
             break  # the local solution from the previous configuration is the closest one
     _, x, err = best
+    if err <= ORIENTATION_TOL and len(x) > 3:
+        x = _closest_on_manifold(x, x_prev, w_free, lo, hi, resid)
+        err = float(np.linalg.norm(resid(x, 0.0)[:3]))
     if err > ORIENTATION_TOL:
         case, dirs = classify(vm)
         realize = {1: "Rz(ψ)·R_bt (roll and pitch fixed by the base/boom)",

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -62,14 +63,23 @@ def _segment_boxes(mission: Mission, corridor: tuple[Box, ...]) -> tuple[Box, ..
     return boxes
 
 
+def com_margin_world(vm: VehicleModel, tilt: float) -> np.ndarray:
+    """Bound on |R_eb c(η)| per E axis, m (3,): the paper's d_CoM is per B axis; any yaw mixes
+    x and y, and a tilt up to arccos(cos² tilt) mixes the horizontal and vertical parts."""
+    d = vm.d_com
+    h = float(np.hypot(d[0], d[1]))
+    st = math.sin(math.acos(math.cos(tilt) ** 2))
+    return np.array([h + st * d[2], h + st * d[2], d[2] + st * h])
+
+
 def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray,
-              end: np.ndarray, waypoint: str) -> tuple[Box, ...]:
-    """p_ec boxes for the QP: tightened by d_am + d_CoM (eq. 11); a box is widened just enough
-    to contain a hover end point that the conservative d_CoM excludes (the exact corridor check
-    on the base decides)."""
+              end: np.ndarray, waypoint: str, tilt: float) -> tuple[Box, ...]:
+    """p_ec boxes for the QP: tightened by d_am + d_CoM (eq. 11, d_CoM rotated into E, see
+    com_margin_world); a box is widened just enough to contain a hover end point that the
+    conservative margin excludes (the exact corridor check on the base decides)."""
     if boxes is None:
         return (Box(np.full(3, -spatial.BIG), np.full(3, spatial.BIG)),)
-    margin = vm.desc.d_am + vm.d_com
+    margin = vm.desc.d_am + com_margin_world(vm, tilt)
     out = []
     for j, b in enumerate(boxes):
         lo, hi = b.lo + margin, b.hi - margin
@@ -116,7 +126,7 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
         return SegmentResult(index, name, gripper, start, end, None, boxes or (), 0.0, 0.0, 0.0,
                              None, hold_s, {"ik": ik_ms, "spatial": 0.0, "temporal": 0.0,
                                             "toppra": 0.0, "total": ik_ms})
-    qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name)
+    qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name, mission.limits.tilt)
     problem = spatial.SpatialProblem(s0, s1, qp_boxes, vm.eta_lower, vm.eta_upper,
                                      spatial.breaks_for(s0[:3], s1[:3], qp_boxes))
     sp = spatial.solve(problem, opts.order, opts.hover_derivatives, opts.weights, mode=mode,

@@ -69,7 +69,7 @@ def figure_size(name: str, k: int = 0, n_segments: int = 1) -> tuple[float, floa
         return _W, 0.9 + 2.6 * rows
     return {"flat_outputs.png": (_W, 8.5), "base.png": (_W, 9.0), "body_rates.png": (_W, 7.0),
             "rotors.png": (_W, 8.5), "tracking.png": (_W, 6.5),
-            "path3d.png": (_W, 6.0)}[name]
+            "path3d.png": (_W, 5.4)}[name]
 
 
 def _margin_cols(n: int) -> int:
@@ -163,7 +163,8 @@ def _flat_outputs(plan: SampledPlan, title: str, desc):
     joints = desc.joints
     groups = [("revolute", "η revolute [rad]"), ("prismatic", "η prismatic [m]")]
     groups = [(kind, lab) for kind, lab in groups if any(j.kind == kind for j in joints)]
-    fig = _figure("flat_outputs.png", f"{title} — flat outputs σ = [p_ec, ψ, η]")
+    fig = _figure("flat_outputs.png", f"{title} — flat outputs σ = [p_ec, ψ, η]" if joints
+                  else f"{title} — flat outputs σ = [p_ec, ψ] (k = 0: no arm joints)")
     n = 2 + len(groups)
     axs = fig.subplots(n, 1, sharex=True, height_ratios=[1.3, 1.0] + [1.3] * len(groups))
     ax = axs[0]
@@ -185,9 +186,6 @@ def _flat_outputs(plan: SampledPlan, title: str, desc):
         ax.set_ylabel(lab)
         _shade(ax, plan)
         _legend(ax)
-    if not groups:
-        axs[1].text(0.01, 0.04, "no arm joints (k = 0): σ = [p_ec, ψ]",
-                    transform=axs[1].transAxes, fontsize=7.5, color="0.3")
     axs[-1].set_xlabel("t [s]")
     return fig
 
@@ -327,7 +325,8 @@ def _tracking(plan: SampledPlan | None, tr: Tracking, title: str):
             ax = axs[r, c]
             if plan is not None:
                 _shade(ax, plan, label=(r == 0 and c == 0))
-            ax.plot(t, y, color="C0" if r == 0 else "C3", label=lab)
+            ax.plot(t, y, color="C0" if r == 0 else "C3",
+                    label=f"{who} error" if c == 0 else None)
             if c < 2:
                 ax.axhline(0.0, color="0.3", lw=0.7)
             if sat is not None and sat.any():
@@ -402,7 +401,7 @@ def _margins(result: PlanResult, title: str):
             if v > hi:
                 txt = f"{txt} ▸" if math.isfinite(v) else txt
             if is_bind:
-                txt = f"{txt}  binding" + (f" ({m.detail})" if m.detail else "")
+                txt = f"{txt}  ◀ binding: {name}" + (f" ({m.detail})" if m.detail else "")
             ax.text(max(shown, 0.0) + 0.015, yi, txt, va="center",
                     fontsize=6.8 if is_bind else 6.3,
                     fontweight="bold" if is_bind else "normal",
@@ -443,9 +442,25 @@ def _unique_boxes(plan: SampledPlan) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def _target_labels(plan: SampledPlan, dims: int) -> list[tuple[np.ndarray, str]]:
+    """Segment numbers of the tool targets, merged where targets coincide in the first `dims`
+    coordinates (e.g. a gripper actuation, or a vertical approach seen from above)."""
+    placed: list[tuple[np.ndarray, list[str]]] = []
+    for s in plan.segments:
+        q = np.asarray(s.target_position, float)
+        for r, labs in placed:
+            if np.linalg.norm(q[:dims] - r[:dims]) < 0.05:
+                labs.append(str(s.index + 1))
+                break
+        else:
+            placed.append((q, [str(s.index + 1)]))
+    return [(q, ",".join(labs)) for q, labs in placed]
+
+
 def _path3d(plan: SampledPlan, title: str):
     fig = _figure("path3d.png", f"{title} — paths in the world frame E (ENU)")
-    gs = fig.add_gridspec(1, 2, width_ratios=[1.15, 1.0])
+    fig.get_layout_engine().set(wspace=0.06)
+    gs = fig.add_gridspec(1, 2, width_ratios=[1.5, 1.0])
     ax = fig.add_subplot(gs[0], projection="3d")
     top = fig.add_subplot(gs[1])
     kin = plan.kin
@@ -466,19 +481,13 @@ def _path3d(plan: SampledPlan, title: str):
                    label="tool targets (segment no.)")
         top.scatter(tg[:, 0], tg[:, 1], color="k", marker="x", s=28, zorder=5,
                     label="tool targets (segment no.)")
-        placed: list[tuple[np.ndarray, list[str]]] = []
-        for s in plan.segments:   # one label per distinct target ("2,3": gripper actuation)
-            q = np.asarray(s.target_position, float)
-            for r, labs in placed:
-                if np.linalg.norm(q - r) < 0.02:
-                    labs.append(str(s.index + 1))
-                    break
-            else:
-                placed.append((q, [str(s.index + 1)]))
-        for q, labs in placed:
-            txt = ",".join(labs)
-            top.annotate(txt, q[:2], textcoords="offset points", xytext=(4, 3), fontsize=7)
-            ax.text(q[0], q[1], q[2], f" {txt}", fontsize=7)
+        for axis, dims in ((ax, 3), (top, 2)):  # one label per distinct target: "2,3"
+            for q, txt in _target_labels(plan, dims):
+                if dims == 3:
+                    axis.text(q[0], q[1], q[2], f" {txt}", fontsize=7)
+                else:
+                    axis.annotate(txt, q[:2], textcoords="offset points", xytext=(4, 3),
+                                  fontsize=7)
     p0 = plan.tool_position[0]
     ax.scatter(*p0, color="#d62728", marker="o", s=18, depthshade=False, label="tool start")
     top.scatter(p0[0], p0[1], color="#d62728", marker="o", s=18, zorder=5, label="tool start")

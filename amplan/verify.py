@@ -16,8 +16,10 @@ Feedforward modes:
 Gains (documented, tuned once for the shipped vehicles), with J the rigid-body inertia about the
 base origin and I_j = 1/(M⁻¹)_jj the effective joint inertia at the start configuration (Pinocchio CRBA; the
 other joints and the floating base free):
-position ω_n = 2 rad/s, ζ = 0.9, integral 0.4 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
-ω_n³/20 (none/velocity only); joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20 (none/velocity).
+position ω_n = 2 rad/s, ζ = 0.9, integral 2.5 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
+ω_n³/20; joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20. Before t = 0 the vehicle hovers at
+the start setpoint for 3 s (the mission starts from a settled hover, integrators converged —
+this matters for a mismatched plant); errors are recorded from t = 0.
 Tracking errors are sampled at the MCAP sample times (actual state interpolated linearly
 between the two 250 Hz steps around each sample time).
 """
@@ -50,7 +52,8 @@ class VerifyError(AmplanError, RuntimeError):
 class Gains:
     pos_wn: float = 2.0
     pos_zeta: float = 0.9
-    pos_ki: float = 0.4
+    pos_ki: float = 2.5
+    settle_s: float = 3.0
     att_wn: float = 14.0
     att_zeta: float = 0.8
     joint_wn: float = 25.0
@@ -69,12 +72,20 @@ def _vee(S: np.ndarray) -> np.ndarray:
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
+def _cross3(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs ~20 µs a call on tiny arrays)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _R_from_z_yaw(z: np.ndarray, psi: float) -> np.ndarray:
-    yc = np.array([-math.sin(psi), math.cos(psi), 0.0])
-    xb = np.cross(yc, z)
-    xb /= np.linalg.norm(xb)
-    yb = np.cross(z, xb)
-    return np.column_stack([xb, yb, z])
+    """R with third column z and ZYX yaw psi: x_b ∝ y_c × z (as in the flatness map)."""
+    c, s_ = math.cos(psi), math.sin(psi)
+    z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
+    x0, x1, x2 = c * z2, s_ * z2, -s_ * z1 - c * z0   # y_c × z with y_c = (−s, c, 0)
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / n, x1 / n, x2 / n
+    y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+    return np.array([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
 
 
 def _load_vehicle(rec):
@@ -176,10 +187,10 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     Kp, Kv, Ki = gains.pos_wn ** 2, 2 * gains.pos_zeta * gains.pos_wn, gains.pos_ki
     KR = J * gains.att_wn ** 2
     Kw = J * 2 * gains.att_zeta * gains.att_wn
-    KRi = J * gains.att_wn ** 3 / gains.integral_div if ff != "full" else np.zeros((3, 3))
+    KRi = J * gains.att_wn ** 3 / gains.integral_div
     Kjp = Ij * gains.joint_wn ** 2
     Kjd = Ij * 2 * gains.joint_zeta * gains.joint_wn
-    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div if ff != "full" else np.zeros(k)
+    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div
     Dp = vm.allocation_pinv
     fmax = vm.f_max
 
@@ -209,20 +220,19 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         sim = PlantSim(fmu_path, initial_state=init, parameters=params)
     except AmplanError:
         raise
+    n_settle = int(round(gains.settle_s / dt))
     with sim:
         s = sim.state()
-        prev = (0.0, s.p.copy(), s.tool_position.copy())
-        base_err[0] = s.p - rec.base_position[0]
-        tool_err[0] = s.tool_position - rec.tool_position[0]
-        next_i = 1
-        tnow = 0.0
-        for n in range(n_steps):
-            i = min(int(math.floor(tnow * rate + 1e-9)), N - 1)   # zero-order hold
+        next_i = 0
+        tnow = -n_settle * dt
+        prev = (tnow, s.p.copy(), s.tool_position.copy())
+        for n in range(-n_settle, n_steps):
+            i = max(0, min(int(math.floor(tnow * rate + 1e-9)), N - 1))   # zero-order hold
             R = s.R
             w = s.omega
             ep = s.p - rec.base_position[i]
             ev = s.v - (rec.base_velocity[i] if ff != "none" else 0.0)
-            ip = np.clip(ip + ep * dt, -0.5, 0.5)
+            ip = np.minimum(np.maximum(ip + ep * dt, -0.5), 0.5)
             acc = -Kp * ep - Kv * ev - Ki * ip
             if ff == "full":
                 F = m_t * acc + rec.thrust[i] * Rd_all[i][:, 2]
@@ -230,31 +240,31 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
                 F = m_t * (acc + G * e3)
             if F[2] <= 0.1 * m_t * G:
                 F[2] = 0.1 * m_t * G
-            Rdes = _R_from_z_yaw(F / np.linalg.norm(F), yaw_all[i])
+            Rdes = _R_from_z_yaw(F / math.sqrt(float(F @ F)), yaw_all[i])
             f_t = float(F @ R[:, 2])
             eR = 0.5 * _vee(Rdes.T @ R - R.T @ Rdes)
             wdes = rec.body_rates[i] if ff == "full" else np.zeros(3)
             ew = w - R.T @ Rdes @ wdes
-            iR = np.clip(iR + eR * dt, -0.5, 0.5)
+            iR = np.minimum(np.maximum(iR + eR * dt, -0.5), 0.5)
             tau = -KR @ eR - Kw @ ew - KRi @ iR
-            tau = tau + (rec.torque[i] if ff == "full" else np.cross(w, J @ w))
+            tau = tau + (rec.torque[i] if ff == "full" else _cross3(w, J @ w))
             cmd = Dp @ np.concatenate([[f_t], tau])
-            clipped = np.clip(cmd, 0.0, fmax)
+            clipped = np.minimum(np.maximum(cmd, 0.0), fmax)
             saturated = bool(np.any(np.abs(clipped - cmd) > 1e-9))
             if k:
                 ejp = rec.joint_position[i] - s.eta
                 ejv = (rec.joint_velocity[i] if ff != "none" else 0.0) - s.deta
-                ij = np.clip(ij + ejp * dt, -0.5, 0.5)
+                ij = np.minimum(np.maximum(ij + ejp * dt, -0.5), 0.5)
                 eff = Kjp * ejp + Kjd * ejv + Kji * ij
                 if ff == "full":
                     eff = eff + rec.joint_effort[i]
-                eff = np.clip(eff, -vm.eta_effort, vm.eta_effort)
+                eff = np.minimum(np.maximum(eff, -vm.eta_effort), vm.eta_effort)
             else:
                 eff = np.zeros(0)
             sim.step(dt, clipped, eff)
             tnow = (n + 1) * dt
             s = sim.state()
-            if saturated:
+            if saturated and tnow > 0:
                 sat_time += dt
             while next_i < N and rec.t[next_i] <= tnow + 1e-12:
                 t0p, p0, tool0 = prev
@@ -264,9 +274,9 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
                 sat[next_i] = saturated
                 next_i += 1
             prev = (tnow, s.p.copy(), s.tool_position.copy())
-            if progress is not None and n % 250 == 0:
+            if progress is not None and n % 250 == 0 and n >= 0:
                 progress(tnow / max(t_end, 1e-9))
-            if not np.all(np.isfinite(s.p)) or np.linalg.norm(ep) > 50.0:
+            if not (abs(ep[0]) + abs(ep[1]) + abs(ep[2]) < 50.0):   # also catches NaN
                 raise VerifyError(f"{mcap_path}: the co-simulation diverged at t = {tnow:.2f} s "
                                   f"(base error {np.linalg.norm(ep):.1f} m)")
     wall = time.perf_counter() - wall0
@@ -289,7 +299,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         "tool_rms_m": round(tool_rms, 6), "tool_max_m": round(tool_max, 6),
         "base_rms_m": round(base_rms, 6), "base_max_m": round(base_max, 6),
         "final_tool_error_m": round(final, 6), "rotor_saturation_s": round(sat_time, 4),
-        "realtime_factor": round(t_end / wall, 1) if wall > 0 else None,
+        "realtime_factor": round((t_end + n_settle * dt) / wall, 1) if wall > 0 else None,
         "duration_s": round(t_end, 4), "mass_scale": mass_scale, "inertia_scale": inertia_scale,
         "control_rate_hz": CONTROL_HZ, "setpoint_rate_hz": rate,
         "tolerances": {k_: float(v) for k_, v in tol.items()},

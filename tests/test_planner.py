@@ -27,7 +27,7 @@ from amplan.errors import InfeasibleError
 from amplan.flatness import hover_inputs
 from amplan.mission import load_missions
 from amplan.mission.types import Box
-from amplan.planner import plan_mission
+from amplan.planner import com_margin_world, plan_mission
 from amplan.summary import SCHEMA, summary_dict, summary_json
 from amplan.vehicle import VehicleModel
 
@@ -261,8 +261,8 @@ def _branches(rpy):
 ])
 def test_redundancy_resolution_prefers_the_closest_configuration(branch, prev_psi, prev_eta):
     """Case 3 redundancy: two (ψ, roll) branches and a 2-D family of pitch joints. From a previous
-    configuration near either branch, IK returns that branch and (nearly) the closest pitch
-    joints; the other branch and the rest of the family are farther."""
+    configuration near either branch, IK returns that branch and the closest pitch joints (the
+    projection onto Σ η_i = θ); the other branch and the rest of the family are farther."""
     vm = model("am4dof_camera")
     rpy = [1.0, 0.3, 0.2]
     R = Rotation.from_euler("ZYX", rpy[::-1]).as_matrix()
@@ -274,11 +274,10 @@ def test_redundancy_resolution_prefers_the_closest_configuration(branch, prev_ps
     assert abs(cfg.eta[:3].sum() - sum_b) < 1e-6
     best = _closest_on_branch(prev_eta, sum_b)
     assert np.all(best >= vm.eta_lower[:3]) and np.all(best <= vm.eta_upper[:3])
-    np.testing.assert_allclose(cfg.eta[:3], best, atol=1e-2)
+    np.testing.assert_allclose(cfg.eta[:3], best, atol=1e-5)
     d = lambda psi, eta: (wrap(psi - prev_psi) ** 2 + np.sum((eta - prev_eta) ** 2))  # noqa: E731
     got = d(cfg.psi, cfg.eta)
-    d_best = d(psi_b, np.r_[best, roll_b])
-    assert got <= d_best * 1.01 + 1e-12
+    assert got <= d(psi_b, np.r_[best, roll_b]) + 1e-9
     # every other solution is farther: the other branch at its best, and moves in the family
     psi_o, sum_o, roll_o = _branches(rpy)[1 - branch]
     other = np.clip(_closest_on_branch(prev_eta, sum_o), vm.eta_lower[:3], vm.eta_upper[:3])
@@ -287,10 +286,6 @@ def test_redundancy_resolution_prefers_the_closest_configuration(branch, prev_ps
         assert d(psi_b, np.r_[cfg.eta[:3] + step, roll_b]) > got
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "ik.solve stops at the first start that reaches the orientation: the 1e-3-regularised "
-    "least-squares stage stops before converging along the null space, so the "
-    "pitch joints are up to 2.5e-3 rad off the exact minimum-distance configuration (reported)"))
 def test_redundancy_resolution_is_the_exact_minimum_distance():
     vm = model("am4dof_camera")
     prev = np.array([0.0, 0.6, -0.3, 0.0])
@@ -310,9 +305,11 @@ def _bernstein_end_derivs(X, d, end, h):
     return factorial(m) / factorial(m - d) * diff / h ** d
 
 
-def _problem(vm, seg):
-    """The segment's QP built here: boxes tightened by d_am + d_CoM (paper eq. 11)."""
-    tb = tuple(Box(b.lo + vm.desc.d_am + vm.d_com, b.hi - vm.desc.d_am - vm.d_com) for b in seg.boxes)
+def _problem(vm, seg, tilt):
+    """The segment's QP built here: boxes tightened by d_am + d_CoM (paper eq. 11), d_CoM taken
+    as the bound on |R_eb c(η)| per E axis (see test_corridor_tightening_bounds_the_com_shift)."""
+    margin = vm.desc.d_am + com_margin_world(vm, tilt)
+    tb = tuple(Box(b.lo + margin, b.hi - margin) for b in seg.boxes)
     s0, s1 = seg.start.sigma, seg.end.sigma
     for pt, b in ((s0, tb[0]), (s1, tb[-1])):  # the end points are inside their tightened boxes
         assert np.all(pt[:3] > b.lo) and np.all(pt[:3] < b.hi)
@@ -324,7 +321,7 @@ def _problem(vm, seg):
 def test_spatial_qp_satisfies_its_constraints(planned, h):
     m, res, vm = planned
     seg = res.segments[0]
-    pr = _problem(vm, seg)
+    pr = _problem(vm, seg, m.limits.tilt)
     sp = spatial.solve(pr, m.planner.order, h, m.planner.weights)
     X, br = sp.path.ctrl, sp.path.breaks
     P, order = X.shape[0], X.shape[1] - 1
@@ -359,7 +356,7 @@ def test_spatial_qp_satisfies_its_constraints(planned, h):
 def test_spatial_osqp_matches_clarabel_and_the_planner(planned, h):
     m, res, vm = planned
     seg = res.segments[0]
-    pr = _problem(vm, seg)
+    pr = _problem(vm, seg, m.limits.tilt)
     a = spatial.solve(pr, m.planner.order, h, m.planner.weights, solver="OSQP")
     b = spatial.solve(pr, m.planner.order, h, m.planner.weights, solver="CLARABEL")
     assert a.status == b.status == "optimal"
@@ -377,13 +374,15 @@ def test_spatial_osqp_matches_clarabel_and_the_planner(planned, h):
             energy += (br[j + 1] - br[j]) / 2 * np.sum(wq * np.einsum("ni,i,ni->n", d1, W, d1))
         assert abs(energy - sol.objective) <= 1e-7 * max(1.0, energy), sol.solver
     s = np.linspace(0, 1, 2001)
+    # ~1e-6: Clarabel runs at its default tolerances (its objective is the higher one here)
     for d in range(3):
-        assert np.abs(a.path.eval(s, d) - b.path.eval(s, d)).max() <= 1e-6 * 10 ** d
+        assert np.abs(a.path.eval(s, d) - b.path.eval(s, d)).max() <= 5e-6 * 10 ** d
     # presolve mode (distance to the straight line) is a different problem with another solution
     c = spatial.solve(pr, m.planner.order, h, m.planner.weights, mode="presolve", solver="CLARABEL")
     assert np.abs(c.path.eval(s) - b.path.eval(s)).max() > 1e-3
-    if h == m.planner.hover_derivatives:  # the planner solved this very problem
-        assert np.abs(seg.path.eval(s) - b.path.eval(s)).max() <= 1e-6
+    if h == m.planner.hover_derivatives:  # the planner solved this very problem (with OSQP)
+        assert np.abs(seg.path.eval(s) - a.path.eval(s)).max() <= 1e-6
+        assert np.abs(seg.path.eval(s) - b.path.eval(s)).max() <= 5e-6
 
 
 # =================================================================== temporal stage (§IV.D)
@@ -489,13 +488,10 @@ def test_corridor_box_sequence_is_respected_at_dense_samples(planned):
     assert set(state) == {0, 1, 2}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "d_CoM is a per-axis bound on c(η) in B (y: 0 m for this arm) used as an E-frame tightening of "
-    "p_ec; p_eb = p_ec − R_eb c(η), and with roll the base moves in y: it leaves box 2 (y lower) "
-    "by 1.3 mm for 3.5 ms right after the piece break (s ≈ 0.5436), which the planner's 10× check "
-    "misses; the corridor (through the tilt) is also what binds T = 8.638 s (reported)"))
-def test_corridor_in_the_horizontal_plane_is_respected_at_dense_samples(tmp_path):
-    """An L-shaped turn in x–y (east, then north) with yaw fixed."""
+@pytest.mark.parametrize("yaw", [0.0, 0.5])
+def test_corridor_in_the_horizontal_plane_is_respected_at_dense_samples(tmp_path, yaw):
+    """An L-shaped turn in x–y (east, then north), with and without a yaw change: roll and yaw
+    rotate the CoM offset c(η) in E, so the p_ec tightening must hold for every attitude."""
     path = write(tmp_path, "l.yaml", f"""\
 name: l corridor
 plant: {PLANT / 'am4dof_camera.yaml'}
@@ -509,7 +505,7 @@ limits:
 waypoints:
   - name: around_corner
     position: [2.5, 2.3, 1.4]
-    rpy: [0.0, 0.3, 0.0]
+    rpy: [0.0, 0.3, {yaw}]
     corridor:
       - {{lo: [-1.0, -1.0, 0.8], hi: [1.2, 3.2, 3.0]}}
       - {{lo: [-1.0, 1.5, 0.8], hi: [3.6, 3.2, 3.0]}}
@@ -522,6 +518,28 @@ waypoints:
     s = control_samples(seg.T, m.rate_hz, 100)
     ev = SegmentConstraints(vm, m.limits, seg.boxes).evaluate(seg.path, seg.T, s, False)
     assert ev.margins["corridor"].value >= 0, ev.margins["corridor"]
+    # the corridor is a position constraint: the base at hover (T → ∞) is inside too, so a
+    # conservative tightening never makes it what limits T
+    assert seg.binding != "corridor"
+
+
+def test_corridor_tightening_bounds_the_com_shift(planned):
+    """p_eb = p_ec − R_eb c(η): the p_ec boxes are only conservative if |R_eb c(η)| ≤ margin per
+    E axis for every η in the joint box, any yaw and |roll|, |pitch| ≤ tilt."""
+    m, res, vm = planned
+    tilt = m.limits.tilt
+    margin = com_margin_world(vm, tilt)
+    rng = np.random.default_rng(7)
+    etas = np.vstack([rng.uniform(vm.eta_lower, vm.eta_upper, size=(400, vm.k)),
+                      np.array(np.meshgrid(*zip(vm.eta_lower, vm.eta_upper))).reshape(vm.k, -1).T,
+                      [[-1.6, -1.542, 0.0, -0.24]]])  # near the max |c_x| (test_vehicle)
+    worst = np.zeros(3)
+    for eta in etas:
+        c = com_offset(vm.desc, eta)
+        for _ in range(8):
+            ypr = rng.uniform([-np.pi, -tilt, -tilt], [np.pi, tilt, tilt])
+            worst = np.maximum(worst, np.abs(Rotation.from_euler("ZYX", ypr).as_matrix() @ c))
+    assert np.all(worst <= margin), (worst, margin)
 
 
 # ============================================================================ summary.json

@@ -1,0 +1,106 @@
+"""amplan verify: closed-loop co-simulation of plan.mcap files with the real plant FMU."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amplan.export import write_mcap
+from amplan.mission import load_missions
+from amplan.planner import plan_mission
+from amplan.vehicle.model import VehicleModel
+from amplan.verify import run_verify
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = f"""\
+name: short_move
+plant: {ROOT / 'plants/am4dof_camera.yaml'}
+rate_hz: 20
+start:
+  base_position: [0.0, 0.0, 1.5]
+  yaw: 0.0
+  joints: [0.0, 0.6, -0.3, 0.0]
+limits:
+  base_velocity: 1.5
+waypoints:
+  - name: ahead
+    position: [1.9, 0.5, 1.6]
+    rpy: [0.0, 0.3, 0.4]
+    hold_s: 1.0
+"""
+
+
+@pytest.fixture(scope="module")
+def plan_file(tmp_path_factory):
+    d = tmp_path_factory.mktemp("verify")
+    (d / "m.yaml").write_text(MISSION)
+    m = load_missions(d / "m.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    assert res.status == "ok"
+    path = write_mcap(res.plan, VehicleModel(m.vehicle), d / "plan.mcap", mission=m)
+    return m, path
+
+
+@pytest.fixture(scope="module")
+def runs(plan_file):
+    m, path = plan_file
+    return {ff: run_verify(path, path.with_name(f"verify_{ff}.json"), mission=m, feedforward=ff)
+            for ff in ("full", "velocity", "none")}
+
+
+def test_verify_json_contract(runs, plan_file):
+    _, path = plan_file
+    rep = json.loads(path.with_name("verify_full.json").read_text())
+    for key in ("schema", "passed", "feedforward", "plant", "tool_rms_m", "tool_max_m", "base_rms_m",
+                "base_max_m", "final_tool_error_m", "rotor_saturation_s", "realtime_factor",
+                "tolerances", "segments"):
+        assert key in rep, key
+    assert rep["schema"] == "amplan.verify/1" and rep["feedforward"] == "full"
+    assert rep["plant"].endswith(".fmu") and Path(rep["plant"]).is_file()
+    assert [s["name"] for s in rep["segments"]] == ["ahead"]
+    assert rep == runs["full"].report
+
+
+def test_full_feedforward_flies_the_plan_within_tolerance(runs):
+    r = runs["full"].report
+    assert runs["full"].passed, r["failures"]
+    assert r["tool_rms_m"] < 0.02 and r["final_tool_error_m"] < 0.01
+    assert r["rotor_saturation_s"] == 0.0
+
+
+def test_feedforward_ordering_like_the_paper(runs):
+    """Wei et al. Fig. 4: feedforward from the flatness map improves tracking."""
+    rms = {ff: runs[ff].report["tool_rms_m"] for ff in runs}
+    assert rms["full"] < rms["velocity"] < rms["none"], rms
+    assert runs["full"].report["base_rms_m"] < runs["none"].report["base_rms_m"]
+
+
+def test_tracking_series_is_consistent_with_the_report(runs):
+    tr = runs["full"].tracking
+    n = np.linalg.norm(tr.tool_error, axis=1)
+    assert np.isclose(np.sqrt(np.mean(n ** 2)), runs["full"].report["tool_rms_m"], atol=1e-6)
+    assert np.isclose(n.max(), runs["full"].report["tool_max_m"], atol=1e-6)
+    assert np.all(np.diff(tr.t) > 0)
+
+
+def test_mass_mismatch_degrades_tracking_but_flies(plan_file, runs):
+    m, path = plan_file
+    heavy = run_verify(path, None, mission=m, feedforward="full", mass_scale=1.1, inertia_scale=1.2)
+    assert heavy.report["mass_scale"] == 1.1
+    assert heavy.report["tool_rms_m"] > runs["full"].report["tool_rms_m"]
+    assert heavy.report["tool_max_m"] < 0.15  # still flies
+
+
+def test_cli_exit_codes(plan_file, tmp_path):
+    _, path = plan_file
+    cmd = [sys.executable, "-m", "amplan.cli", "verify"]
+    r = subprocess.run(cmd + [str(path), "-o", str(tmp_path / "v.json")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["passed"] is True
+    r = subprocess.run(cmd + [str(path), "--feedforward", "none", "-o", str(tmp_path / "n.json")],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "exceeds tolerance" in r.stderr
+    r = subprocess.run(cmd + [str(tmp_path / "missing.mcap")], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
