@@ -21,5 +21,12 @@ test: install
 demo: install
 	$(BIN)/amplan plan tasks/recon_4dof.yaml -o outputs
 
+plants: install
+	for f in plants/*.yaml; do $(BIN)/amplan plant build $$f || exit 1; done
+
+# The paper's Fig. 4 comparison: flatness (FF none/velocity/full) vs the Ruckig waypoint baseline.
+compare: install
+	$(BIN)/amplan feedforward-study tasks/recon_4dof.yaml -o outputs/compare
+
 clean:
 	rm -rf $(VENV) outputs plants/build build *.egg-info .pytest_cache

@@ -250,8 +250,9 @@ def _register_optional():
     except ImportError:
         pass
     try:
-        from .verify_cli import verify as verify_cmd
+        from .verify_cli import feedforward_study, verify as verify_cmd
         main.add_command(verify_cmd)
+        main.add_command(feedforward_study)
     except ImportError:
         pass
 

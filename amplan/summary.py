@@ -29,7 +29,8 @@ def summary_dict(res: PlanResult) -> dict:
             "name": s.name, "duration_s": _num(s.T, 3), "presolve_duration_s": _num(s.T_presolve, 3),
             "toppra_duration_s": _num(s.T_toppra, 4), "hold_s": _num(s.hold_s, 3),
             "binding_constraint": s.binding,
-            "binding_detail": (ev.margins[s.binding].detail if ev is not None else ""),
+            "binding_detail": (ev.margins[s.binding].detail if ev is not None and s.binding in ev.margins
+                               else getattr(s, "binding_detail", "")),
             "margins": margins,
             "tool_error": {"position_m": _num(s.end.position_error_m, 9),
                            "orientation_rad": _num(s.end.orientation_error_rad, 9)},
@@ -39,7 +40,7 @@ def summary_dict(res: PlanResult) -> dict:
     move = sum(s.T for s in res.segments)
     out = {
         "schema": SCHEMA, "mission": res.mission.name, "status": res.status, "mode": res.mode,
-        "planner": "flatness",
+        "planner": getattr(res, "planner", "flatness"),
         "vehicle": res.mission.vehicle.name,
         "total_duration_s": _num(move + sum(s.hold_s for s in res.segments), 3),
         "move_duration_s": _num(move, 3),

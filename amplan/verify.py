@@ -14,12 +14,13 @@ Feedforward modes:
   f_t R_d e3, body torques τ_b and joint efforts τ_η from the flatness map.
 
 Gains (documented, tuned once for the shipped vehicles), with J the rigid-body inertia about the
-base origin and I_j = 1/(M⁻¹)_jj the effective joint inertia at the start configuration (Pinocchio CRBA; the
-other joints and the floating base free):
+base origin and I_j = √(M_jj / (M⁻¹)_jj) the geometric mean of the locked and the effective joint inertia
+at the start configuration (Pinocchio CRBA):
 position ω_n = 2 rad/s, ζ = 0.9, integral 2.5 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
 ω_n³/20; joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20. Before t = 0 the vehicle hovers at
 the start setpoint for 3 s (the mission starts from a settled hover, integrators converged —
-this matters for a mismatched plant); errors are recorded from t = 0.
+this matters for a mismatched plant); errors are recorded from t = 0. Integral terms are
+limited to 0.3 g, τ_b^max and the joint effort limits (anti-windup).
 Tracking errors are sampled at the MCAP sample times (actual state interpolated linearly
 between the two 250 Hz steps around each sample time).
 """
@@ -183,7 +184,10 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     M0 = np.triu(M0) + np.triu(M0, 1).T
     J = M0[3:6, 3:6]
     # effective joint inertia with the other joints and the floating base free: 1/(M⁻¹)_jj
-    Ij = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
+    I_eff = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
+    # servo gains on the geometric mean of the effective and the locked (diagonal) inertia:
+    # stable at 250 Hz for the coupled chain, stiff enough against gravity
+    Ij = np.sqrt(I_eff * np.diag(M0)[6:]) if k else np.zeros(0)
     Kp, Kv, Ki = gains.pos_wn ** 2, 2 * gains.pos_zeta * gains.pos_wn, gains.pos_ki
     KR = J * gains.att_wn ** 2
     Kw = J * 2 * gains.att_zeta * gains.att_wn
@@ -191,6 +195,10 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     Kjp = Ij * gains.joint_wn ** 2
     Kjd = Ij * 2 * gains.joint_zeta * gains.joint_wn
     Kji = Ij * gains.joint_wn ** 3 / gains.integral_div
+    # anti-windup: each integral term is limited to a physical authority
+    ip_max = 0.3 * G / Ki
+    iR_max = vm.desc.body_torque_max / np.diag(KRi)
+    ij_max = vm.eta_effort / Kji if k else np.zeros(0)
     Dp = vm.allocation_pinv
     fmax = vm.f_max
 
@@ -232,7 +240,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
             w = s.omega
             ep = s.p - rec.base_position[i]
             ev = s.v - (rec.base_velocity[i] if ff != "none" else 0.0)
-            ip = np.minimum(np.maximum(ip + ep * dt, -0.5), 0.5)
+            ip = np.minimum(np.maximum(ip + ep * dt, -ip_max), ip_max)
             acc = -Kp * ep - Kv * ev - Ki * ip
             if ff == "full":
                 F = m_t * acc + rec.thrust[i] * Rd_all[i][:, 2]
@@ -245,7 +253,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
             eR = 0.5 * _vee(Rdes.T @ R - R.T @ Rdes)
             wdes = rec.body_rates[i] if ff == "full" else np.zeros(3)
             ew = w - R.T @ Rdes @ wdes
-            iR = np.minimum(np.maximum(iR + eR * dt, -0.5), 0.5)
+            iR = np.minimum(np.maximum(iR + eR * dt, -iR_max), iR_max)
             tau = -KR @ eR - Kw @ ew - KRi @ iR
             tau = tau + (rec.torque[i] if ff == "full" else _cross3(w, J @ w))
             cmd = Dp @ np.concatenate([[f_t], tau])
@@ -254,7 +262,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
             if k:
                 ejp = rec.joint_position[i] - s.eta
                 ejv = (rec.joint_velocity[i] if ff != "none" else 0.0) - s.deta
-                ij = np.minimum(np.maximum(ij + ejp * dt, -0.5), 0.5)
+                ij = np.minimum(np.maximum(ij + ejp * dt, -ij_max), ij_max)
                 eff = Kjp * ejp + Kjd * ejv + Kji * ij
                 if ff == "full":
                     eff = eff + rec.joint_effort[i]

@@ -58,3 +58,24 @@ def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
         click.echo(f"  exceeds tolerance: {f}", err=True)
     click.echo(f"  wrote {out}")
     sys.exit(0 if res.passed else 1)
+
+
+@click.command("feedforward-study")
+@click.argument("mission", type=click.Path())
+@click.option("-o", "--output", default="outputs/compare", show_default=True, type=click.Path())
+@click.option("--name", default=None, help="Mission name when the file holds several.")
+def feedforward_study(mission, output, name):
+    """Fly MISSION planned by flatness (FF none/velocity/full) and by the Ruckig waypoint
+    baseline; write OUTPUT/compare.json and tracking.png (the paper's Fig. 4 comparison)."""
+    from .study import run_study, table
+
+    try:
+        res = run_study(mission, output, name)
+    except InputError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except AmplanError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(1)
+    click.echo(table(res))
+    click.echo(f"wrote {Path(output) / 'compare.json'}, {Path(output) / 'tracking.png'}")

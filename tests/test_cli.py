@@ -34,7 +34,7 @@ waypoints:
 WEAK_MISSION = """\
 name: weak shoulder
 plant: weak.yaml
-rate_hz: 2
+rate_hz: 20
 start:
   base_position: [0.0, 0.0, 1.5]
   yaw: 0.0

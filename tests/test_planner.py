@@ -428,7 +428,7 @@ def test_optimal_is_between_toppra_and_presolve(planned, climb_file):
 
 def weak_shoulder_mission(tmp) -> tuple:
     """A vehicle whose shoulder cannot even hold the arm at hover (effort 0.05 N·m), and a mission
-    for it. rate_hz 2 keeps the planner's search up to T = 600 s short (see report)."""
+    for it."""
     text = (PLANT / "am4dof_camera.yaml").read_text()
     old = "limits: {lower: -1.6, upper: 1.6, velocity: 5.5, effort: 6.0}"
     assert text.count(old) == 1
@@ -436,7 +436,7 @@ def weak_shoulder_mission(tmp) -> tuple:
     mission = write(tmp, "weak_mission.yaml", """\
 name: weak shoulder
 plant: weak.yaml
-rate_hz: 2
+rate_hz: 20
 start:
   base_position: [0.0, 0.0, 1.5]
   yaw: 0.0
