@@ -376,8 +376,9 @@ def _run_dask(missions, opts: BatchOptions, address: str, finish) -> None:
         from distributed import Client, as_completed as dask_completed
     except ImportError as e:
         raise BatchSetupError(f"--dask: the 'distributed' package is not installed ({e})") from None
-    try:
-        client = Client(address, timeout="10s")
+    try:  # connect timeout: dask config distributed.comm.timeouts.connect (default 30 s;
+        # environment DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s)
+        client = Client(address)
     except (OSError, TimeoutError, ValueError) as e:
         raise BatchSetupError(f"--dask: cannot connect to the Dask scheduler at {address}: "
                               f"{type(e).__name__}: {e}") from None

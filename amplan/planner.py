@@ -113,12 +113,43 @@ def _check_endpoint(vm: VehicleModel, boxes, cfg: ik.HoverConfig, which: int, wa
                               f"(box shrunk by d_am = {vm.desc.d_am.tolist()})")
 
 
+def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str = "at hover") -> None:
+    """The inputs that hold a hover configuration must be within limits: no duration helps.
+
+    Raises InfeasibleError with a hint, e.g. "shoulder_pitch needs 3.10 N·m at hover, limit 2.50 N·m".
+    """
+    from .flatness import hover_inputs
+
+    h = hover_inputs(vm, cfg.eta, cfg.psi)
+    for j, (tau, lim) in enumerate(zip(h.tau_eta[0], vm.eta_effort)):
+        if abs(tau) > lim:
+            unit = "N·m" if vm.desc.joints[j].kind == "revolute" else "N"
+            raise InfeasibleError(waypoint, "joint_torque",
+                                  f"{vm.desc.joints[j].name} needs {abs(tau):.2f} {unit} {where}, "
+                                  f"limit {lim:.2f} {unit} (joints {np.round(cfg.eta, 3).tolist()})")
+    f = h.rotor_thrust[0]
+    for i, fi in enumerate(f):
+        if fi < 0 or fi > vm.f_max[i]:
+            raise InfeasibleError(waypoint, "rotor_thrust",
+                                  f"rotor {i + 1} needs {fi:.2f} N {where}, allowed [0, {vm.f_max[i]:.2f}] N "
+                                  f"(CoM offset {np.round(vm.com_offset(cfg.eta), 3).tolist()} m)")
+    tmax = vm.desc.body_torque_max
+    for a, (tau, lim) in enumerate(zip(h.tau_b[0], tmax)):
+        if abs(tau) > lim:
+            raise InfeasibleError(waypoint, "body_torque",
+                                  f"the base needs {abs(tau):.2f} N·m about {'xyz'[a]}_b {where} to "
+                                  f"hold the arm's CoM offset, limit {lim:.2f} N·m")
+
+
 def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, start: ik.HoverConfig,
                  end: ik.HoverConfig, corridor: tuple[Box, ...], hold_s: float,
                  gripper: str | None, mode: str, ik_ms: float, toppra: bool = True) -> SegmentResult:
     opts = mission.planner
     t0 = time.perf_counter()
     boxes = _segment_boxes(mission, corridor)
+    if index == 0:
+        check_hover(vm, start, name, "at the start hover")
+    check_hover(vm, end, name)
     _check_endpoint(vm, boxes, start, 0, name)
     _check_endpoint(vm, boxes, end, -1, name)
     s0, s1 = start.sigma, end.sigma

@@ -244,7 +244,7 @@ def _body_rates(plan: SampledPlan, title: str, limits):
     return fig
 
 
-def _joints(plan: SampledPlan, title: str, desc):
+def _joints(plan: SampledPlan, title: str, desc, has_inp: bool):
     joints = desc.joints
     k = len(joints)
     fig = _figure("joints.png", f"{title} — arm joints (position, velocity, effort)", k=k)
@@ -259,7 +259,7 @@ def _joints(plan: SampledPlan, title: str, desc):
         a1.plot(t, kin.deta[:, i], color="C1", label=f"η̇{i + 1}")
         _limit_pair(a1, -j.velocity, j.velocity, label=f"±{j.velocity:g} {uv}")
         a1.set_ylabel(f"velocity [{uv}]")
-        if inp is not None and getattr(inp, "tau_eta", None) is not None:
+        if has_inp:
             a2.plot(t, inp.tau_eta[:, i], color="C2", label=f"τ_η{i + 1}")
             _limit_pair(a2, -j.effort, j.effort, label=f"±{j.effort:g} {ue}")
         else:
@@ -550,7 +550,7 @@ def make_plots(result: PlanResult, out_dir: str | Path,
                  ("base.png", lambda: _base(plan, title, mission.limits)),
                  ("body_rates.png", lambda: _body_rates(plan, title, mission.limits))]
         if desc.k:
-            jobs.append(("joints.png", lambda: _joints(plan, title, desc)))
+            jobs.append(("joints.png", lambda: _joints(plan, title, desc, has_inp)))
         if has_inp:
             jobs.append(("rotors.png", lambda: _rotors(plan, title, desc)))
     if result.segments:

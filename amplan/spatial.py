@@ -147,7 +147,9 @@ def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.n
             s = problem.breaks[j] + u * h[j]
             b.lin[j].value = problem.start[None, :] + s[:, None] * (problem.end - problem.start)[None, :]
     t0 = time.perf_counter()
-    opts = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=50000, polish=True, warm_start=True) \
+    # no warm start: a solve must not depend on what this process solved before (determinism
+    # across runs, --jobs values and processes)
+    opts = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=50000, polishing=True, warm_start=False) \
         if solver == "OSQP" else {}
     try:
         b.problem.solve(solver=solver, **opts)

@@ -8,6 +8,7 @@ modules are tested elsewhere); their call path is tested in-process with stand-i
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import types
@@ -63,9 +64,10 @@ def make_batch(root: Path) -> Path:
 NAMES = {"hop_a": "hop a", "hop_b": "hop b", "hop_c": "hop c", "weak_arm": "weak arm"}
 
 
-def amplan(*args, timeout=300):
+def amplan(*args, timeout=300, env=None):
     return subprocess.run([sys.executable, "-m", "amplan.cli", *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout,
+                          env=None if env is None else {**os.environ, **env})
 
 
 def stripped(summary_path: Path) -> dict:
@@ -184,7 +186,8 @@ def test_unreachable_dask_scheduler_is_bad_input(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     r = amplan("plan", tmp_path / "a.yaml", "-o", tmp_path / "out", "--no-verify",
-               "--dask", f"tcp://127.0.0.1:{port}", timeout=120)
+               "--dask", f"tcp://127.0.0.1:{port}", timeout=120,
+               env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert "cannot connect to the Dask scheduler" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()

@@ -32,6 +32,7 @@ limits:
   corridor: {{lo: [-2.0, -2.0, 0.8], hi: [4.0, 4.0, 3.0]}}
 waypoints:
   - {{name: east, position: [1.2, 0.0, 1.6], rpy: [0.0, 0.3, 0.0], hold_s: 0.5}}
+  - {{name: stay, position: [1.2, 0.0, 1.6], rpy: [0.0, 0.3, 0.0], hold_s: 0.3}}  # pure hold
 """,
     "k4": f"""
 name: report k4
@@ -170,6 +171,7 @@ def test_joint_rows_and_margin_grid_scale_with_the_plan(k4_plots):
 def test_k0_without_tracking_skips_joints_and_removes_stale_plots(k0_plots):
     res, plots, paths = k0_plots
     assert res.mission.vehicle.k == 0
+    assert [s.evaluation is None for s in res.segments] == [False, True]  # a move, a pure hold
     names = [p.name for p in paths]
     assert names == [n for n in ALL if n not in ("joints.png", "tracking.png")]
     # plots of an earlier plan are gone; foreign files are left alone
