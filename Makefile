@@ -28,5 +28,10 @@ plants: install
 compare: install
 	$(BIN)/amplan feedforward-study tasks/recon_4dof.yaml -o outputs/compare
 
+# Property-based fuzzing (tests/test_fuzz.py) with ≥ 2,000 examples per property; `make test`
+# runs the same properties with the small "ci" profile.
+fuzz: install
+	AMPLAN_FUZZ_PROFILE=fuzz $(BIN)/python -m pytest tests/test_fuzz.py --hypothesis-show-statistics
+
 clean:
 	rm -rf $(VENV) outputs plants/build build *.egg-info .pytest_cache

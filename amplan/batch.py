@@ -71,6 +71,7 @@ class BatchOptions:
 
     output: Path = Path("outputs")
     mode: str | None = None
+    planner: str = "flatness"     # "flatness" | "waypoint" (the Ruckig kinematic baseline)
     start_time_ns: int = 0
     toppra: bool = True
     verify: bool = True
@@ -87,10 +88,10 @@ class MissionOutcome:
     verification did not run. exit_code: 0, 1 (infeasible, verify failed, error) or 2.
     binding: ((segment name, binding constraint), ...) in segment order; for an infeasible
     mission the last entry is (waypoint, constraint) of the failure. limiting: what limits the
-    mission, 'constraint@segment' of its longest move (or of the failure). timings: seconds per step (plan, write, verify,
-    plots) and wall (the whole mission). files: {relative path: bytes} when shipped, else None.
-    warnings: steps skipped (optional module missing, plots failed). segment_table: the
-    per-segment console table.
+    mission, 'constraint@segment' of its longest move (or of the failure). timings: seconds
+    per step (plan_s, write_s, verify_s, plots_s) and wall_s (the whole mission). files:
+    {relative path: bytes} when shipped, else None. warnings: steps skipped (optional module
+    missing, plots failed). segment_table: the per-segment console table.
     """
 
     name: str
@@ -164,7 +165,12 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    res = plan_mission(mission, mode=opts.mode, toppra=opts.toppra)
+    if opts.planner == "waypoint":
+        from .baseline import plan_waypoint_mission
+
+        res = plan_waypoint_mission(mission)
+    else:
+        res = plan_mission(mission, mode=opts.mode, toppra=opts.toppra)
     timings["plan_s"] = time.perf_counter() - t
     summary = summary_dict(res)
     t = time.perf_counter()
@@ -358,8 +364,9 @@ def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
         where = f"{workers} local processes"
         local = replace(opts, output=Path(opts.output).resolve(), ship_files=False)
         level = logging.getLogger().getEffectiveLevel() if log_level is None else log_level
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
-                                 initializer=_init_worker, initargs=(level,)) as ex:
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                                 initializer=_init_worker, initargs=(level,))
+        try:
             futures = {ex.submit(run_mission, m, local): i for i, m in enumerate(missions)}
             for f in as_completed(futures):
                 i = futures[f]
@@ -368,6 +375,10 @@ def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
                 except BrokenProcessPool as e:
                     outcome = _crashed(missions[i], f"worker process died: {e}")
                 finish(i, outcome)
+        except BaseException:  # Ctrl-C: do not wait for the queued missions
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown(wait=True)
     return BatchResult(tuple(results), time.perf_counter() - t0, where)
 
 

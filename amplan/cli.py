@@ -69,6 +69,9 @@ def _load_all(paths: tuple[str, ...]):
               help="Output folder; each mission writes OUTPUT/<mission>/.")
 @click.option("--mode", type=click.Choice(["optimal", "presolve"]), default=None,
               help="Temporal/spatial mode (default: the mission's planner.mode, else optimal).")
+@click.option("--planner", type=click.Choice(["flatness", "waypoint"]), default="flatness",
+              show_default=True,
+              help="flatness (this planner) or waypoint (Ruckig kinematic baseline, no dynamics).")
 @click.option("--no-verify", is_flag=True, help="Skip the FMU co-simulation check.")
 @click.option("--feedforward", type=click.Choice(["none", "velocity", "full"]), default=None,
               help="Feedforward of the verification (default: the mission's verify.feedforward).")
@@ -84,7 +87,7 @@ def _load_all(paths: tuple[str, ...]):
                    "local processes; files are written here.")
 @click.option("--junit", type=click.Path(dir_okay=False), default=None,
               help="Write a JUnit XML report (one testcase per mission) to this file.")
-def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, start_time, jobs,
+def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time, jobs,
          dask_address, junit):
     """Plan MISSIONS (files, folders of *.yaml, files holding `missions:` lists).
 
@@ -104,9 +107,11 @@ def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, st
 
     try:
         loaded = _load_all(missions)
+        if Path(output).exists() and not Path(output).is_dir():
+            raise InputError(f"{output}: -o/--output: expected a folder, found a file")
     except InputError as e:
         _fail_input(e)
-    opts = BatchOptions(output=Path(output), mode=mode, start_time_ns=start_time,
+    opts = BatchOptions(output=Path(output), mode=mode, planner=planner, start_time_ns=start_time,
                         toppra=not no_toppra, verify=not no_verify, feedforward=feedforward,
                         plots=not no_plots)
     level = logging.getLogger().getEffectiveLevel()
@@ -154,13 +159,13 @@ def plan(missions, output, mode, no_verify, feedforward, no_plots, no_toppra, st
 
 
 @main.command()
-@click.argument("baseline", type=click.Path())
-@click.argument("new", type=click.Path())
+@click.argument("baseline_dir", type=click.Path())
+@click.argument("new_dir", type=click.Path())
 @click.option("--rtol", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
               help="Relative tolerance: durations and tracking errors may grow by this fraction, "
                    "margins drop by this much (absolute), before it is a regression.")
-def compare(baseline, new, rtol):
-    """Compare the outputs of two runs (BASELINE_DIR, NEW_DIR) mission by mission.
+def compare(baseline_dir, new_dir, rtol):
+    """Compare two output folders of `amplan plan` mission by mission.
 
     Reads every <mission>/summary.json (and verify.json when present). Regressions: a mission
     missing or no longer feasible, longer durations, margins below 0 or dropping by more than
@@ -175,7 +180,7 @@ def compare(baseline, new, rtol):
     from .compare import compare_dirs, comparison_table
 
     try:
-        cmp = compare_dirs(Path(baseline), Path(new), rtol=rtol)
+        cmp = compare_dirs(Path(baseline_dir), Path(new_dir), rtol=rtol)
     except InputError as e:
         _fail_input(e)
     click.echo(comparison_table(cmp))
@@ -250,8 +255,12 @@ def _register_optional():
     except ImportError:
         pass
     try:
-        from .verify_cli import feedforward_study, verify as verify_cmd
+        from .verify_cli import verify as verify_cmd
         main.add_command(verify_cmd)
+    except ImportError:
+        pass
+    try:
+        from .verify_cli import feedforward_study
         main.add_command(feedforward_study)
     except ImportError:
         pass

@@ -142,7 +142,8 @@ def _grow(mission: str, metric: str, b, n, rtol: float, atol: float, unit: str,
     rel = (n - b) / b if b else math.inf if n > b else 0.0
     pct = f"{rel:+.1%}" if math.isfinite(rel) else "new > 0"
     if n > b * (1 + rtol) + atol:
-        out.append(Change(mission, metric, b, n, REGRESSION, f"{pct} (> {rtol:.1%}) {unit}".strip()))
+        out.append(Change(mission, metric, b, n, REGRESSION,
+                          f"{pct} (> {rtol:.1%}) {unit}".strip()))
     elif n < b * (1 - rtol) - atol:
         out.append(Change(mission, metric, b, n, IMPROVEMENT, f"{pct} {unit}".strip()))
 
@@ -154,7 +155,8 @@ def _margin(mission: str, metric: str, b, n, rtol: float, atol: float, out: list
     if n < 0 <= b:
         out.append(Change(mission, metric, b, n, REGRESSION, "margin now negative (violated)"))
     elif b - n > rtol + atol:
-        out.append(Change(mission, metric, b, n, REGRESSION, f"dropped by {b - n:.3f} (> {rtol:g})"))
+        out.append(Change(mission, metric, b, n, REGRESSION,
+                          f"dropped by {b - n:.3f} (> {rtol:g})"))
 
 
 def _compare_mission(name: str, base: MissionRun, new: MissionRun, rtol: float, atol: float,

@@ -7,14 +7,16 @@ sides of [0, f_max]; total thrust uses its maximum Σ f_max for both sides of (0
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import comb
 
 from .errors import SingularityError
 from .flatness import FlatJets, FlatKinematics, inputs, kinematics
 from .mission.types import Box, Limits
-from .poly import PiecewisePath
+from .poly import PiecewisePath, diff_matrix
 from .vehicle.model import VehicleModel
 
 NAMES = ("corridor", "joint_position", "tilt", "base_velocity", "body_rate", "joint_velocity",
@@ -58,6 +60,62 @@ def _worst(values: np.ndarray, labels: list[str]) -> tuple[float, int, str]:
     return float(values[i, c]), i, labels[c]
 
 
+_DERIV: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _deriv_ctrl(path: PiecewisePath, n: int) -> list[np.ndarray]:
+    """Control points of σ_u⁽ᵈ⁾ (w.r.t. s) per piece, d = 0 … n − 1: (P, m + 1 − d, n_out)."""
+    cached = _DERIV.get(path)
+    if cached is not None and len(cached) >= n:
+        return cached
+    m = path.order
+    h = np.diff(path.breaks)
+    out = []
+    for d in range(n):
+        if d > m:
+            out.append(np.zeros((path.ctrl.shape[0], 1, path.n_out)))
+            continue
+        D = diff_matrix(m, d)
+        out.append(np.einsum("ij,pjk->pik", D, path.ctrl) / (h ** d)[:, None, None])
+    _DERIV[path] = out
+    return out
+
+
+def path_jets(path: PiecewisePath, s: np.ndarray, T: float, n: int = 5) -> list[np.ndarray]:
+    """[σ, σ̇, σ̈, …] (n arrays (N, n_out)) at unit times s (N,) for duration T: the same values
+    as PiecewisePath.jets, evaluated with one Bernstein basis build per degree."""
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    ctrl = _deriv_ctrl(path, n)
+    m = path.order
+    P = path.ctrl.shape[0]
+    if P == 1:
+        pieces = [(None, np.clip(s, 0.0, 1.0))]
+    else:
+        j, u = path.locate(s)
+        pieces = [(j == p, u[j == p]) for p in range(P)]
+    out = [np.empty((len(s), path.n_out)) for _ in range(n)]
+    ar = np.arange(m + 1)
+    for p, (sel, u) in enumerate(pieces):
+        if u.size == 0:
+            continue
+        U = u[:, None] ** ar
+        V = (1.0 - u)[:, None] ** ar
+        for d in range(n):
+            deg = m - d
+            if deg < 0:
+                val = np.zeros((u.size, path.n_out))
+            else:
+                B = comb(deg, ar[:deg + 1]) * U[:, :deg + 1] * V[:, deg::-1]
+                val = B @ ctrl[d][p]
+            if d:
+                val = val * (1.0 / T ** d)
+            if sel is None:
+                out[d] = val
+            else:
+                out[d][sel] = val
+    return out
+
+
 class SegmentConstraints:
     """Constraint set of one segment: vehicle limits, mission limits and the corridor boxes
     (untightened, in E; one per path piece) that the base's d_am ellipsoid must stay inside."""
@@ -69,10 +127,14 @@ class SegmentConstraints:
         self.ft_max = float(vm.f_max.sum())
         self.tau_max = d.body_torque_max
         self.names = d.joint_names
+        if boxes is not None:
+            self._box_lo = np.array([b.lo for b in boxes]) + d.d_am
+            self._box_hi = np.array([b.hi for b in boxes]) - d.d_am
+            self._box_half = np.maximum(np.array([b.hi - b.lo for b in boxes]) / 2, 1e-9)
 
     def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
                  with_inputs: bool = True) -> Evaluation:
-        jets_list = path.jets(s, T)
+        jets_list = path_jets(path, s, T)
         jets = FlatJets(s * T, *jets_list)
         try:
             kin = kinematics(self.vm, jets)
@@ -84,10 +146,11 @@ class SegmentConstraints:
         vm, lim = self.vm, self.limits
         # corridor on the base, piece by piece
         if self.boxes is not None:
-            piece = path.piece_of(s)
-            lo = np.array([b.lo for b in self.boxes])[piece] + vm.desc.d_am
-            hi = np.array([b.hi for b in self.boxes])[piece] - vm.desc.d_am
-            half = np.maximum((np.array([b.hi - b.lo for b in self.boxes])[piece]) / 2, 1e-9)
+            if len(self.boxes) == 1:
+                lo, hi, half = self._box_lo[0], self._box_hi[0], self._box_half[0]
+            else:
+                piece = path.piece_of(s)
+                lo, hi, half = self._box_lo[piece], self._box_hi[piece], self._box_half[piece]
             vals = np.hstack([(kin.p - lo) / half, (hi - kin.p) / half])
             m["corridor"] = Margin(*_worst(vals, ["x lower", "y lower", "z lower",
                                                   "x upper", "y upper", "z upper"]))

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vdyn as vd
 from .errors import SingularityError
 from .vehicle.description import G
 from .vehicle.model import ArmJets, VehicleModel
@@ -99,27 +100,29 @@ def _unit(a):
 
 
 def rotation_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) → unit quaternions (N, 4) as (x, y, z, w), w ≥ 0."""
-    N = R.shape[0]
-    q = np.empty((N, 4))
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    diag = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2], tr], axis=1)
-    case = np.argmax(diag, axis=1)
-    for n in range(N):
-        r = R[n]
-        c = case[n]
-        if c == 3:
-            s = 2.0 * np.sqrt(1.0 + tr[n])
-            q[n] = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
-        elif c == 0:
-            s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-            q[n] = [s / 4, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
-        elif c == 1:
-            s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-            q[n] = [(r[0, 1] + r[1, 0]) / s, s / 4, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-            q[n] = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4, (r[1, 0] - r[0, 1]) / s]
+    """Rotation matrices (N, 3, 3) → unit quaternions (N, 4) as (x, y, z, w), w ≥ 0.
+
+    Per sample, the formula of the largest of (R00, R11, R22, trace) (numerically safe)."""
+    R = np.asarray(R, dtype=float)
+    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
+    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
+    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    case = np.argmax(np.stack([r00, r11, r22, tr], axis=1), axis=1)
+    q = np.empty((R.shape[0], 4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for c, (d, num) in enumerate((
+                (1.0 + r00 - r11 - r22, lambda s: (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)),
+                (1.0 + r11 - r00 - r22, lambda s: ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)),
+                (1.0 + r22 - r00 - r11, lambda s: ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)),
+                (1.0 + tr, lambda s: ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)))):
+            sel = case == c
+            if not sel.any():
+                continue
+            s = 2.0 * np.sqrt(d)
+            vals = num(s)
+            for i in range(4):
+                q[sel, i] = vals[i][sel]
     q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
@@ -132,78 +135,87 @@ def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=1)
 
 
+def _check_finite(jets: FlatJets) -> None:
+    arrs = (jets.s0, jets.s1, jets.s2, jets.s3, jets.s4)
+    if all(np.isfinite(x).all() for x in arrs):
+        return
+    i = int(np.argmax(~np.all(np.isfinite(np.hstack(arrs)), axis=1)))
+    raise SingularityError("non-finite flat outputs", float(jets.t[i]), "NaN or inf in σ-jets")
+
+
 def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> FlatKinematics:
     """State from σ-jets (no dynamics). `arm` may carry precomputed c(η), ċ, c̈.
 
     Raises SingularityError (naming the sample time) in free fall or at tilt ≥ π/2.
+    Computed column-wise ((3, N) arrays, see vdyn); the (N, 3) fields are transposed views.
     """
+    _check_finite(jets)
     s0, s1, s2, s3, s4 = jets.s0, jets.s1, jets.s2, jets.s3, jets.s4
-    a = s2[:, :3] + G * E3
-    if not np.all(np.isfinite(s0)) or not np.all(np.isfinite(s4)) or not np.all(np.isfinite(s2)) \
-            or not np.all(np.isfinite(s1)) or not np.all(np.isfinite(s3)):
-        i = int(np.argmax(~np.all(np.isfinite(np.hstack([s0, s1, s2, s3, s4])), axis=1)))
-        raise SingularityError("non-finite flat outputs", float(jets.t[i]), "NaN or inf in σ-jets")
-    bad = ~(a[:, 2] > FREE_FALL_TOL * G)
+    a = s2[:, :3].T.copy()
+    a[2] += G
+    bad = ~(a[2] > FREE_FALL_TOL * G)
     if np.any(bad):
         i = int(np.argmax(bad))
         raise SingularityError("free fall / tilt ≥ π/2", float(jets.t[i]),
-                               f"p̈_z + g = {a[i, 2]:.4g} m/s² ≤ 0: the thrust cannot point up")
-    da, dda = s3[:, :3], s4[:, :3]
+                               f"p̈_z + g = {a[2, i]:.4g} m/s² ≤ 0: the thrust cannot point up")
+    da, dda = s3[:, :3].T, s4[:, :3].T
     psi, dpsi, ddpsi = s0[:, 3], s1[:, 3], s2[:, 3]
 
-    n = np.linalg.norm(a, axis=1)
-    z = a / n[:, None]
-    dn = _dot(z, da)
-    dz = (da - z * dn[:, None]) / n[:, None]
-    ddn = _dot(dz, da) + _dot(z, dda)
-    ddz = (dda - 2 * dz * dn[:, None] - z * ddn[:, None]) / n[:, None]
+    n = np.sqrt(vd.dot(a, a))
+    inv_n = 1.0 / n
+    z = a * inv_n
+    dn = vd.dot(z, da)
+    dz = (da - z * dn) * inv_n
+    ddn = vd.dot(dz, da) + vd.dot(z, dda)
+    ddz = (dda - 2 * dz * dn - z * ddn) * inv_n
 
     cps, sps = np.cos(psi), np.sin(psi)
-    zeros = np.zeros_like(psi)
-    xc = np.stack([cps, sps, zeros], axis=1)
-    yc = np.stack([-sps, cps, zeros], axis=1)
-    dyc = -dpsi[:, None] * xc
-    ddyc = -ddpsi[:, None] * xc - (dpsi ** 2)[:, None] * yc
+    # x_b ∝ y_c × z_b with y_c = [−sin ψ, cos ψ, 0]
+    xb = np.array([cps * z[2], sps * z[2], -sps * z[1] - cps * z[0]])
+    xb *= 1.0 / np.sqrt(vd.dot(xb, xb))
+    yb = vd.cross(z, xb)
+    R = np.array([xb, yb, z]).transpose(1, 0, 2)  # (3, 3, N), columns x_b, y_b, z_b
+    ybyc = cps * yb[1] - sps * yb[0]  # y_b·y_c = cos φ > 0 away from the singularity
+    zyc = cps * z[1] - sps * z[0]
 
-    xb = _unit(_cross(yc, z))
-    yb = _cross(z, xb)
-    R = np.stack([xb, yb, z], axis=2)  # columns
-    ybyc = _dot(yb, yc)  # = cos φ > 0 away from singularity
-    zyc = _dot(z, yc)
-
-    wx = -_dot(yb, dz)
-    wy = _dot(xb, dz)
-    wz = (wy * zyc - _dot(xb, dyc)) / ybyc
-    omega = np.stack([wx, wy, wz], axis=1)
+    wx = -vd.dot(yb, dz)
+    wy = vd.dot(xb, dz)
+    xbxc = cps * xb[0] + sps * xb[1]  # x_b·x_c; ẏ_c = −ψ̇ x_c
+    wz = (wy * zyc + dpsi * xbxc) / ybyc
+    omega = np.array([wx, wy, wz])
 
     # z̈ = R(ω × v + [α_y, −α_x, 0]) with v = ω × e3 = [ω_y, −ω_x, 0]
-    v_ = np.stack([wy, -wx, zeros], axis=1)
-    u = np.einsum("nji,nj->ni", R, ddz) - _cross(omega, v_)
-    ay, ax = u[:, 0], -u[:, 1]
-    # (x_b·y_c)'' = 0 with ẍ_b = R(α × e1 + ω × (ω × e1)), ẋ_b = ω_z y_b − ω_y z_b
-    dxb = wz[:, None] * yb - wy[:, None] * z
-    w_w_e1 = _cross(omega, _cross(omega, np.broadcast_to([1.0, 0.0, 0.0], omega.shape)))
-    term = _dot(np.einsum("nij,nj->ni", R, w_w_e1), yc)
-    az = (ay * zyc - term - 2 * _dot(dxb, dyc) - _dot(xb, ddyc)) / ybyc
-    alpha = np.stack([ax, ay, az], axis=1)
+    u0 = vd.dot(xb, ddz) - wz * wx
+    u1 = vd.dot(yb, ddz) - wz * wy
+    ay, ax = u0, -u1
+    # (x_b·y_c)'' = 0 with ẍ_b = R(α × e1 + ω × (ω × e1)), ẋ_b = ω_z y_b − ω_y z_b,
+    # ÿ_c = −ψ̈ x_c − ψ̇² y_c; R(ω × (ω × e1)) = ω_x ω_y y_b + ω_x ω_z z_b − (ω_y² + ω_z²) x_b
+    ybxc = cps * yb[0] + sps * yb[1]
+    zxc = cps * z[0] + sps * z[1]
+    term = wx * wy * ybyc + wx * wz * zyc  # (x_b·y_c = 0)
+    dxb_dyc = -dpsi * (wz * ybxc - wy * zxc)
+    xb_ddyc = -ddpsi * xbxc
+    az = (ay * zyc - term - 2 * dxb_dyc - xb_ddyc) / ybyc
+    alpha = np.array([ax, ay, az])
 
     k = vm.k
     eta, deta, ddeta = s0[:, 4:4 + k], s1[:, 4:4 + k], s2[:, 4:4 + k]
     if arm is None:
         arm = vm.arm_jets(eta, deta, ddeta)
-    c, dc, ddc = arm.c, arm.dc, arm.ddc
+    c, dc, ddc = arm.c.T, arm.dc.T, arm.ddc.T
 
-    def rot(x):
-        return np.einsum("nij,nj->ni", R, x)
-
-    p = s0[:, :3] - rot(c)
-    v = s1[:, :3] - rot(_cross(omega, c) + dc)
-    acc = s2[:, :3] - rot(_cross(alpha, c) + _cross(omega, _cross(omega, c))
-                          + 2 * _cross(omega, dc) + ddc)
+    wxc = vd.cross(omega, c)
+    p = s0[:, :3].T - vd.rot(R, c)
+    v = s1[:, :3].T - vd.rot(R, wxc + dc)
+    acc = s2[:, :3].T - vd.rot(R, vd.cross(alpha, c) + vd.cross(omega, wxc + 2 * dc) + ddc)
+    Rn = R.transpose(2, 0, 1)
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[1, 0], R[0, 0])
     return FlatKinematics(
-        t=jets.t, p_ec=s0[:, :3], v_ec=s1[:, :3], a_ec=s2[:, :3], p=p, v=v, a=acc, R=R,
-        quat=rotation_to_quat(R), rpy=rotation_to_rpy(R), omega=omega, alpha=alpha,
-        eta=eta, deta=deta, ddeta=ddeta, arm=arm, f_t=vm.m_t * n)
+        t=jets.t, p_ec=s0[:, :3], v_ec=s1[:, :3], a_ec=s2[:, :3], p=p.T, v=v.T, a=acc.T, R=Rn,
+        quat=rotation_to_quat(Rn), rpy=np.array([roll, pitch, yaw]).T, omega=omega.T,
+        alpha=alpha.T, eta=eta, deta=deta, ddeta=ddeta, arm=arm, f_t=vm.m_t * n)
 
 
 def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):  # one sample (tests, tools)
@@ -230,18 +242,37 @@ def pin_states(vm: VehicleModel, kin: FlatKinematics):
     return q, v, a
 
 
-def inputs(vm: VehicleModel, kin: FlatKinematics) -> FlatInputs:
-    """Inverse dynamics (Pinocchio RNEA, one call per sample) → f_t, τ_b, τ_η, rotor thrusts."""
-    import pinocchio as pin
+BACKENDS = ("vdyn", "pinocchio")
 
-    q, v, a = pin_states(vm, kin)
-    N = q.shape[0]
-    tau = np.empty((N, 6 + vm.k))
-    rnea, model, data = pin.rnea, vm.model, vm.data
-    for i in range(N):
-        tau[i] = rnea(model, data, q[i], v[i], a[i])
+
+def inputs(vm: VehicleModel, kin: FlatKinematics, backend: str = "vdyn") -> FlatInputs:
+    """Inverse dynamics → f_t, τ_b, τ_η, rotor thrusts.
+
+    backend "vdyn": the vectorized recursive Newton–Euler of amplan.vdyn over all samples at
+    once (reusing the arm's chain state from `kin.arm` when it has one); "pinocchio": Pinocchio's
+    RNEA, one call per sample (the reference implementation, used by tests as the oracle).
+    """
+    if backend == "pinocchio":
+        import pinocchio as pin
+
+        q, v, a = pin_states(vm, kin)
+        N = q.shape[0]
+        tau = np.empty((N, 6 + vm.k))
+        rnea, model, data = pin.rnea, vm.model, vm.data
+        for i in range(N):
+            tau[i] = rnea(model, data, q[i], v[i], a[i])
+    elif backend == "vdyn":
+        st = kin.arm.state
+        if st is None or st.dr is None:
+            st = vm.vdyn.chain(kin.eta.T, kin.deta.T, kin.ddeta.T)
+        Rc = kin.R.transpose(1, 2, 0)  # (3, 3, N)
+        acc = kin.a.T.copy()
+        acc[2] += G
+        tau = vm.vdyn.rnea(kin.omega.T, kin.alpha.T, vd.rot_t(Rc, acc), st).T
+    else:
+        raise ValueError(f"unknown inverse-dynamics backend {backend!r}: one of {BACKENDS}")
     f_t = kin.f_t
-    lateral = np.linalg.norm(tau[:, :2], axis=1) / f_t
+    lateral = np.hypot(tau[:, 0], tau[:, 1]) / f_t
     thrust_res = np.abs(tau[:, 2] - f_t) / f_t
     tau_b = tau[:, 3:6]
     rotor = np.column_stack([f_t, tau_b]) @ vm.allocation_pinv.T

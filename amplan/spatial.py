@@ -64,17 +64,23 @@ class _Built:
         self.eta_lo = cp.Parameter(k, name="eta_lo") if k else None
         self.eta_hi = cp.Parameter(k, name="eta_hi") if k else None
         cont = min(CONTINUITY, m - 1)
-        self.scale = cp.Parameter((P, cont + 1), nonneg=True, name="scale")  # 1/h_j^d
+        # C^d continuity between pieces j, j + 1 of unit-time lengths h_j, h_{j+1}:
+        # E1 X_j / h_j^d = E0 X_{j+1} / h_{j+1}^d, written times min(h_j, h_{j+1})^d and divided
+        # by m!/(m − d)! so that every coefficient is ≤ 1 (a short piece next to a long one
+        # otherwise gives coefficients ~1e8 that OSQP cannot converge on)
+        self.scale = [cp.Parameter((max(P - 1, 1), cont + 1), nonneg=True, name=f"scale{i}")
+                      for i in (0, 1)]  # left (piece j) and right (piece j + 1) factors
         self.inv_h = cp.Parameter(P, nonneg=True, name="inv_h")
         ones = np.ones((h + 1, 1))
         cons = [self.X[0][: h + 1, :] == ones @ cp.reshape(self.start, (1, n_out), order="C"),
                 self.X[-1][m - h:, :] == ones @ cp.reshape(self.end, (1, n_out), order="C")]
-        E1 = [eval_matrix(m, d, np.array([1.0]))[0] for d in range(cont + 1)]
-        E0 = [eval_matrix(m, d, np.array([0.0]))[0] for d in range(cont + 1)]
+        ff = [float(np.prod(np.arange(m - d + 1, m + 1))) for d in range(cont + 1)]
+        E1 = [eval_matrix(m, d, np.array([1.0]))[0] / ff[d] for d in range(cont + 1)]
+        E0 = [eval_matrix(m, d, np.array([0.0]))[0] / ff[d] for d in range(cont + 1)]
         for j in range(P - 1):
             for d in range(cont + 1):
-                cons.append(self.scale[j, d] * (E1[d] @ self.X[j]) ==
-                            self.scale[j + 1, d] * (E0[d] @ self.X[j + 1]))
+                cons.append(self.scale[0][j, d] * (E1[d] @ self.X[j]) ==
+                            self.scale[1][j, d] * (E0[d] @ self.X[j + 1]))
         for j in range(P):
             ones_m = np.ones((m + 1, 1))
             cons += [self.X[j][:, :3] >= ones_m @ self.lo[j:j + 1, :],
@@ -138,8 +144,12 @@ def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.n
         b.eta_lo.value = problem.eta_lo
         b.eta_hi.value = problem.eta_hi
     h = np.diff(problem.breaks)
-    cont = b.scale.shape[1]
-    b.scale.value = np.array([[1.0 / hj ** d for d in range(cont)] for hj in h])
+    left, right = np.ones(b.scale[0].shape), np.ones(b.scale[1].shape)
+    d = np.arange(left.shape[1])
+    for j in range(P - 1):
+        hmin = min(h[j], h[j + 1])
+        left[j], right[j] = (hmin / h[j]) ** d, (hmin / h[j + 1]) ** d
+    b.scale[0].value, b.scale[1].value = left, right
     b.inv_h.value = 1.0 / h
     if mode != "optimal":
         for j in range(P):
@@ -157,10 +167,17 @@ def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.n
         raise InfeasibleError(waypoint, "spatial", f"QP solver {solver} failed: {e}") from None
     ms = (time.perf_counter() - t0) * 1e3
     status = b.problem.status
-    if status not in ("optimal", "optimal_inaccurate"):
+    if status in ("infeasible", "infeasible_inaccurate"):
         raise InfeasibleError(waypoint, "corridor",
-                              f"no path satisfies the corridor boxes and joint limits "
-                              f"(spatial QP {status})")
+                              f"no path through the {P} corridor box(es) within the joint limits "
+                              f"(spatial QP {status}); consecutive boxes must overlap by more "
+                              f"than 2·(d_am + d_CoM): widen the overlaps")
+    if status not in ("optimal", "optimal_inaccurate"):
+        iters = b.problem.solver_stats.num_iters if b.problem.solver_stats else None
+        raise InfeasibleError(waypoint, "spatial",
+                              f"QP solver {solver} stopped with status {status} after {iters} "
+                              f"iterations ({P} piece(s), breaks {np.round(problem.breaks, 3).tolist()}): "
+                              f"a numerical failure, not an infeasible corridor")
     ctrl = np.array([X.value for X in b.X])
     # snap the exactly-determined end control points (solver tolerance ~1e-9)
     ctrl[0, : hover_derivatives + 1] = problem.start

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import Evaluation, SegmentConstraints, control_samples
+from .constraints import TOL, Evaluation, SegmentConstraints, control_samples
 from .errors import InfeasibleError
 from .poly import PiecewisePath
 from .vehicle.description import G
@@ -86,6 +86,14 @@ def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -
 
 
 class _Search:
+    """Constraint evaluations of one segment at trial durations on the 1 ms grid, cached.
+
+    The searches use the smallest normalized margin μ(T) (feasible ⇔ μ ≥ −TOL) to place trials
+    (regula falsi in 1/T, safeguarded by bisection): the rate and input constraints scale
+    roughly as 1/Tᵖ, p = 1 … 3, so a few trials find the 1 ms boundary that bisection needs ~12
+    for. The answer is a boundary like bisection's: lo infeasible, hi = lo + 1 ms feasible.
+    """
+
     def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float):
         self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
         self.cache: dict[tuple, Evaluation] = {}
@@ -106,26 +114,82 @@ class _Search:
     def ok(self, T: float, density: int = 1, with_inputs: bool = True) -> bool:
         return self.eval(T, density, with_inputs).feasible
 
+    def margin(self, ms: int, density: int = 1, with_inputs: bool = True) -> float:
+        """μ + TOL at ms milliseconds (≥ 0 feasible; −inf at a singularity)."""
+        ev = self.eval(ms * MS, density, with_inputs)
+        return min(m.value for m in ev.margins.values()) + TOL
+
+    def known_infeasible_below(self, hi: int, density: int = 1) -> int | None:
+        """The largest ms < hi already evaluated infeasible at this density (kinematic-only
+        infeasibility implies infeasibility)."""
+        best = None
+        for (T, d, _), ev in self.cache.items():
+            ms = int(round(T / MS))
+            if d == density and ms < hi and not ev.feasible and (best is None or ms > best):
+                best = ms
+        return best
+
     def smallest_ms(self, lo: int, hi: int, density: int, with_inputs: bool = True) -> int:
-        """Bisection over integer milliseconds: lo infeasible (or a bound), hi feasible."""
+        """Boundary search over integer milliseconds: lo infeasible (or a bound), hi feasible."""
+        key = lambda ms: (round(ms * MS, 9), density, with_inputs)  # noqa: E731
+        f_hi = self.margin(hi, density, with_inputs)
+        f_lo = self.margin(lo, density, with_inputs) if key(lo) in self.cache else None
+        w_lo = w_hi = 1.0  # Illinois weights
+        last_side, width = 0, hi - lo
         while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if self.ok(mid * MS, density, with_inputs):
-                hi = mid
+            t = None
+            if f_lo is not None and np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo < 0 <= f_hi:
+                x_lo, x_hi = 1.0 / lo if lo > 0 else np.inf, 1.0 / hi
+                if np.isfinite(x_lo):
+                    fl, fh = f_lo * w_lo, f_hi * w_hi
+                    x = x_hi + (x_lo - x_hi) * fh / (fh - fl)
+                    t = math.ceil(1.0 / x - 1e-9)
+            elif f_lo is None and np.isfinite(f_hi):
+                t = math.floor(hi * (1.0 - min(f_hi, 0.9)))  # 1/T scaling from the slack at hi
+            if t is None or (hi - lo) > 0.5 * width and last_side == 2:
+                t = (lo + hi) // 2
+                last_side = 0
+            t = min(max(t, lo + 1), hi - 1)
+            f = self.margin(t, density, with_inputs)
+            if f >= 0:
+                hi, f_hi = t, f
+                w_hi = 1.0
+                w_lo = w_lo * 0.5 if last_side == 1 else 1.0
+                last_side = 1 if last_side != 1 else 2
             else:
-                lo = mid
+                lo, f_lo = t, f
+                w_lo = 1.0
+                w_hi = w_hi * 0.5 if last_side == -1 else 1.0
+                last_side = -1 if last_side != -1 else 2
+            if last_side == 2:
+                width = hi - lo  # two trials on one side: bisect next if that did not halve it
+            else:
+                width = max(width, hi - lo)
         return hi
 
     def grow_until(self, T: float, density: int, with_inputs: bool = True,
                    fine: bool = False) -> float | None:
-        """Smallest feasible T' ≥ T (ms grid): growth then bisection. The growth is ×1.5 per
-        step, or with `fine` +1, +2, +4 … ms (a violation between samples needs only a little)."""
+        """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The growth is
+        ×1.5 per step (the first step sized from the margin when the violated constraint is a
+        rate or input limit), or with `fine` +1, +2, +4 … ms (a violation between samples needs
+        only a little)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
         if self.ok(ms * MS, density, with_inputs):
             return ms * MS
         lo, step, top = ms, 1, int(T_MAX / MS)
+        first = True
         while lo < top:
-            hi = min(lo + step if fine else int(math.ceil(lo * 1.5)) + 1, top)
+            if fine:
+                hi = lo + step
+            else:
+                factor = 1.5
+                ev = self.eval(lo * MS, density, with_inputs)
+                mu = min(m.value for m in ev.margins.values())
+                if first and np.isfinite(mu) and ev.binding not in ("corridor", "joint_position"):
+                    factor = min(1.5, max(1.05, (1.0 - mu) * 1.05))
+                hi = int(math.ceil(lo * factor)) + 1
+            hi = min(hi, top)
+            first = False
             if self.ok(hi * MS, density, with_inputs):
                 return self.smallest_ms(lo, hi, density, with_inputs) * MS
             lo, step = hi, step * 2
@@ -160,11 +224,16 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     if mode == "presolve":
         T = T_ps_ok
     else:
-        lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
-        hi_ms = int(round(T_ps_ok / MS))
+        # bracket: hi the smallest duration known feasible at control rate (the presolve's T
+        # before its dense re-check), lo the largest known infeasible below it, else the
+        # necessary joint-velocity (and TOPPRA) bound
+        hi_ms = int(round(T_full / MS))
+        lo_ms = search.known_infeasible_below(hi_ms, 1)
+        if lo_ms is None:
+            lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
         if lo_ms >= hi_ms:
             lo_ms = max(0, hi_ms - 1)
-        T = search.smallest_ms(lo_ms, hi_ms, 1) * MS
+        T = search.smallest_ms(lo_ms, hi_ms, 1) * MS if hi_ms - lo_ms > 1 else hi_ms * MS
         # step down while the control-rate check still passes just below (non-monotone grids)
         while T > 2 * MS and search.ok(T - MS, 1):
             T -= MS

@@ -86,3 +86,22 @@ def tool_pose(desc, eta):
     frames, _ = fk(desc, eta)
     R, p = (np.eye(3), np.zeros(3)) if desc.tool.parent < 0 else frames[desc.tool.parent]
     return R @ desc.tool.origin_R, p + R @ desc.tool.origin_p
+
+
+# Hypothesis profiles of the property tests (tests/test_fuzz.py): "ci" (default, in `make test`:
+# a few dozen examples per test, derandomized so CI runs are reproducible) and "fuzz"
+# (`make fuzz`: ≥ 2,000 examples per test). Selected with AMPLAN_FUZZ_PROFILE.
+def _register_fuzz_profiles() -> str:
+    import os
+
+    from hypothesis import HealthCheck, settings
+
+    quiet = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+    settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
+                              suppress_health_check=quiet)
+    settings.register_profile("fuzz", max_examples=2000, deadline=None,
+                              suppress_health_check=quiet)
+    return os.environ.get("AMPLAN_FUZZ_PROFILE", "ci")
+
+
+FUZZ_PROFILE = _register_fuzz_profiles()

@@ -55,7 +55,8 @@ def make_batch(root: Path) -> Path:
     text = PLANT.read_text()
     assert text.count("effort: 6.0") == 1 and text.count("name: quad_1dof\n") == 1
     (root / "weak_vehicle.yaml").write_text(
-        text.replace("effort: 6.0", "effort: 0.05").replace("name: quad_1dof\n", "name: weak_tilt\n"))
+        text.replace("effort: 6.0", "effort: 0.05")
+        .replace("name: quad_1dof\n", "name: weak_tilt\n"))
     (d / "weak.yaml").write_text(mission_text("weak arm", "../weak_vehicle.yaml", (0.6, 0.0, 1.44),
                                               (0.6, 0.4, 1.44), rate=2, rpy1=(0.0, 0.0, 0.0)))
     return d
@@ -151,7 +152,8 @@ def test_junit_report_one_testcase_per_mission(runs):
         cases = {c.name: c for c in suite}
         assert set(cases) == set(NAMES.values())
         for name, case in cases.items():
-            assert case.classname == ("amplan.weak_tilt" if name == "weak arm" else "amplan.quad_1dof")
+            vehicle = "weak_tilt" if name == "weak arm" else "quad_1dof"
+            assert case.classname == f"amplan.{vehicle}"
             assert case.time > 0
             if name == "weak arm":
                 (fail,) = case.result
@@ -173,7 +175,8 @@ def test_bad_input_in_any_file_exits_2_before_any_work(tmp_path):
     assert "zz_bad.yaml:3: rate_hz: expected" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
     # two missions with one (sanitized) name across files: bad input as well
-    (missions / "zz_bad.yaml").write_text(mission_text("hop/a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44)))
+    (missions / "zz_bad.yaml").write_text(
+        mission_text("hop/a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44)))
     r = amplan("plan", missions, "-o", out, "--no-verify")
     assert r.returncode == 2 and "unique across all inputs" in r.stderr and not out.exists()
 
@@ -266,7 +269,8 @@ def test_verify_then_plots_with_tracking_and_a_failed_verification_exits_1(tmp_p
     assert case.result[0].message == "verification failed: tool_rms_m 0.0700 m > 0.0500 m"
     assert case.result[0].type == "verify"
 
-    # passing verification: exit 0; --no-verify removes the stale verify.json, plots without tracking
+    # passing verification: exit 0; --no-verify removes the stale verify.json, plots without
+    # tracking
     calls.clear()
     _fake_modules(monkeypatch, calls, passed=True)
     r = _invoke(["plan", tmp_path / "a.yaml", "-o", out, "--jobs", 1])

@@ -19,12 +19,14 @@ from .urdf import link_names
 class ArmJets:
     """CoM offset c(η) of the whole vehicle in B and its B-frame time derivatives.
 
-    c, dc, ddc: shape (N, 3), m, m/s, m/s².
+    c, dc, ddc: shape (N, 3), m, m/s, m/s². state: the arm's vdyn.ChainState they were computed
+    from (reused by the inverse dynamics), or None.
     """
 
     c: np.ndarray
     dc: np.ndarray
     ddc: np.ndarray
+    state: object = None
 
 
 class VehicleModel:
@@ -76,8 +78,26 @@ class VehicleModel:
         q[7:] = eta
         return q
 
-    def arm_jets(self, eta: np.ndarray, deta: np.ndarray, ddeta: np.ndarray) -> ArmJets:
-        """c(η), ċ, c̈ in B for N samples. eta, deta, ddeta: shape (N, k)."""
+    @cached_property
+    def vdyn(self):
+        """The vectorized kinematics/dynamics of this vehicle (amplan.vdyn.VDyn)."""
+        from ..vdyn import VDyn
+
+        return VDyn(self.desc)
+
+    def arm_jets(self, eta: np.ndarray, deta: np.ndarray, ddeta: np.ndarray,
+                 backend: str = "vdyn") -> ArmJets:
+        """c(η), ċ, c̈ in B for N samples. eta, deta, ddeta: shape (N, k).
+
+        backend "vdyn": vectorized over the samples (amplan.vdyn); "pinocchio": Pinocchio's
+        centerOfMass, one call per sample (the reference implementation).
+        """
+        if backend == "vdyn":
+            st = self.vdyn.chain(np.asarray(eta, dtype=float).T, np.asarray(deta, dtype=float).T,
+                                 np.asarray(ddeta, dtype=float).T)
+            return ArmJets(st.c.T, st.dc.T, st.ddc.T, st)
+        if backend != "pinocchio":
+            raise ValueError(f"unknown backend {backend!r}: 'vdyn' or 'pinocchio'")
         import pinocchio as pin
 
         N = eta.shape[0]
