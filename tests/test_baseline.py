@@ -441,3 +441,23 @@ def test_baseline_base_path_does_not_depend_on_the_arm_masses():
     np.testing.assert_allclose(b.R, a.R, atol=1e-12)
     np.testing.assert_allclose(b.eta, a.eta, atol=1e-12)
     assert np.max(np.linalg.norm(b.p_ec - a.p_ec, axis=1)) > 0.01
+
+
+def test_cli_planner_waypoint_writes_a_kinematic_plan(tmp_path):
+    """`amplan plan --planner waypoint`: summary says so, the MCAP carries no feedforward."""
+    import json
+    import subprocess
+    import sys
+
+    from amplan.export import read_mcap
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-m", "amplan.cli", "plan", str(root / "tasks/case2_tilt.yaml"),
+                        "--planner", "waypoint", "--no-verify", "--no-plots", "-o", str(tmp_path)],
+                       capture_output=True, text=True, cwd=root)
+    assert r.returncode == 0, r.stderr
+    d = json.loads((tmp_path / "case2_tilt" / "summary.json").read_text())
+    assert d["planner"] == "waypoint" and d["status"] == "ok"
+    rec = read_mcap(tmp_path / "case2_tilt" / "plan.mcap")
+    assert rec.metadata["planner"] == "waypoint" and not rec.has_feedforward
+    assert rec.rotor_thrust is None and rec.joint_effort is None
