@@ -24,6 +24,11 @@ demo: install
 plants: install
 	for f in plants/*.yaml; do $(BIN)/amplan plant build $$f || exit 1; done
 
+# Issue 7 benchmarks: planning time vs TOPPRA, durations vs TOPPRA's bound, scaling, --jobs,
+# co-simulation speed, peak memory -> outputs/bench/bench.json and a table (a few minutes).
+bench: install
+	$(BIN)/python benchmarks/run.py -o outputs/bench
+
 # The paper's Fig. 4 comparison: flatness (FF none/velocity/full) vs the Ruckig waypoint baseline.
 compare: install
 	$(BIN)/amplan feedforward-study tasks/recon_4dof.yaml -o outputs/compare

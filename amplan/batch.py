@@ -174,7 +174,6 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
     timings["plan_s"] = time.perf_counter() - t
     summary = summary_dict(res)
     t = time.perf_counter()
-    write_text(out / "summary.json", summary_json(res))
     written = {"summary.json"}
     fields: dict = {"status": res.status, "exit_code": 0 if res.status == "ok" else 1,
                     "segment_table": table(res), "timings": timings}
@@ -195,6 +194,9 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
         write_mcap(res.plan, VehicleModel(mission.vehicle), out / "plan.mcap",
                    start_time_ns=opts.start_time_ns, mission=mission)
         written.add("plan.mcap")
+    # the summary last: an interrupted run never leaves a new summary beside an old plan
+    write_text(out / "summary.json", summary_json(res))
+    if res.status == "ok":
         timings["write_s"] = time.perf_counter() - t
         if opts.verify:
             tracking = _verify(mission, opts, out, fields, timings, written, warnings)

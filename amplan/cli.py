@@ -140,6 +140,9 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
                                dask_address=dask_address, on_done=on_done)
     except BatchSetupError as e:
         _fail_input(e)
+    except KeyboardInterrupt:
+        click.echo("interrupted: the files written so far are complete (atomic writes)", err=True)
+        sys.exit(130)
     if bar is not None:
         for o in result.outcomes:
             if verbose and o.segment_table:

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.special import comb
 
 from .errors import SingularityError
-from .flatness import FlatJets, FlatKinematics, inputs, kinematics
+from .flatness import (FlatJets, FlatKinematics, PartialKinematics, complete, inputs,
+                       partial_kinematics)
 from .mission.types import Box, Limits
 from .poly import PiecewisePath, diff_matrix
 from .vehicle.model import VehicleModel
@@ -81,6 +83,11 @@ def _deriv_ctrl(path: PiecewisePath, n: int) -> list[np.ndarray]:
     return out
 
 
+@lru_cache(maxsize=None)
+def _binom(n: int) -> np.ndarray:
+    return comb(n, np.arange(n + 1))
+
+
 def path_jets(path: PiecewisePath, s: np.ndarray, T: float, n: int = 5) -> list[np.ndarray]:
     """[σ, σ̇, σ̈, …] (n arrays (N, n_out)) at unit times s (N,) for duration T: the same values
     as PiecewisePath.jets, evaluated with one Bernstein basis build per degree."""
@@ -94,18 +101,17 @@ def path_jets(path: PiecewisePath, s: np.ndarray, T: float, n: int = 5) -> list[
         j, u = path.locate(s)
         pieces = [(j == p, u[j == p]) for p in range(P)]
     out = [np.empty((len(s), path.n_out)) for _ in range(n)]
-    ar = np.arange(m + 1)
     for p, (sel, u) in enumerate(pieces):
         if u.size == 0:
             continue
-        U = u[:, None] ** ar
-        V = (1.0 - u)[:, None] ** ar
+        U = np.vander(u, m + 1, increasing=True)           # u^i
+        V = np.vander(1.0 - u, m + 1, increasing=True)     # (1 − u)^i
         for d in range(n):
             deg = m - d
             if deg < 0:
                 val = np.zeros((u.size, path.n_out))
             else:
-                B = comb(deg, ar[:deg + 1]) * U[:, :deg + 1] * V[:, deg::-1]
+                B = _binom(deg) * U[:, :deg + 1] * V[:, deg::-1]
                 val = B @ ctrl[d][p]
             if d:
                 val = val * (1.0 / T ** d)
@@ -134,14 +140,33 @@ class SegmentConstraints:
 
     def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
                  with_inputs: bool = True) -> Evaluation:
-        jets_list = path_jets(path, s, T)
-        jets = FlatJets(s * T, *jets_list)
+        return self.finish(*self.screen(path, T, s), with_inputs=with_inputs)
+
+    def screen(self, path: PiecewisePath, T: float,
+               s: np.ndarray) -> tuple[Evaluation, PartialKinematics | None]:
+        """The kinematic margins from stage 1 of the flatness map only: an Evaluation without
+        `kin`, and the partial state that `finish` completes (None at a singularity)."""
+        jets = FlatJets(s * T, *path_jets(path, s, T))
         try:
-            kin = kinematics(self.vm, jets)
+            pk = partial_kinematics(self.vm, jets)
         except SingularityError as e:
             i = int(np.argmin(np.abs(jets.t - (e.t or 0.0))))
             bad = Margin(-np.inf, i, e.detail)
-            return Evaluation(T, jets.t, {"tilt": bad, "total_thrust": bad}, None)
+            return Evaluation(T, jets.t, {"tilt": bad, "total_thrust": bad}, None), None
+        return Evaluation(T, jets.t, self._kinematic_margins(path, s, pk), None), pk
+
+    def finish(self, ev: Evaluation, pk: PartialKinematics | None,
+               with_inputs: bool = True) -> Evaluation:
+        """The full Evaluation (kin, and the input margins if asked) from `screen`'s result."""
+        if pk is None:
+            return ev
+        kin = complete(pk)
+        m = dict(ev.margins)
+        if with_inputs:
+            m.update(self.input_margins(kin))
+        return Evaluation(ev.T, ev.t, m, kin)
+
+    def _kinematic_margins(self, path: PiecewisePath, s: np.ndarray, kin) -> dict[str, Margin]:
         m: dict[str, Margin] = {}
         vm, lim = self.vm, self.limits
         # corridor on the base, piece by piece
@@ -172,9 +197,7 @@ class SegmentConstraints:
         m["base_velocity"] = Margin(*_worst(vals, ["x", "y", "z"]))
         vals = (lim.body_rate - np.abs(kin.omega)) / lim.body_rate
         m["body_rate"] = Margin(*_worst(vals, ["x", "y", "z"]))
-        if with_inputs:
-            m.update(self.input_margins(kin))
-        return Evaluation(T, jets.t, m, kin)
+        return m
 
     def input_margins(self, kin: FlatKinematics) -> dict[str, Margin]:
         inp = inputs(self.vm, kin)

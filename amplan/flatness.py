@@ -102,27 +102,35 @@ def _unit(a):
 def rotation_to_quat(R: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) → unit quaternions (N, 4) as (x, y, z, w), w ≥ 0.
 
-    Per sample, the formula of the largest of (R00, R11, R22, trace) (numerically safe)."""
+    Per sample, the formula of the largest of (R00, R11, R22, trace) (numerically safe),
+    evaluated on the samples of each case only."""
     R = np.asarray(R, dtype=float)
-    r00, r01, r02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
-    r10, r11, r12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
-    r20, r21, r22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
-    tr = r00 + r11 + r22
-    case = np.argmax(np.stack([r00, r11, r22, tr], axis=1), axis=1)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    case = np.argmax(np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2], tr], axis=1), axis=1)
     q = np.empty((R.shape[0], 4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for c, (d, num) in enumerate((
-                (1.0 + r00 - r11 - r22, lambda s: (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)),
-                (1.0 + r11 - r00 - r22, lambda s: ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)),
-                (1.0 + r22 - r00 - r11, lambda s: ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)),
-                (1.0 + tr, lambda s: ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)))):
-            sel = case == c
-            if not sel.any():
-                continue
-            s = 2.0 * np.sqrt(d)
-            vals = num(s)
-            for i in range(4):
-                q[sel, i] = vals[i][sel]
+    for c in range(4):
+        sel = case == c
+        if c == 3 and sel.all():
+            sel = slice(None)
+        elif not sel.any():
+            continue
+        r = R[sel]
+        r00, r01, r02 = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2]
+        r10, r11, r12 = r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
+        r20, r21, r22 = r[:, 2, 0], r[:, 2, 1], r[:, 2, 2]
+        if c == 3:
+            s = 2.0 * np.sqrt(1.0 + tr[sel])
+            vals = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)
+        elif c == 0:
+            s = 2.0 * np.sqrt(1.0 + r00 - r11 - r22)
+            vals = (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
+        elif c == 1:
+            s = 2.0 * np.sqrt(1.0 + r11 - r00 - r22)
+            vals = ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)
+        else:
+            s = 2.0 * np.sqrt(1.0 + r22 - r00 - r11)
+            vals = ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)
+        q[sel] = np.stack(vals, axis=1)
     q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
@@ -143,14 +151,45 @@ def _check_finite(jets: FlatJets) -> None:
     raise SingularityError("non-finite flat outputs", float(jets.t[i]), "NaN or inf in σ-jets")
 
 
-def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> FlatKinematics:
-    """State from σ-jets (no dynamics). `arm` may carry precomputed c(η), ċ, c̈.
+@dataclass(eq=False)
+class PartialKinematics:
+    """Stage 1 of the flatness map: what the kinematic constraints need (attitude, ω_b, base
+    position and velocity, joints) and the intermediates of stage 2 (`complete`). The (N, 3)
+    fields are the same arrays FlatKinematics gets. Shapes as in FlatKinematics."""
 
-    Raises SingularityError (naming the sample time) in free fall or at tilt ≥ π/2.
-    Computed column-wise ((3, N) arrays, see vdyn); the (N, 3) fields are transposed views.
-    """
+    vm: VehicleModel
+    jets: FlatJets
+    arm_given: ArmJets | None
+    n: np.ndarray
+    z: np.ndarray
+    dz: np.ndarray
+    dn: np.ndarray
+    Rc: np.ndarray          # (3, 3, N) R_eb column-wise
+    omega_c: np.ndarray     # (3, N)
+    c_c: np.ndarray         # (3, N) c(η)
+    dc_c: np.ndarray        # (3, N) ċ
+    wxc: np.ndarray         # (3, N) ω × c
+    chain: object           # velocity-level vdyn.ChainState, or None (arm given)
+    trig: tuple             # (cos ψ, sin ψ)
+    p: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    rpy: np.ndarray
+    omega: np.ndarray
+    eta: np.ndarray
+    deta: np.ndarray
+    ddeta: np.ndarray
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.jets.t
+
+
+def partial_kinematics(vm: VehicleModel, jets: FlatJets,
+                       arm: ArmJets | None = None) -> PartialKinematics:
+    """Stage 1 of `kinematics` (see PartialKinematics). Raises SingularityError like it."""
     _check_finite(jets)
-    s0, s1, s2, s3, s4 = jets.s0, jets.s1, jets.s2, jets.s3, jets.s4
+    s0, s1, s2, s3 = jets.s0, jets.s1, jets.s2, jets.s3
     a = s2[:, :3].T.copy()
     a[2] += G
     bad = ~(a[2] > FREE_FALL_TOL * G)
@@ -158,16 +197,14 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
         i = int(np.argmax(bad))
         raise SingularityError("free fall / tilt ≥ π/2", float(jets.t[i]),
                                f"p̈_z + g = {a[2, i]:.4g} m/s² ≤ 0: the thrust cannot point up")
-    da, dda = s3[:, :3].T, s4[:, :3].T
-    psi, dpsi, ddpsi = s0[:, 3], s1[:, 3], s2[:, 3]
+    da = s3[:, :3].T
+    psi, dpsi = s0[:, 3], s1[:, 3]
 
     n = np.sqrt(vd.dot(a, a))
     inv_n = 1.0 / n
     z = a * inv_n
     dn = vd.dot(z, da)
     dz = (da - z * dn) * inv_n
-    ddn = vd.dot(dz, da) + vd.dot(z, dda)
-    ddz = (dda - 2 * dz * dn - z * ddn) * inv_n
 
     cps, sps = np.cos(psi), np.sin(psi)
     # x_b ∝ y_c × z_b with y_c = [−sin ψ, cos ψ, 0]
@@ -177,13 +214,47 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
     R = np.array([xb, yb, z]).transpose(1, 0, 2)  # (3, 3, N), columns x_b, y_b, z_b
     ybyc = cps * yb[1] - sps * yb[0]  # y_b·y_c = cos φ > 0 away from the singularity
     zyc = cps * z[1] - sps * z[0]
-
     wx = -vd.dot(yb, dz)
     wy = vd.dot(xb, dz)
     xbxc = cps * xb[0] + sps * xb[1]  # x_b·x_c; ẏ_c = −ψ̇ x_c
     wz = (wy * zyc + dpsi * xbxc) / ybyc
     omega = np.array([wx, wy, wz])
 
+    k = vm.k
+    eta, deta, ddeta = s0[:, 4:4 + k], s1[:, 4:4 + k], s2[:, 4:4 + k]
+    chain = None
+    if arm is None:
+        chain = vm.vdyn.chain(eta.T, deta.T)
+        c, dc = chain.c, chain.dc
+    else:
+        c, dc = arm.c.T, arm.dc.T
+    wxc = vd.cross(omega, c)
+    p = s0[:, :3].T - vd.rot(R, c)
+    v = s1[:, :3].T - vd.rot(R, wxc + dc)
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return PartialKinematics(
+        vm, jets, arm, n, z, dz, dn, R, omega, c, dc, wxc, chain, (cps, sps), p.T, v.T,
+        R.transpose(2, 0, 1), np.array([roll, pitch, yaw]).T, omega.T, eta, deta, ddeta)
+
+
+def complete(pk: PartialKinematics) -> FlatKinematics:
+    """Stage 2 of `kinematics`: α_b, the base acceleration, c̈, the quaternion."""
+    vm, jets = pk.vm, pk.jets
+    s2, s3, s4 = jets.s2, jets.s3, jets.s4
+    da, dda = s3[:, :3].T, s4[:, :3].T
+    dpsi, ddpsi = jets.s1[:, 3], s2[:, 3]
+    n, z, dz, dn = pk.n, pk.z, pk.dz, pk.dn
+    R, omega = pk.Rc, pk.omega_c
+    xb, yb = R[:, 0], R[:, 1]
+    wx, wy, wz = omega
+    cps, sps = pk.trig
+    ddn = vd.dot(dz, da) + vd.dot(z, dda)
+    ddz = (dda - 2 * dz * dn - z * ddn) * (1.0 / n)
+    ybyc = cps * yb[1] - sps * yb[0]
+    zyc = cps * z[1] - sps * z[0]
+    xbxc = cps * xb[0] + sps * xb[1]
     # z̈ = R(ω × v + [α_y, −α_x, 0]) with v = ω × e3 = [ω_y, −ω_x, 0]
     u0 = vd.dot(xb, ddz) - wz * wx
     u1 = vd.dot(yb, ddz) - wz * wy
@@ -198,24 +269,28 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
     az = (ay * zyc - term - 2 * dxb_dyc - xb_ddyc) / ybyc
     alpha = np.array([ax, ay, az])
 
-    k = vm.k
-    eta, deta, ddeta = s0[:, 4:4 + k], s1[:, 4:4 + k], s2[:, 4:4 + k]
-    if arm is None:
-        arm = vm.arm_jets(eta, deta, ddeta)
-    c, dc, ddc = arm.c.T, arm.dc.T, arm.ddc.T
-
-    wxc = vd.cross(omega, c)
-    p = s0[:, :3].T - vd.rot(R, c)
-    v = s1[:, :3].T - vd.rot(R, wxc + dc)
+    if pk.arm_given is None:
+        st = vm.vdyn.accelerate(pk.chain, pk.ddeta.T)
+        arm = ArmJets(st.c.T, st.dc.T, st.ddc.T, st)
+    else:
+        arm = pk.arm_given
+    ddc = arm.ddc.T
+    c, dc, wxc = pk.c_c, pk.dc_c, pk.wxc
     acc = s2[:, :3].T - vd.rot(R, vd.cross(alpha, c) + vd.cross(omega, wxc + 2 * dc) + ddc)
-    Rn = R.transpose(2, 0, 1)
-    roll = np.arctan2(R[2, 1], R[2, 2])
-    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[1, 0], R[0, 0])
     return FlatKinematics(
-        t=jets.t, p_ec=s0[:, :3], v_ec=s1[:, :3], a_ec=s2[:, :3], p=p.T, v=v.T, a=acc.T, R=Rn,
-        quat=rotation_to_quat(Rn), rpy=np.array([roll, pitch, yaw]).T, omega=omega.T,
-        alpha=alpha.T, eta=eta, deta=deta, ddeta=ddeta, arm=arm, f_t=vm.m_t * n)
+        t=jets.t, p_ec=jets.s0[:, :3], v_ec=jets.s1[:, :3], a_ec=s2[:, :3], p=pk.p, v=pk.v,
+        a=acc.T, R=pk.R, quat=rotation_to_quat(pk.R), rpy=pk.rpy, omega=pk.omega,
+        alpha=alpha.T, eta=pk.eta, deta=pk.deta, ddeta=pk.ddeta, arm=arm, f_t=vm.m_t * n)
+
+
+def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> FlatKinematics:
+    """State from σ-jets (no dynamics). `arm` may carry precomputed c(η), ċ, c̈.
+
+    Raises SingularityError (naming the sample time) in free fall or at tilt ≥ π/2.
+    Computed column-wise ((3, N) arrays, see vdyn) in two stages (partial_kinematics, then
+    complete); the (N, 3) fields are transposed views.
+    """
+    return complete(partial_kinematics(vm, jets, arm))
 
 
 def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):  # one sample (tests, tools)
@@ -263,7 +338,7 @@ def inputs(vm: VehicleModel, kin: FlatKinematics, backend: str = "vdyn") -> Flat
             tau[i] = rnea(model, data, q[i], v[i], a[i])
     elif backend == "vdyn":
         st = kin.arm.state
-        if st is None or st.dr is None:
+        if st is None or st.ddr is None:
             st = vm.vdyn.chain(kin.eta.T, kin.deta.T, kin.ddeta.T)
         Rc = kin.R.transpose(1, 2, 0)  # (3, 3, N)
         acc = kin.a.T.copy()
@@ -294,5 +369,22 @@ def hover_jets(vm: VehicleModel, p_ec: np.ndarray, psi: float, eta: np.ndarray) 
 
 
 def hover_inputs(vm: VehicleModel, eta: np.ndarray, psi: float = 0.0) -> FlatInputs:
-    """Inputs that hold the vehicle in hover with joints at η."""
-    return flat_map(vm, hover_jets(vm, np.zeros(3), psi, eta)).inp
+    """Inputs that hold the vehicle in hover with joints at η (shapes as FlatInputs, N = 1).
+
+    The flatness map of a hover sample (all derivatives zero) is level attitude Rz(ψ), zero
+    velocities and accelerations and f_t = m_t g; its inverse dynamics is one Pinocchio RNEA
+    at rest (the same values as flat_map(vm, hover_jets(…)).inp, without its per-call cost)."""
+    import pinocchio as pin
+
+    eta = np.asarray(eta, dtype=float)
+    q = np.zeros(7 + vm.k)
+    q[5], q[6] = np.sin(psi / 2.0), np.cos(psi / 2.0)
+    q[7:] = eta
+    zero = np.zeros(6 + vm.k)
+    tau = np.array(pin.rnea(vm.model, vm.data, q, zero, zero))[None, :]
+    f_t = np.array([vm.m_t * G])
+    tau_b = tau[:, 3:6]
+    rotor = np.column_stack([f_t, tau_b]) @ vm.allocation_pinv.T
+    return FlatInputs(f_t=f_t, tau_b=tau_b, tau_eta=tau[:, 6:], rotor_thrust=rotor,
+                      lateral_residual=np.hypot(tau[:, 0], tau[:, 1]) / f_t,
+                      thrust_residual=np.abs(tau[:, 2] - f_t) / f_t)

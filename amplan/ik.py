@@ -8,6 +8,7 @@ from the base: p_eb = p_et − Rz(ψ) p_bt(η), p_ec = p_eb + Rz(ψ) c(η).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,11 +86,54 @@ def config_from_base(vm: VehicleModel, p_eb: np.ndarray, psi: float, eta: np.nda
                        np.array(p_eb, dtype=float), p_eb + Rz @ p_bt, Rz @ R_bt)
 
 
+def rotvec(E: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis·angle, rad) of one rotation matrix, shape (3,): the same value as
+    scipy's Rotation.from_matrix(E).as_rotvec() for an orthonormal E (Shepperd's quaternion,
+    then 2·atan2(|v|, w): accurate near 0 and π), without its per-call validation overhead."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = E.tolist()
+    tr = r00 + r11 + r22
+    big = max(r00, r11, r22, tr)
+    if big == tr:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        x, y, z, w = (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4
+    elif big == r00:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        x, y, z, w = s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s
+    elif big == r11:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        x, y, z, w = (r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        x, y, z, w = (r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    vn = math.sqrt(x * x + y * y + z * z)
+    angle = 2.0 * math.atan2(vn, w)
+    # angle / sin(angle / 2), with its series near 0
+    scale = angle / math.sin(angle / 2) if angle > 1e-3 else 2.0 + angle * angle / 12.0 + 7.0 * angle ** 4 / 2880.0
+    return np.array([x * scale, y * scale, z * scale])
+
+
+def _jr_inv(r: np.ndarray) -> np.ndarray:
+    """Inverse right Jacobian of SO(3) at the rotation vector r: log(exp(r) exp(δ)) ≈ r + Jr⁻¹ δ."""
+    th = float(np.linalg.norm(r))
+    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    if th < 1e-4:
+        c = 1.0 / 12.0 + th * th / 720.0
+    elif th > np.pi - 1e-6:
+        c = 1.0 / th ** 2  # the log is not differentiable at π; any bounded value will do
+    else:
+        c = 1.0 / th ** 2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    return np.eye(3) + 0.5 * K + c * (K @ K)
+
+
 def _wrap_near(psi: float, ref: float) -> float:
     return ref + (psi - ref + np.pi) % (2 * np.pi) - np.pi
 
 
-def _closest_on_manifold(x, x_prev, w, lo, hi, resid):
+def _closest_on_manifold(x, x_prev, w, lo, hi, resid, jac=None):
     """Among the configurations with the same tool orientation (redundant arm), the one closest
     to the previous configuration: min ‖w (x − x_prev)‖² s.t. orientation residual = 0 (SLSQP)."""
     from scipy.optimize import minimize
@@ -98,7 +142,8 @@ def _closest_on_manifold(x, x_prev, w, lo, hi, resid):
               for a, b in zip(lo, hi)]
     r = minimize(lambda z: float(np.sum((w * (z - x_prev)) ** 2)), x,
                  jac=lambda z: 2 * w * w * (z - x_prev), method="SLSQP", bounds=bounds,
-                 constraints=[{"type": "eq", "fun": lambda z: resid(z, 0.0)[:3]}],
+                 constraints=[{"type": "eq", "fun": lambda z: resid(z, 0.0)[:3],
+                               **({"jac": lambda z: jac(z, 0.0)[:3]} if jac is not None else {})}],
                  options={"ftol": 1e-14, "maxiter": 200})
     if r.success and np.linalg.norm(resid(r.x, 0.0)[:3]) <= ORIENTATION_TOL:
         return r.x
@@ -135,9 +180,24 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
     def resid(x, reg):
         psi, eta = unpack(x)
         R_bt, _ = vm.tool_in_body(eta)
-        E = R_target.T @ rz(psi) @ R_bt
-        r = Rotation.from_matrix(E).as_rotvec()
+        r = rotvec(R_target.T @ rz(psi) @ R_bt)
         return np.concatenate([r, reg * w_free * (x - x_prev)])
+
+    def jac(x, reg):
+        """∂resid/∂x: the orientation rows are Jr⁻¹(r)·R_btᵀ [e3, J_ω(free joints)] (the tool's
+        angular velocity in its own frame per unit rate, through SO(3)'s inverse right
+        Jacobian), the regularization rows reg·diag(w)."""
+        psi, eta = unpack(x)
+        R_bt, _ = vm.tool_in_body(eta)
+        r = rotvec(R_target.T @ rz(psi) @ R_bt)
+        Jw = np.empty((3, len(x)))
+        Jw[:, 0] = (0.0, 0.0, 1.0)
+        if len(x) > 1:
+            Jw[:, 1:] = vm.tool_jacobian_body(eta)[3:, free]
+        J = np.empty((3 + len(x), len(x)))
+        J[:3] = _jr_inv(r) @ (R_bt.T @ Jw)
+        J[3:] = np.diag(reg * w_free)
+        return J
 
     x_prev = np.concatenate([[prev_psi], base_eta[free]])
     x_prev_c = np.clip(x_prev, lo, hi)
@@ -152,9 +212,10 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
     best = None
     for x0 in starts:
         x0 = np.clip(x0, np.where(np.isfinite(lo), lo, -1e9), np.where(np.isfinite(hi), hi, 1e9))
-        r1 = least_squares(resid, x0, bounds=(lo, hi), args=(1e-3,), xtol=1e-12, ftol=1e-12)
-        r2 = least_squares(resid, r1.x, bounds=(lo, hi), args=(0.0,), xtol=1e-14, ftol=1e-14,
-                           gtol=1e-14)
+        r1 = least_squares(resid, x0, jac=jac, bounds=(lo, hi), args=(1e-3,), xtol=1e-12,
+                           ftol=1e-12)
+        r2 = least_squares(resid, r1.x, jac=jac, bounds=(lo, hi), args=(0.0,), xtol=1e-14,
+                           ftol=1e-14, gtol=1e-14)
         err = float(np.linalg.norm(r2.fun[:3]))
         x = r2.x.copy()
         x[0] = _wrap_near(x[0], prev_psi)
@@ -166,7 +227,7 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
             break  # the local solution from the previous configuration is the closest one
     _, x, err = best
     if err <= ORIENTATION_TOL and len(x) > 3:
-        x = _closest_on_manifold(x, x_prev, w_free, lo, hi, resid)
+        x = _closest_on_manifold(x, x_prev, w_free, lo, hi, resid, jac)
         err = float(np.linalg.norm(resid(x, 0.0)[:3]))
     if err > ORIENTATION_TOL:
         case, dirs = classify(vm)

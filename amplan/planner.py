@@ -85,15 +85,26 @@ def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray
         lo, hi = b.lo + margin, b.hi - margin
         narrow = lo > hi
         if np.any(narrow):
-            axis = "xyz"[int(np.argmax(narrow))]
-            need = 2 * margin[int(np.argmax(narrow))]
+            a = int(np.argmax(narrow))
+            need, width = 2 * margin[a], float((b.hi - b.lo)[a])
             raise InfeasibleError(waypoint, "corridor",
-                                  f"corridor box {j + 1} is {float((b.hi - b.lo)[int(np.argmax(narrow))]):.2f} m "
-                                  f"wide on {axis}; the vehicle needs more than {need:.2f} m "
-                                  f"(2·(d_am + d_CoM))")
+                                  f"corridor box {j + 1} is {width:.2f} m wide on {'xyz'[a]}; the "
+                                  f"vehicle needs more than {need:.2f} m (2·(d_am + d_CoM), d_CoM "
+                                  f"the arm's CoM offset rotated by up to the tilt limit): widen "
+                                  f"the box by {need - width:.2f} m on {'xyz'[a]}")
         for pt, use in ((start, j == 0), (end, j == len(boxes) - 1)):
             if use:
                 lo, hi = np.minimum(lo, pt), np.maximum(hi, pt)
+        if out:  # the path passes from box j to box j + 1 at a point inside both (tightened)
+            gap = np.maximum(out[-1].lo, lo) - np.minimum(out[-1].hi, hi)
+            if np.any(gap > 0):
+                a = int(np.argmax(gap))
+                overlap = float(min(boxes[j - 1].hi[a], b.hi[a]) - max(boxes[j - 1].lo[a], b.lo[a]))
+                raise InfeasibleError(waypoint, "corridor",
+                                      f"corridor boxes {j} and {j + 1} overlap by {overlap:.2f} m on "
+                                      f"{'xyz'[a]}; the vehicle needs more than {overlap + gap[a]:.2f} m "
+                                      f"(2·(d_am + d_CoM)) to pass from one to the next: widen the "
+                                      f"overlap by {gap[a]:.2f} m on {'xyz'[a]}")
         out.append(Box(lo, hi))
     return tuple(out)
 
@@ -107,10 +118,16 @@ def _check_endpoint(vm: VehicleModel, boxes, cfg: ik.HoverConfig, which: int, wa
     if np.any(p < lo - 1e-9) or np.any(p > hi + 1e-9):
         over = np.maximum(lo - p, p - hi)
         ax = int(np.argmax(over))
+        k = which % len(boxes) + 1
+        when = ("at the start of the segment (t = 0 s, the previous hover: the first box of a "
+                "corridor must contain it)" if which == 0 else "at the waypoint (end of the segment)")
+        side, bound = ("lo", p[ax] - vm.desc.d_am[ax]) if p[ax] < lo[ax] else \
+            ("hi", p[ax] + vm.desc.d_am[ax])
         raise InfeasibleError(waypoint, "corridor",
-                              f"the base at hover ({np.round(p, 3).tolist()}) is {over[ax]:.3f} m "
-                              f"outside corridor box {which % len(boxes) + 1} on {'xyz'[ax]} "
-                              f"(box shrunk by d_am = {vm.desc.d_am.tolist()})")
+                              f"the base at hover ({np.round(p, 3).tolist()}) {when} is "
+                              f"{over[ax]:.3f} m outside corridor box {k} on {'xyz'[ax]} (box "
+                              f"shrunk by d_am = {vm.desc.d_am.tolist()}): move the waypoint or "
+                              f"set box {k} {side}.{'xyz'[ax]} to {bound:.3f}")
 
 
 def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str = "at hover") -> None:

@@ -128,9 +128,139 @@ def breaks_for(start_pec: np.ndarray, end_pec: np.ndarray, boxes: tuple[Box, ...
     return np.concatenate([[0.0], np.cumsum(seg) / seg.sum()])
 
 
+def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
+                 mode: str) -> tuple[np.ndarray, float, int] | None:
+    """The same QP solved exactly, or None (then the caller uses OSQP).
+
+    The problem separates by output column (the objective is a sum over columns, every
+    constraint involves one column) and the weight of a column does not move its minimizer. Per
+    column: eliminate the equalities (hover ends, C⁴ continuity, written as in _Built) with
+    x = x0 + Z y, take the unconstrained minimizer y*; if it violates a bound, solve the
+    remaining least-distance problem min ‖z‖ s.t. E z ≥ f (z = Lᵀ(y − y*), Q = L Lᵀ) by
+    Lawson–Hanson's NNLS (an exact active-set method). Returns (ctrl (P, m + 1, n_out),
+    objective, NNLS calls); None if a check fails (rank, residual, bound violation > 1e-9).
+    """
+    from scipy.linalg import null_space
+    from scipy.optimize import nnls
+
+    n_out = len(problem.start)
+    P = len(problem.boxes)
+    nv = P * (m + 1)
+    h = np.diff(problem.breaks)
+    cont = min(CONTINUITY, m - 1)
+    # equality rows (shared by the columns) and their right-hand sides per column
+    rows, rhs = [], []
+    for i in range(hd + 1):
+        r = np.zeros(nv)
+        r[i] = 1.0
+        rows.append(r)
+        rhs.append(problem.start)
+        r = np.zeros(nv)
+        r[(P - 1) * (m + 1) + m - hd + i] = 1.0
+        rows.append(r)
+        rhs.append(problem.end)
+    ff = [float(np.prod(np.arange(m - d + 1, m + 1))) for d in range(cont + 1)]
+    for j in range(P - 1):
+        hmin = min(h[j], h[j + 1])
+        for d in range(cont + 1):
+            r = np.zeros(nv)
+            r[j * (m + 1):(j + 1) * (m + 1)] = eval_matrix(m, d, np.array([1.0]))[0] / ff[d] * (hmin / h[j]) ** d
+            r[(j + 1) * (m + 1):(j + 2) * (m + 1)] = -eval_matrix(m, d, np.array([0.0]))[0] / ff[d] * (hmin / h[j + 1]) ** d
+            rows.append(r)
+            rhs.append(np.zeros(n_out))
+    A, Bm = np.array(rows), np.array(rhs)                     # (n_eq, nv), (n_eq, n_out)
+    X0 = np.linalg.lstsq(A, Bm, rcond=None)[0]                # (nv, n_out)
+    if np.abs(A @ X0 - Bm).max() > 1e-10 * max(1.0, np.abs(Bm).max()):
+        return None                                           # inconsistent ends: let OSQP say
+    Z = null_space(A)                                         # (nv, nz)
+    # Hessian (per column, up to its weight) and linear term
+    if mode == "optimal":
+        D1 = diff_matrix(m, 1)
+        blk = D1.T @ gram(m - 1) @ D1
+        H = np.zeros((nv, nv))
+        for j in range(P):
+            H[j * (m + 1):(j + 1) * (m + 1), j * (m + 1):(j + 1) * (m + 1)] = blk / h[j]
+        Lin = np.zeros((nv, n_out))
+    else:
+        H = np.eye(nv)
+        u = np.linspace(0.0, 1.0, m + 1)
+        Lin = np.vstack([problem.start[None, :] + (problem.breaks[j] + u * h[j])[:, None]
+                         * (problem.end - problem.start)[None, :] for j in range(P)])
+    # bounds per column: (lo, hi) arrays of length nv, ±inf where none
+    lo = np.full((nv, n_out), -np.inf)
+    hi = np.full((nv, n_out), np.inf)
+    for j, bx in enumerate(problem.boxes):
+        sl = slice(j * (m + 1), (j + 1) * (m + 1))
+        lo[sl, :3], hi[sl, :3] = bx.lo, bx.hi
+        if n_out > 4:
+            lo[sl, 4:], hi[sl, 4:] = problem.eta_lo, problem.eta_hi
+    lo[np.abs(lo) >= BIG / 2] = -np.inf
+    hi[np.abs(hi) >= BIG / 2] = np.inf
+    X = X0.copy()
+    calls = 0
+    if Z.shape[1]:
+        Q = Z.T @ H @ Z
+        L = np.linalg.cholesky(Q)
+        Linv = np.linalg.inv(L)                               # tiny (nz ≤ P·(m + 1))
+        G = Z.T @ (H @ X0 - Lin)                              # gradient at y = 0, (nz, n_out)
+        Y = -(Linv.T @ (Linv @ G))
+        X = X0 + Z @ Y
+        tol = 1e-12
+        for c in range(n_out):
+            x = X[:, c]
+            if np.all(x >= lo[:, c] - tol) and np.all(x <= hi[:, c] + tol):
+                continue
+            fl, fu = np.isfinite(lo[:, c]), np.isfinite(hi[:, c])
+            Gc = np.vstack([Z[fl], -Z[fu]])                    # Gc y ≥ hc
+            hc = np.concatenate([lo[fl, c] - X0[fl, c], X0[fu, c] - hi[fu, c]])
+            E = Gc @ Linv.T                                    # Gc L⁻ᵀ
+            f = hc - Gc @ Y[:, c]
+            M = np.vstack([E.T, f[None, :]])
+            rhs_ = np.zeros(M.shape[0])
+            rhs_[-1] = 1.0
+            try:
+                w, _ = nnls(M, rhs_, maxiter=50 * M.shape[1])
+            except RuntimeError:
+                return None
+            calls += 1
+            r = M @ w - rhs_
+            if abs(r[-1]) < 1e-12:
+                return None                                   # incompatible bounds: OSQP decides
+            z = -r[:-1] / r[-1]
+            Y[:, c] = Y[:, c] + Linv.T @ z
+            X[:, c] = X0[:, c] + Z @ Y[:, c]
+    scale = max(1.0, float(np.abs(X).max()))
+    if np.any(X < lo - 1e-9 * scale) or np.any(X > hi + 1e-9 * scale):
+        return None
+    X = np.clip(X, lo, hi)
+    ctrl = X.reshape(P, m + 1, n_out)
+    ctrl[0, : hd + 1] = problem.start
+    ctrl[-1, m - hd:] = problem.end
+    W = np.asarray(weights, dtype=float)
+    if mode == "optimal":
+        obj = float(sum(np.einsum("ic,ij,jc,c->", ctrl[j], blk, ctrl[j], W) / h[j] for j in range(P)))
+    else:
+        obj = float(np.sum((X - Lin) ** 2 * W[None, :]))
+    return ctrl, obj, calls
+
+
 def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.ndarray,
-          mode: str = "optimal", solver: str = "OSQP", waypoint: str = "") -> SpatialResult:
-    """Solve the spatial QP of one segment. Raises InfeasibleError when no path exists."""
+          mode: str = "optimal", solver: str = "exact", waypoint: str = "") -> SpatialResult:
+    """Solve the spatial QP of one segment. Raises InfeasibleError when no path exists.
+
+    solver "exact" (default): the column-separable exact solution (_solve_exact), ~0.2 ms; it
+    falls back to OSQP whenever one of its checks fails. "OSQP", "CLARABEL", …: the CVXPY
+    problem (built once per shape with Parameters) and that solver.
+    """
+    if solver == "exact":
+        t0 = time.perf_counter()
+        got = _solve_exact(problem, m, hover_derivatives, weights, mode)
+        if got is not None:
+            ctrl, obj, calls = got
+            return SpatialResult(PiecewisePath(ctrl, problem.breaks), problem.boxes, "exact",
+                                 "optimal", calls, obj, (time.perf_counter() - t0) * 1e3)
+        log.debug("exact QP path declined (%s): OSQP", waypoint)
+        solver = "OSQP"
     import cvxpy as cp
 
     n_out = len(problem.start)

@@ -8,6 +8,13 @@
   violated in between.
 - toppra_bound: TOPPRA on the same flat-output path with the constraints it can express (total
   thrust and a relaxed tilt as conic constraints on p̈_ec, joint velocities): a lower bound.
+
+The searches work on the 1 ms grid and end on a boundary like bisection's (T − 1 ms infeasible,
+T feasible), with fewer evaluations: trials are placed from the normalized margins (a 1/Tᵖ
+scaling guess, the secant in 1/T; bisection as the safeguard, see _Search); kinematic
+constraints are checked first from stage 1 of the flatness map (SegmentConstraints.screen) and
+the full map and the inputs only where those hold; the optimal search starts from what the
+presolve search already established (its feasible T and the largest infeasible T below it).
 """
 from __future__ import annotations
 
@@ -27,6 +34,10 @@ log = logging.getLogger(__name__)
 MS = 1e-3
 DENSE = 10
 T_MAX = 600.0  # s: a segment slower than this is treated as infeasible
+MIN_DENSE_SAMPLES = 41  # the dense check samples at least this many points per segment
+POSITION = ("corridor", "joint_position")
+SCALING = (("base_velocity", 1), ("joint_velocity", 1), ("tilt", 2), ("body_rate", 2),
+           ("body_torque", 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,17 +108,24 @@ class _Search:
     def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float):
         self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
         self.cache: dict[tuple, Evaluation] = {}
+        self.partial: dict[tuple, object] = {}  # stage-1 states awaiting completion
 
     def eval(self, T: float, density: int = 1, with_inputs: bool = True) -> Evaluation:
+        """The Evaluation at T. Kinematic-only ones come from stage 1 of the flatness map
+        (SegmentConstraints.screen: no `kin`); the full map and the inputs are computed only
+        when asked for and the kinematic constraints hold."""
         key = (round(T, 9), density, with_inputs)
         if key not in self.cache:
             self.count += 1
-            s = control_samples(T, self.rate, density)
             kin_key = (round(T, 9), density, False)
-            ev = self.cache.get(kin_key) or self.sc.evaluate(self.path, T, s, with_inputs=False)
-            self.cache[kin_key] = ev
+            if kin_key not in self.cache:
+                s = control_samples(T, self.rate, density)
+                if density > 1:  # a segment shorter than a few control periods: look inside too
+                    s = np.union1d(s, np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
+                self.cache[kin_key], self.partial[kin_key] = self.sc.screen(self.path, T, s)
+            ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
-                ev = Evaluation(T, ev.t, {**ev.margins, **self.sc.input_margins(ev.kin)}, ev.kin)
+                ev = self.sc.finish(ev, self.partial.pop(kin_key), with_inputs=True)
             self.cache[key] = ev
         return self.cache[key]
 
@@ -115,9 +133,29 @@ class _Search:
         return self.eval(T, density, with_inputs).feasible
 
     def margin(self, ms: int, density: int = 1, with_inputs: bool = True) -> float:
-        """μ + TOL at ms milliseconds (≥ 0 feasible; −inf at a singularity)."""
+        """The search's μ(T) + TOL at ms milliseconds: ≥ 0 exactly when feasible; −inf at a
+        singularity. Position constraints (corridor, joint limits) barely depend on T and often
+        sit at 0 (hover ends on a joint limit): while they hold, μ is taken over the others."""
         ev = self.eval(ms * MS, density, with_inputs)
-        return min(m.value for m in ev.margins.values()) + TOL
+        vals = [m.value for n, m in ev.margins.items() if n not in POSITION]
+        pos = min((ev.margins[n].value for n in POSITION if n in ev.margins), default=np.inf)
+        if pos < -TOL or not vals:
+            return min(pos, *vals) + TOL if vals else pos + TOL
+        return min(vals) + TOL
+
+    def guess(self, ms: int, density: int, with_inputs: bool) -> float | None:
+        """Where the rate limits would bind if each scaled as 1/Tᵖ (base and joint velocity
+        p = 1; tilt, body rate, body torque p = 2), from the margins μ_c at ms: the largest of
+        ms·(1 − μ_c)^(1/p) over those constraints (ms, float), or None."""
+        ev = self.eval(ms * MS, density, with_inputs)
+        best = None
+        for name, p in SCALING:
+            mg = ev.margins.get(name)
+            if mg is None or not np.isfinite(mg.value) or mg.value >= 1.0:
+                continue
+            t = ms * (1.0 - mg.value) ** (1.0 / p)
+            best = t if best is None else max(best, t)
+        return best
 
     def known_infeasible_below(self, hi: int, density: int = 1) -> int | None:
         """The largest ms < hi already evaluated infeasible at this density (kinematic-only
@@ -129,81 +167,165 @@ class _Search:
                 best = ms
         return best
 
+    def _secant(self, pts: list[tuple[int, float]]) -> float | None:
+        """Root (ms) of μ on the line in 1/T through the last two points of finite μ, or None."""
+        fin = [(t, f) for t, f in pts if np.isfinite(f) and t > 0]
+        if len(fin) < 2:
+            return None
+        (a, fa), (b, fb) = fin[-2], fin[-1]
+        if a == b or fa == fb:
+            return None
+        x = 1.0 / b - fb * (1.0 / a - 1.0 / b) / (fa - fb)
+        return 1.0 / x if x > 0 else None
+
     def smallest_ms(self, lo: int, hi: int, density: int, with_inputs: bool = True) -> int:
-        """Boundary search over integer milliseconds: lo infeasible (or a bound), hi feasible."""
-        key = lambda ms: (round(ms * MS, 9), density, with_inputs)  # noqa: E731
-        f_hi = self.margin(hi, density, with_inputs)
-        f_lo = self.margin(lo, density, with_inputs) if key(lo) in self.cache else None
-        w_lo = w_hi = 1.0  # Illinois weights
-        last_side, width = 0, hi - lo
+        """Boundary search over integer milliseconds: lo infeasible (or a bound), hi feasible.
+
+        Each trial is ⌈r⌉ for a root estimate r of μ: the secant in 1/T through the last two
+        evaluations, else the scaling guess from hi (see `guess`), else bisection; bisection
+        too whenever three trials did not halve the bracket. Near the root a trial at ⌈r⌉ is
+        feasible and the next one, at ⌈r⌉ − 1, closes the bracket."""
+        pts = [(t, self.margin(t, density, with_inputs)) for t in (lo, hi)
+               if t > 0 and (round(t * MS, 9), density, with_inputs) in self.cache]
+        widths = [hi - lo]
         while hi - lo > 1:
-            t = None
-            if f_lo is not None and np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo < 0 <= f_hi:
-                x_lo, x_hi = 1.0 / lo if lo > 0 else np.inf, 1.0 / hi
-                if np.isfinite(x_lo):
-                    fl, fh = f_lo * w_lo, f_hi * w_hi
-                    x = x_hi + (x_lo - x_hi) * fh / (fh - fl)
-                    t = math.ceil(1.0 / x - 1e-9)
-            elif f_lo is None and np.isfinite(f_hi):
-                t = math.floor(hi * (1.0 - min(f_hi, 0.9)))  # 1/T scaling from the slack at hi
-            if t is None or (hi - lo) > 0.5 * width and last_side == 2:
+            r = self._secant(pts)
+            if r is None or not lo < r <= hi:
+                g = self.guess(hi, density, with_inputs)
+                r = g if g is not None and lo < g <= hi else None
+            stalled = len(widths) >= 4 and hi - lo > 0.5 * widths[-4]
+            if r is None or stalled:
                 t = (lo + hi) // 2
-                last_side = 0
-            t = min(max(t, lo + 1), hi - 1)
+            else:
+                t = min(max(math.ceil(r - 1e-9), lo + 1), hi - 1)
             f = self.margin(t, density, with_inputs)
+            pts.append((t, f))
             if f >= 0:
-                hi, f_hi = t, f
-                w_hi = 1.0
-                w_lo = w_lo * 0.5 if last_side == 1 else 1.0
-                last_side = 1 if last_side != 1 else 2
+                hi = t
             else:
-                lo, f_lo = t, f
-                w_lo = 1.0
-                w_hi = w_hi * 0.5 if last_side == -1 else 1.0
-                last_side = -1 if last_side != -1 else 2
-            if last_side == 2:
-                width = hi - lo  # two trials on one side: bisect next if that did not halve it
-            else:
-                width = max(width, hi - lo)
+                lo = t
+            widths.append(hi - lo)
+        return hi
+
+    def descend(self, ms: int, density: int, with_inputs: bool = True) -> int:
+        """From a feasible ms, the nearest boundary below: the smallest feasible ms' ≤ ms whose
+        ms' − 1 is infeasible, found by steps of 1, 2, 4 … ms down, then the boundary search."""
+        hi, step = ms, 1
+        while hi - step >= 2:
+            t = hi - step
+            if not self.ok(t * MS, density, with_inputs):
+                return self.smallest_ms(t, hi, density, with_inputs)
+            hi, step = t, step * 2
         return hi
 
     def grow_until(self, T: float, density: int, with_inputs: bool = True,
                    fine: bool = False) -> float | None:
-        """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The growth is
-        ×1.5 per step (the first step sized from the margin when the violated constraint is a
-        rate or input limit), or with `fine` +1, +2, +4 … ms (a violation between samples needs
-        only a little)."""
+        """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The first three
+        steps go to the root estimate (the secant through the last two trials, else the scaling
+        guess, see `guess`); then the growth is ×1.5 per step, or with `fine` +1, +2, +4 … ms
+        (a violation between samples needs only a little)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
         if self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        lo, step, top = ms, 1, int(T_MAX / MS)
-        first = True
+        lo, step, top, n = ms, 1, int(T_MAX / MS), 0
+        pts = [(lo, self.margin(lo, density, with_inputs))]
         while lo < top:
-            if fine:
-                hi = lo + step
+            g = None
+            if n < 3:  # the secant through the last two trials, else the scaling guess
+                g = self._secant(pts)
+                if g is None or g <= lo:
+                    g = self.guess(lo, density, with_inputs)
+            if g is not None and g > lo:
+                hi = max(lo + 1, math.ceil(g - 1e-9))
+                if not fine:
+                    hi = min(hi, int(math.ceil(lo * 4.0)) + 1)
             else:
-                factor = 1.5
-                ev = self.eval(lo * MS, density, with_inputs)
-                mu = min(m.value for m in ev.margins.values())
-                if first and np.isfinite(mu) and ev.binding not in ("corridor", "joint_position"):
-                    factor = min(1.5, max(1.05, (1.0 - mu) * 1.05))
-                hi = int(math.ceil(lo * factor)) + 1
+                hi = lo + step if fine else int(math.ceil(lo * 1.5)) + 1
             hi = min(hi, top)
-            first = False
+            n += 1
             if self.ok(hi * MS, density, with_inputs):
                 return self.smallest_ms(lo, hi, density, with_inputs) * MS
+            pts.append((hi, self.margin(hi, density, with_inputs)))
             lo, step = hi, step * 2
         return None
 
 
-def _infeasible(waypoint: str, ev: Evaluation) -> InfeasibleError:
+def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluation, name: str,
+               mg) -> str:
+    """The violated limit in physical units, e.g. "joint 'elbow' needs 6.31 N·m, limit 6.00 N·m"
+    (the margin is normalized: value = limit·(1 − margin) for rate and input limits)."""
+    vm, lim, label, over = sc.vm, sc.limits, mg.detail, -mg.value
+    if not np.isfinite(over):
+        return label
+    axis = "xyz".find(label[:1]) if label[:1] and label[:1] in "xyz" and label[1:2] in ("", " ") \
+        else -1
+    if name in ("joint_torque", "joint_velocity", "joint_position"):
+        jname = label.rsplit(" ", 1)[0] if name == "joint_position" else label
+        if jname not in sc.names:
+            return label
+        j = sc.names.index(jname)
+        rev = vm.desc.joints[j].kind == "revolute"
+        if name == "joint_torque":
+            L, unit = vm.eta_effort[j], "N·m" if rev else "N"
+            return f"joint '{jname}' needs {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
+        if name == "joint_velocity":
+            L, unit = vm.eta_vel[j], "rad/s" if rev else "m/s"
+            return f"joint '{jname}' needs {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
+        half = (vm.eta_upper[j] - vm.eta_lower[j]) / 2
+        return (f"joint '{jname}' goes {over * half:.3g} {'rad' if rev else 'm'} beyond its "
+                f"{label.rsplit(' ', 1)[-1]} limit")
+    if name == "body_torque" and axis >= 0:
+        L = sc.tau_max[axis]
+        return f"the base needs {L * (1 + over):.3g} N·m about {label}_b, limit {L:.3g} N·m"
+    if name in ("body_rate", "base_velocity") and axis >= 0:
+        L = (lim.body_rate if name == "body_rate" else lim.base_velocity)[axis]
+        unit = "rad/s" if name == "body_rate" else "m/s"
+        what = "body rate about " + label + "_b" if name == "body_rate" else label + " velocity"
+        return f"{what} {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
+    if name == "tilt":
+        return f"{label} {lim.tilt * (1 + over):.3g} rad, limit {lim.tilt:.3g} rad"
+    if name == "rotor_thrust":
+        i = int(label.split()[1]) - 1
+        f = over * vm.f_max[i] if label.endswith("min") else vm.f_max[i] * (1 + over)
+        return f"rotor {i + 1} needs {f if label.endswith('max') else -f:.3g} N, allowed " \
+               f"[0, {vm.f_max[i]:.3g}] N"
+    if name == "total_thrust":
+        f = -over * sc.ft_max if label == "min" else sc.ft_max * (1 + over)
+        return f"total thrust {f:.3g} N, allowed (0, {sc.ft_max:.3g}] N"
+    if name == "corridor" and axis >= 0 and sc.boxes is not None and path is not None:
+        s = float(ev.t[mg.sample] / ev.T) if ev.T > 0 else 0.0
+        piece = int(path.piece_of(np.array([s]))[0])
+        b = sc.boxes[min(piece, len(sc.boxes) - 1)]
+        half = max(float(b.hi[axis] - b.lo[axis]) / 2, 1e-9)
+        return (f"the base's d_am ellipsoid leaves corridor box {piece + 1} by {over * half:.3f} m "
+                f"on {label}")
+    return label
+
+
+_HINTS = {
+    "joint_torque": "a static load along the path: choose waypoints whose path avoids that arm "
+                    "configuration, or a stronger joint",
+    "body_torque": "the arm's CoM offset along the path needs more base torque than allowed",
+    "rotor_thrust": "the arm's CoM offset along the path needs more rotor thrust than allowed",
+    "total_thrust": "the vehicle is too heavy for its rotors",
+    "corridor": "the path leaves the corridor even when flown slowly: add or widen boxes",
+    "joint_position": "the path leaves the joint limits",
+}
+
+
+def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = None,
+                path: PiecewisePath | None = None) -> InfeasibleError:
+    """The binding constraint at the slowest duration considered: which, where, by how much, and
+    a hint (slowing down does not help, so the violation is static)."""
     name = ev.binding
     mg = ev.margins[name]
     t = float(ev.t[mg.sample]) if len(ev.t) else 0.0
+    amount = f"{_violation(sc, path, ev, name, mg)} " if sc is not None else ""
+    hint = _HINTS.get(name, "slowing down does not help")
     return InfeasibleError(waypoint, name,
                            f"violated even at T = {ev.T:.0f} s (slowest considered): "
-                           f"{mg.detail} margin {mg.value:+.3g} at t = {t:.2f} s "
-                           f"(s = {t / ev.T:.3f} of the segment)")
+                           f"{amount}({mg.detail} margin {mg.value:+.3g}) at t = {t:.2f} s "
+                           f"(s = {t / ev.T:.3f} of the segment): {hint}")
 
 
 def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float,
@@ -214,12 +336,12 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
     T_kin = search.grow_until(max(T_ps, MS), 1, with_inputs=False)
     if T_kin is None:
-        raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False))
+        raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
     # ... then grown until every constraint holds (dense sampling)
     T_full = search.grow_until(T_kin, 1)
     T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
-        raise _infeasible(waypoint, search.eval(T_MAX, DENSE))
+        raise _infeasible(waypoint, search.eval(T_MAX, DENSE), sc, path)
     T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
     if mode == "presolve":
         T = T_ps_ok
@@ -233,13 +355,22 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
             lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
         if lo_ms >= hi_ms:
             lo_ms = max(0, hi_ms - 1)
-        T = search.smallest_ms(lo_ms, hi_ms, 1) * MS if hi_ms - lo_ms > 1 else hi_ms * MS
-        # step down while the control-rate check still passes just below (non-monotone grids)
-        while T > 2 * MS and search.ok(T - MS, 1):
-            T -= MS
+        lo_key = (round(lo_ms * MS, 9), 1, False)
+        if lo_key in search.cache and search.cache[lo_key].feasible:
+            # lo fails an input limit only: the boundary is an input one, in (lo, hi]
+            T = search.smallest_ms(lo_ms, hi_ms, 1) * MS
+        else:
+            # kinematic constraints first (stage 1 of the flatness map only: cheap), stepping
+            # down while they still hold just below (non-monotone grids, or a lower bound
+            # that sampling undercuts), then the inputs at that boundary
+            Tk = search.smallest_ms(lo_ms, hi_ms, 1, with_inputs=False) if hi_ms - lo_ms > 1 \
+                else hi_ms
+            Tk = search.descend(Tk, 1, with_inputs=False)
+            T = Tk * MS if search.ok(Tk * MS, 1) else search.smallest_ms(Tk, hi_ms, 1) * MS
+        T = search.descend(int(round(T / MS)), 1) * MS
         # dense re-check: grow until nothing is violated between samples
         Td = search.grow_until(T, DENSE, fine=True)
-        T = Td if Td is not None else T_ps_ok
+        T = min(Td, T_ps_ok) if Td is not None else T_ps_ok
     ev = search.eval(T, DENSE)
     return TemporalResult(T, T_ps_ok, T_lo, ev, search.count, _binding(search, T, ev))
 

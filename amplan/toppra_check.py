@@ -6,6 +6,14 @@ Constraints (each a relaxation of a Table I constraint, so the bound is valid):
 - tilt: |φ|, |θ| ≤ t implies the total tilt ≤ arccos(cos² t), a cone on p̈_ec + g e3,
   both as outer polyhedral relaxations (linear rows, TOPPRA's seidel solver),
 - joint velocities |η̇| ≤ η̇_max (exact).
+
+With `limits` (the mission's Table I limits) two more relaxations, both velocity bounds on ṡ:
+- yaw rate: ψ̇ = (ω_y sin φ + ω_z cos φ)/cos θ (ZYX), so |φ|, |θ| ≤ t and |ω| ≤ ω_max per axis
+  imply |ψ̇| ≤ (ω_y,max sin t + ω_z,max)/cos t: a velocity limit on the yaw coordinate;
+- base velocity: ṗ_eb = ṗ_ec − R_eb(ω_b × c + ċ) with ċ = c'(s) ṡ, so |ṗ_eb,i| ≤ v_i and
+  ‖ω_b‖ ≤ ‖ω_max‖ imply (|p'_ec,i(s)| − ‖c'(s)‖) ṡ ≤ v_i + ‖ω_max‖ ‖c(s)‖ per E axis i, with
+  c(s) = c(η(s)) and c'(s) = ∂c/∂η η'(s) known along the path: a bound on ṡ² per grid point.
+Body rates beyond yaw need the jerk (third order): TOPPRA cannot express them.
 """
 from __future__ import annotations
 
@@ -92,9 +100,45 @@ def _cone_constraint(thrust_max_acc: float, kappa: float, n_dirs: int = 64, n_ci
     return ThrustTiltConstraint()
 
 
+def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float):
+    """The base-velocity relaxation (module docstring) as a TOPPRA bound on x = ṡ² per grid point."""
+    from toppra.constraint import DiscretizationType, LinearConstraint
+
+    class BaseVelocityRelaxation(LinearConstraint):
+        def __init__(self):
+            super().__init__()
+            self.dof = -1
+            self.identical = True
+            self.set_discretization_type(DiscretizationType.Collocation)
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            d1 = path(gridpoints, 1)
+            k = vm.k
+            if k:
+                eta = path(gridpoints, 0)[:, 4:4 + k]
+                c, J = vm.vdyn.com_jacobian(eta)
+                cn = np.linalg.norm(c, axis=1)
+                dcn = np.linalg.norm(np.einsum("nij,nj->ni", J, d1[:, 4:4 + k]), axis=1)
+            else:
+                cn = np.full(len(gridpoints), float(np.linalg.norm(vm.com_offset(np.zeros(0)))))
+                dcn = np.zeros(len(gridpoints))
+            den = np.abs(d1[:, :3]) - dcn[:, None]
+            num = v_max[None, :] + w_norm * cn[:, None]
+            with np.errstate(divide="ignore"):
+                sd = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), np.inf)
+            x_max = np.minimum(np.min(sd, axis=1) ** 2, SD_MAX ** 2)
+            xbound = np.column_stack([np.zeros(len(gridpoints)), x_max])
+            return None, None, None, None, None, None, xbound
+
+    return BaseVelocityRelaxation()
+
+
 def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
-                    gridpoints: int = 201) -> float | None:
-    """Minimum-time duration (s) of the path under the relaxed constraints, or None on failure."""
+                    gridpoints: int = 201, limits=None) -> float | None:
+    """Minimum-time duration (s) of the path under the relaxed constraints, or None on failure.
+
+    limits: the mission's Limits; with them the yaw-rate and base-velocity relaxations are added
+    (module docstring), without them only thrust, tilt and joint velocities (as before)."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -106,8 +150,16 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
     if vm.k:
         vlim[4:, 0] = -vm.eta_vel
         vlim[4:, 1] = vm.eta_vel
+    if limits is not None:
+        w = np.asarray(limits.body_rate, dtype=float)
+        t = float(limits.tilt)
+        yaw_rate = (w[1] * math.sin(t) + w[2]) / math.cos(t)
+        vlim[3] = (-yaw_rate, yaw_rate)
     cons = [constraint.JointVelocityConstraint(vlim),
             _cone_constraint(float(vm.f_max.sum()) / vm.m_t, math.tan(math.acos(math.cos(tilt) ** 2)))]
+    if limits is not None:
+        cons.append(_base_velocity_constraint(vm, np.asarray(limits.base_velocity, dtype=float),
+                                              float(np.linalg.norm(limits.body_rate))))
     grid = np.unique(np.concatenate([np.linspace(0, 1, gridpoints), path.breaks]))
     try:
         inst = algo.TOPPRA(cons, fp, gridpoints=grid, solver_wrapper="seidel")
@@ -117,8 +169,9 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
         return None
     if sd is None or not np.all(np.isfinite(sd)):
         return None
-    # duration = ∫ ds / ṡ with ṡ piecewise linear in s² (constant s̈ per grid step)
-    sd = np.sqrt(np.maximum(sd, 0.0))
+    # duration = ∫ ds / ṡ with ṡ² piecewise linear in s (constant s̈ per grid step): Δs·2/(ṡ_i +
+    # ṡ_i+1). TOPPRA returns ṡ itself (the square root of its x = ṡ²)
+    sd = np.maximum(sd, 0.0)
     den = sd[:-1] + sd[1:]
     if np.any(den <= 0):
         return None

@@ -63,6 +63,22 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def cumsum_links(x: np.ndarray, reverse: bool = False) -> np.ndarray:
+    """Cumulative sum over the link axis of (3, k, N) (from the base, or from the tip with
+    `reverse`). A loop of k additions: numpy's cumsum is slow along a middle axis."""
+    out = np.empty_like(x)
+    k = x.shape[1]
+    order = range(k - 1, -1, -1) if reverse else range(k)
+    prev = None
+    for j in order:
+        if prev is None:
+            out[:, j] = x[:, j]
+        else:
+            np.add(out[:, prev], x[:, j], out=out[:, j])
+        prev = j
+    return out
+
+
 def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
@@ -99,26 +115,27 @@ class _JointData:
 
 @dataclass(frozen=True, eq=False)
 class ChainState:
-    """Arm state relative to B at N samples, in B coordinates, stored column-wise (3, N).
+    """Arm state relative to B at N samples, in B coordinates, stacked over the k joints.
 
-    For joint j: R[j] (3, 3, N), p[j] (3, N) its frame after its motion; u[j] (3, N) its axis;
-    w[j], dw[j] (3, N) the angular velocity and acceleration of link j relative to B (the
-    derivative taken in B); r[j], dr[j], ddr[j] (3, N) the position, velocity and acceleration
-    of link j's CoM relative to B. c, dc, ddc (3, N): the whole vehicle's CoM offset and its
-    derivatives. The velocity and acceleration lists are None when only positions were asked for.
+    R (3, 3, k, N), p (3, k, N): each joint frame after its motion; u (3, k, N): each joint axis;
+    w, dw (3, k, N): angular velocity and acceleration of each link relative to B (derivatives
+    taken in B); r, dr, ddr (3, k, N): position, velocity and acceleration of each link's CoM
+    relative to B. c, dc, ddc (3, N): the whole vehicle's CoM offset and its derivatives.
+    The velocity and acceleration fields are None when only positions were asked for.
     """
 
-    R: list
-    p: list
-    u: list
-    w: list | None
-    dw: list | None
-    r: list
-    dr: list | None
-    ddr: list | None
+    R: np.ndarray
+    p: np.ndarray
+    u: np.ndarray
+    w: np.ndarray | None
+    dw: np.ndarray | None
+    r: np.ndarray
+    dr: np.ndarray | None
+    ddr: np.ndarray | None
     c: np.ndarray
     dc: np.ndarray | None
     ddc: np.ndarray | None
+    aux: dict | None = None  # intermediates a velocity-level state keeps for `accelerate`
 
 
 class VDyn:
@@ -127,11 +144,12 @@ class VDyn:
 
     The column-wise methods (``chain``, ``rnea``) take and return (3, N) / (k, N) arrays; the
     row-wise wrappers (``com_jets``, ``tool``, ``rnea_pinocchio`` …) take (N, k) and return (N, 3).
+    Only the rotation chain is a loop over the joints; everything else is stacked over them.
     """
 
     def __init__(self, desc):
         b = desc.base
-        self.k = desc.k
+        self.k = k = desc.k
         self.base_mass = float(b.mass)
         self.base_com = np.asarray(b.com, dtype=float)
         self.base_inertia = np.asarray(b.inertia, dtype=float)
@@ -145,7 +163,19 @@ class VDyn:
                 j.kind == "revolute", a, R0, np.asarray(j.origin_p, dtype=float), R0 @ a,
                 R0 @ K, R0 @ K @ K, float(j.link.mass), np.asarray(j.link.com, dtype=float),
                 np.asarray(j.link.inertia, dtype=float)))
-        self.m_t = self.base_mass + sum(jd.mass for jd in self.joints)
+        self.masses = np.array([jd.mass for jd in self.joints])
+        self.m_t = self.base_mass + float(self.masses.sum())
+        self.revolute = np.array([jd.revolute for jd in self.joints], dtype=bool)
+        self.rev = self.revolute.astype(float)[:, None]      # (k, 1) masks
+        self.pri = 1.0 - self.rev
+        self.inertias = np.array([jd.inertia for jd in self.joints]).reshape(k, 3, 3)
+        # vectors each frame rotates in the chain: link j's CoM, then joint j + 1's axis and
+        # origin (in frame j), shape (3, 3) columns
+        self._vecs = []
+        for j, jd in enumerate(self.joints):
+            nxt = self.joints[j + 1] if j + 1 < k else None
+            cols = [jd.com] + ([nxt.R0a, nxt.p0] if nxt is not None else [])
+            self._vecs.append(np.array(cols).T)
         t = desc.tool
         self.tool_parent = int(t.parent)
         self.tool_R = np.asarray(t.origin_R, dtype=float)
@@ -154,75 +184,73 @@ class VDyn:
     # ------------------------------------------------------------------ kinematics (column-wise)
     def chain(self, eta: np.ndarray, deta: np.ndarray | None = None,
               ddeta: np.ndarray | None = None) -> ChainState:
-        """Forward kinematics of the arm in B from eta (k, N); with deta, ddeta (k, N) also the
-        velocities and accelerations relative to B."""
+        """Forward kinematics of the arm in B from eta (k, N); with deta (k, N) also the
+        velocities relative to B, with ddeta (k, N) too the accelerations."""
         eta = np.asarray(eta, dtype=float)
-        N = eta.shape[1]
-        moving = deta is not None
-        Rs, ps, us, ws, dws, rs, drs, ddrs = [], [], [], [], [], [], [], []
-        csum = np.repeat((self.base_mass * self.base_com)[:, None], N, axis=1)
-        dcsum = np.zeros((3, N)) if moving else None
-        ddcsum = np.zeros((3, N)) if moving else None
-        Rp = pp = wp = dwp = dpp = ddpp = None  # parent: None is the base (R = I, p = 0, at rest)
+        k, N = self.k, eta.shape[1]
+        R = np.empty((3, 3, k, N))
+        u = np.empty((3, k, N))
+        d = np.empty((3, k, N))   # frame j's origin relative to frame j − 1's, in B
+        e = np.empty((3, k, N))   # link j's CoM relative to frame j's origin, in B
+        Rp = None
+        if k:
+            j0 = self.joints[0]
+            u[:, 0] = j0.R0a[:, None]
+            d[:, 0] = j0.p0[:, None]
+        sn, cs = np.sin(eta), np.cos(eta)
         for j, jd in enumerate(self.joints):
-            q = eta[j]
             if jd.revolute:
-                QE = (jd.R0[:, :, None] + jd.R0K[:, :, None] * np.sin(q)
-                      + jd.R0K2[:, :, None] * (1.0 - np.cos(q)))
-            if Rp is None:
-                u = np.repeat(jd.R0a[:, None], N, axis=1)
-                R = QE if jd.revolute else np.repeat(jd.R0[:, :, None], N, axis=2)
-                d = np.repeat(jd.p0[:, None], N, axis=1)
+                QE = (jd.R0[:, :, None] + jd.R0K[:, :, None] * sn[j]
+                      + jd.R0K2[:, :, None] * (1.0 - cs[j]))
+                Rj = QE if Rp is None else np.einsum("ikn,kjn->ijn", Rp, QE)
             else:
-                u = rot(Rp, jd.R0a)
-                R = matmul(Rp, QE) if jd.revolute else np.einsum("ikn,kj->ijn", Rp, jd.R0)
-                d = rot(Rp, jd.p0)
-            if not jd.revolute:
-                d = d + u * q
-            p = d if pp is None else pp + d
-            e = rot(R, jd.com)
-            r = p + e
-            Rs.append(R)
-            ps.append(p)
-            us.append(u)
-            rs.append(r)
-            csum += jd.mass * r
-            if moving:
-                qd, qdd = deta[j], ddeta[j]
-                if wp is None:  # the parent is the base: at rest relative to B
-                    if jd.revolute:
-                        w, dw = u * qd, u * qdd
-                        dp = ddp = np.zeros((3, N))
-                    else:
-                        w = dw = np.zeros((3, N))
-                        dp, ddp = u * qd, u * qdd
-                else:
-                    wxd = cross(wp, d)
-                    dp = dpp + wxd
-                    ddp = ddpp + cross(dwp, d) + cross(wp, wxd)
-                    if jd.revolute:
-                        w = wp + u * qd
-                        dw = dwp + u * qdd + cross(wp, u) * qd
-                    else:
-                        w, dw = wp, dwp
-                        dp = dp + u * qd
-                        ddp = ddp + (2.0 * qd) * cross(wp, u) + u * qdd
-                wxe = cross(w, e)
-                dr = dp + wxe
-                ddr = ddp + cross(dw, e) + cross(w, wxe)
-                ws.append(w)
-                dws.append(dw)
-                drs.append(dr)
-                ddrs.append(ddr)
-                dcsum += jd.mass * dr
-                ddcsum += jd.mass * ddr
-                wp, dwp, dpp, ddpp = w, dw, dp, ddp
-            Rp, pp = R, p
-        inv = 1.0 / self.m_t
-        if not moving:
-            return ChainState(Rs, ps, us, None, None, rs, None, None, csum * inv, None, None)
-        return ChainState(Rs, ps, us, ws, dws, rs, drs, ddrs, csum * inv, dcsum * inv,
-                          ddcsum * inv)
+                Rj = (np.broadcast_to(jd.R0[:, :, None], (3, 3, N)) if Rp is None
+                      else np.einsum("ikn,kj->ijn", Rp, jd.R0))
+                d[:, j] += u[:, j] * eta[j]
+            R[:, :, j] = Rj
+            V = np.tensordot(self._vecs[j].T, Rj, axes=([1], [1]))  # (m, 3, N)
+            e[:, j] = V[0]
+            if j + 1 < k:
+                u[:, j + 1] = V[1]
+                d[:, j + 1] = V[2]
+            Rp = Rj
+        p = cumsum_links(d)
+        r = p + e
+        m = self.masses
+        c = (self.base_mass * self.base_com[:, None] + np.einsum("j,ijn->in", m, r)) / self.m_t
+        if deta is None:
+            return ChainState(R, p, u, None, None, r, None, None, c, None, None)
+        qd = np.asarray(deta, dtype=float)
+        rev = self.rev
+        uqd = u * qd
+        w = cumsum_links(uqd * rev)
+        wp = np.zeros((3, k, N))  # the parent link's ω (relative to B): zero for joint 0
+        wp[:, 1:] = w[:, :-1]
+        wpxd = cross(wp, d)
+        dp = cumsum_links(wpxd + uqd * self.pri)
+        wxe = cross(w, e)
+        dr = dp + wxe
+        dc = np.einsum("j,ijn->in", m, dr) / self.m_t
+        st = ChainState(R, p, u, w, None, r, dr, None, c, dc, None,
+                        aux=dict(d=d, e=e, uqd=uqd, wp=wp, wpxd=wpxd, wxe=wxe))
+        return st if ddeta is None else self.accelerate(st, ddeta)
+
+    def accelerate(self, st: ChainState, ddeta: np.ndarray) -> ChainState:
+        """Complete a velocity-level ChainState (chain(eta, deta)) with the accelerations for
+        ddeta (k, N): dw, ddr, ddc."""
+        x = st.aux
+        k, N = self.k, st.c.shape[1]
+        rev, pri = self.rev, self.pri
+        uqdd = st.u * np.asarray(ddeta, dtype=float)
+        wp, d, e, uqd = x["wp"], x["d"], x["e"], x["uqd"]
+        wpxu = cross(wp, uqd)
+        dw = cumsum_links((uqdd + wpxu) * rev)
+        dwp = np.zeros((3, k, N))
+        dwp[:, 1:] = dw[:, :-1]
+        ddp = cumsum_links(cross(dwp, d) + cross(wp, x["wpxd"]) + (2.0 * wpxu + uqdd) * pri)
+        ddr = ddp + cross(dw, e) + cross(st.w, x["wxe"])
+        ddc = np.einsum("j,ijn->in", self.masses, ddr) / self.m_t
+        return ChainState(st.R, st.p, st.u, st.w, dw, st.r, st.dr, ddr, st.c, st.dc, ddc)
 
     # ------------------------------------------------------------------ inverse dynamics
     def rnea(self, omega: np.ndarray, alpha: np.ndarray, acc0: np.ndarray,
@@ -237,30 +265,29 @@ class VDyn:
         N = omega.shape[1]
         out = np.empty((6 + self.k, N))
         cb, mb, Ib = self.base_com, self.base_mass, self.base_inertia
-        wxcb = cross(omega, cb)
-        Fb = mb * (acc0 + cross(alpha, cb) + cross(omega, wxcb))
+        Fb = mb * (acc0 + cross(alpha, cb) + cross(omega, cross(omega, cb)))
         Nb = cross(cb, Fb) + Ib @ alpha + cross(omega, Ib @ omega)
-        SF = SN = None
-        for j in range(self.k - 1, -1, -1):
-            jd = self.joints[j]
-            r, R = state.r[j], state.R[j]
-            wxr = cross(omega, r)
-            F = jd.mass * (acc0 + cross(alpha, r) + cross(omega, wxr + 2.0 * state.dr[j])
-                           + state.ddr[j])
-            wj = state.w[j]
-            W = omega + wj
-            dW = alpha + state.dw[j] + cross(omega, wj)
-            Wl, dWl = rot_t(R, W), rot_t(R, dW)
-            Nl = jd.inertia @ dWl + cross(Wl, jd.inertia @ Wl)
-            Nj = cross(r, F) + rot(R, Nl)
-            SF = F if SF is None else SF + F
-            SN = Nj if SN is None else SN + Nj
-            if jd.revolute:
-                out[6 + j] = dot(state.u[j], SN - cross(state.p[j], SF))
-            else:
-                out[6 + j] = dot(state.u[j], SF)
-        out[:3] = Fb if SF is None else Fb + SF
-        out[3:6] = Nb if SN is None else Nb + SN
+        if not self.k:
+            out[:3], out[3:6] = Fb, Nb
+            return out
+        st = state
+        w3, a3, acc3 = omega[:, None], alpha[:, None], acc0[:, None]
+        r = st.r
+        F = self.masses[:, None] * (acc3 + cross(a3, r) + cross(w3, cross(w3, r) + 2.0 * st.dr)
+                                    + st.ddr)
+        W = w3 + st.w
+        dW = a3 + st.dw + cross(w3, st.w)
+        Wl = np.einsum("jikn,jkn->ikn", st.R, W)
+        dWl = np.einsum("jikn,jkn->ikn", st.R, dW)
+        I = self.inertias
+        Nl = np.einsum("kij,jkn->ikn", I, dWl) + cross(Wl, np.einsum("kij,jkn->ikn", I, Wl))
+        Nj = cross(r, F) + np.einsum("ijkn,jkn->ikn", st.R, Nl)
+        SF = cumsum_links(F, reverse=True)   # Σ over the links beyond each joint
+        SN = cumsum_links(Nj, reverse=True)
+        mom = SN - cross(st.p, SF)                     # moment about each joint's origin
+        out[6:] = np.where(self.revolute[:, None], dot(st.u, mom), dot(st.u, SF))
+        out[:3] = Fb + SF[:, 0]
+        out[3:6] = Nb + SN[:, 0]
         return out
 
     # ------------------------------------------------------------------ row-wise wrappers
@@ -277,20 +304,17 @@ class VDyn:
     def com_jacobian(self, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """c(η) (N, 3) and ∂c/∂η (N, 3, k) for eta (N, k)."""
         st = self.chain(np.asarray(eta, dtype=float).T)
-        N = st.c.shape[1]
-        J = np.empty((3, self.k, N))
-        sub_m, sub_mr = 0.0, np.zeros((3, N))
-        for j in range(self.k - 1, -1, -1):
-            jd = self.joints[j]
-            sub_m += jd.mass
-            sub_mr = sub_mr + jd.mass * st.r[j]
-            J[:, j] = cross(st.u[j], sub_mr - sub_m * st.p[j]) if jd.revolute else st.u[j] * sub_m
+        m = self.masses[None, :, None]
+        sub_mr = cumsum_links(m * st.r, reverse=True)         # Σ_{i ≥ j} m_i r_i
+        sub_m = np.cumsum(self.masses[::-1])[::-1][None, :, None]        # Σ_{i ≥ j} m_i
+        J = np.where(self.revolute[None, :, None], cross(st.u, sub_mr - sub_m * st.p),
+                     st.u * sub_m)                                       # (3, k, N)
         return st.c.T, np.transpose(J, (2, 0, 1)) / self.m_t
 
     def frames(self, eta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Each joint frame in B for eta (N, k): list of k (R (N, 3, 3), p (N, 3))."""
         st = self.chain(np.asarray(eta, dtype=float).T)
-        return [(np.transpose(R, (2, 0, 1)), p.T) for R, p in zip(st.R, st.p)]
+        return [(np.transpose(st.R[:, :, j], (2, 0, 1)), st.p[:, j].T) for j in range(self.k)]
 
     def tool(self, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tool pose in B for eta (N, k): R_bt (N, 3, 3), p_bt (N, 3)."""
@@ -299,7 +323,7 @@ class VDyn:
         if self.tool_parent < 0:
             return (np.repeat(self.tool_R[None], N, axis=0), np.repeat(self.tool_p[None], N, axis=0))
         st = self.chain(eta.T)
-        R, p = st.R[self.tool_parent], st.p[self.tool_parent]
+        R, p = st.R[:, :, self.tool_parent], st.p[:, self.tool_parent]
         Rt = np.einsum("ikn,kj->nij", R, self.tool_R)
         return Rt, (p + rot(R, self.tool_p)).T
 

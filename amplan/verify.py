@@ -18,7 +18,7 @@ base origin and I_j = √(M_jj / (M⁻¹)_jj) the geometric mean of the locked a
 at the start configuration (Pinocchio CRBA):
 position ω_n = 2 rad/s, ζ = 0.9, integral 2.5 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
 ω_n³/20; joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20. Before t = 0 the vehicle hovers at
-the start setpoint for 3 s (the mission starts from a settled hover, integrators converged —
+the start setpoint for 6 s (the mission starts from a settled hover, integrators converged —
 this matters for a mismatched plant); errors are recorded from t = 0. Integral terms are
 limited to 0.3 g, τ_b^max and the joint effort limits (anti-windup).
 Tracking errors are sampled at the MCAP sample times (actual state interpolated linearly
@@ -54,7 +54,7 @@ class Gains:
     pos_wn: float = 2.0
     pos_zeta: float = 0.9
     pos_ki: float = 2.5
-    settle_s: float = 3.0
+    settle_s: float = 6.0
     att_wn: float = 14.0
     att_zeta: float = 0.8
     joint_wn: float = 25.0
@@ -158,7 +158,13 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     from .vehicle.model import VehicleModel
 
     rec = read_mcap(mcap_path)
-    desc = _load_vehicle(rec)
+    # the vehicle the user named (through the mission) when there is one; else the MCAP's. Only a
+    # user-named vehicle file decides where a cached FMU is loaded from: for a vehicle taken from
+    # the MCAP the cache is ./plants/build (amplan's own), never a folder the file points to.
+    if mission is not None and mission.vehicle.sha256 == rec.metadata.get("vehicle_sha256"):
+        desc, cache_dir = mission.vehicle, None
+    else:
+        desc, cache_dir = _load_vehicle(rec), Path("plants") / "build"
     vm = VehicleModel(desc)
     tol = _tolerances(rec, mission)
     ff = feedforward or tol.pop("feedforward")
@@ -169,7 +175,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         log.info("%s carries no feedforward (kinematic plan): flying it with velocity feedforward",
                  mcap_path)
         ff = "velocity"
-    fmu_path = Path(plant) if plant is not None else ensure_fmu(desc).path
+    fmu_path = Path(plant) if plant is not None else ensure_fmu(desc, cache_dir).path
     k, nrot = vm.k, vm.desc.n_rotors
     N = rec.n_samples
     rate = rec.rate_hz

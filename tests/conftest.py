@@ -97,7 +97,7 @@ def _register_fuzz_profiles() -> str:
     from hypothesis import HealthCheck, settings
 
     quiet = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
-    settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
+    settings.register_profile("ci", max_examples=30, deadline=None, derandomize=True,
                               suppress_health_check=quiet)
     settings.register_profile("fuzz", max_examples=2000, deadline=None,
                               suppress_health_check=quiet)

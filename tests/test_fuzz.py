@@ -1,11 +1,12 @@
 """Property-based fuzzing of the mission loader and the planner (issue 8).
 
 1. Random VALID missions on the shipped vehicles (positions a short hop apart, orientations
-   from each vehicle's feasible task space — Case 1: rpy [0, 0.3, ψ]; Case 2: rpy [0, θ, ψ] with
-   θ in the joint range; Case 3: moderate roll and pitch —, hold times, optional corridors and
-   box sequences, gripper commands, random limits and planner options) load, and plan without
-   raising: either status ok (every dense-sample margin ≥ 0, finite plan, waypoints reached)
-   or infeasible naming a Table I constraint (or 'orientation' / 'corridor') with a detail.
+   from each vehicle's feasible task space — Case 1: rpy [0, 0.3, ψ]; Case 2: rpy [0, θ, ψ]
+   with θ in the joint range; Case 3: moderate roll and pitch —, hold times, optional
+   corridors and box sequences, gripper commands, random limits and planner options) load and
+   plan without raising: either status ok (every dense-sample margin ≥ 0, finite plan,
+   waypoints reached) or infeasible naming a Table I constraint (or 'orientation' /
+   'corridor') with a detail.
 2. Random INVALID single-field edits of such missions (NaN, ±inf, wrong type, negative or
    zero, empty or wrong-length lists, non-unit quaternions, joints beyond their limits,
    reversed/narrow/disjoint boxes, typo'd keys, missing required fields, …) raise MissionError
@@ -68,18 +69,32 @@ def _box(points, margin=MARGIN) -> dict:
 
 
 @st.composite
-def _orientation(draw, spec) -> dict:
-    rpy = [draw(_num(*spec["roll"])), draw(_num(*spec["pitch"])), draw(_num(-math.pi, math.pi))]
+def _orientation(draw, spec, anywhere: bool = False) -> dict:
+    """A tool orientation in the vehicle's task space (anywhere: possibly unreachable)."""
+    if anywhere:
+        rpy = [draw(_num(-math.pi, math.pi)), draw(_num(-1.5, 1.5)), draw(_num(-math.pi, math.pi))]
+    else:
+        rpy = [draw(_num(*spec["roll"])), draw(_num(*spec["pitch"])),
+               draw(_num(-math.pi, math.pi))]
     if draw(st.booleans()):
         return {"rpy": rpy}
     return {"quaternion": [float(x) for x in quat_from_rpy(rpy)]}
 
 
 @st.composite
-def valid_missions(draw) -> tuple[str, dict]:
-    """(vehicle name, mission data) of a valid 1–2 waypoint mission (plain YAML data)."""
-    vehicle = draw(st.sampled_from(sorted(VEHICLES)))
+def valid_missions(draw, vehicle: str | None = None) -> tuple[str, dict]:
+    """(vehicle name, mission data) of a valid 1–2 waypoint mission (plain YAML data).
+
+    One mission in four is a "stress" mission: possibly unreachable orientations, corridor
+    boxes only just wider than the loader's 2·d_am minimum, a small tilt limit — valid input
+    that may well be infeasible (the planner must then name why)."""
+    vehicle = vehicle or draw(st.sampled_from(sorted(VEHICLES)))
     spec = VEHICLES[vehicle]
+    stress = draw(st.integers(0, 3)) == 0
+    margin = draw(_num(0.6, MARGIN)) if stress else MARGIN
+
+    def orientation():
+        return draw(_orientation(spec, anywhere=stress and draw(st.integers(0, 2)) == 0))
     data: dict = {"name": draw(st.from_regex(r"[A-Za-z][A-Za-z0-9 _.-]{0,12}", fullmatch=True)),
                   "plant": str(ROOT / "plants" / f"{vehicle}.yaml")}
     if draw(st.booleans()):
@@ -93,7 +108,7 @@ def valid_missions(draw) -> tuple[str, dict]:
             start["joints"] = [draw(st.sampled_from(j)) if len(j) == 3 else draw(_num(*j))
                                for j in spec["joints"]]
     else:  # (b) a start tool pose solved by IK
-        start = {"tool": {"position": anchor, **draw(_orientation(spec))}}
+        start = {"tool": {"position": anchor, **orientation()}}
     data["start"] = start
     points = [anchor]
     waypoints = []
@@ -106,26 +121,26 @@ def valid_missions(draw) -> tuple[str, dict]:
             wp["position"] = list(points[-1])
             wp.update({k: v for k, v in waypoints[-1].items() if k in ("rpy", "quaternion")})
         else:
-            wp.update(draw(_orientation(spec)))
+            wp.update(orientation())
         if draw(st.booleans()):
             wp["hold_s"] = draw(st.one_of(st.just(0.0), _num(0.0, 1.5, 2)))
         if vehicle == "am3dof_gripper" and draw(st.booleans()):
             wp["gripper"] = draw(st.sampled_from(["open", "closed"]))
         kind = draw(st.sampled_from(["none", "none", "box", "sequence"]))
         if kind == "box":
-            wp["corridor"] = _box([points[-1], wp["position"]])
+            wp["corridor"] = _box([points[-1], wp["position"]], margin)
         elif kind == "sequence":  # an L-shaped pair of boxes through a corner point
             a, b = points[-1], wp["position"]
             corner = [b[0], a[1], a[2]]
-            wp["corridor"] = [_box([a, corner]), _box([corner, b])]
+            wp["corridor"] = [_box([a, corner], margin), _box([corner, b], margin)]
         points.append(wp["position"])
         waypoints.append(wp)
     data["waypoints"] = waypoints
     limits: dict = {}
     if draw(st.booleans()):
-        limits["corridor"] = _box(points)
+        limits["corridor"] = _box(points, margin)
     if draw(st.booleans()):
-        limits["tilt"] = draw(_num(0.2, 0.8))
+        limits["tilt"] = draw(_num(0.05, 0.2) if stress else _num(0.2, 0.8))
     if draw(st.booleans()):
         limits["base_velocity"] = draw(st.one_of(_num(0.4, 2.0), st.lists(_num(0.4, 2.0),
                                                                           min_size=3, max_size=3)))
@@ -161,15 +176,16 @@ def _finite(obj, where: str) -> None:
 
 # ---------------------------------------------------------------------------------- valid
 
+@pytest.mark.parametrize("vehicle", sorted(VEHICLES))
 @settings(PROFILE)
-@given(valid_missions())
-def test_random_valid_missions_plan_or_name_the_binding_constraint(case):
-    vehicle, data = case
+@given(st.data())
+def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, drawing):
+    _, data = drawing.draw(valid_missions(vehicle), label="mission")
     (m,) = _load(data)  # a valid mission: loading must not raise
     res = plan_mission(m, toppra=False)  # must not raise either: infeasibility is a status
     names = [w.name for w in m.waypoints]
     if res.status == "ok":
-        event(f"{vehicle}: ok")
+        event("ok")
         assert res.error is None and res.plan is not None
         for s in res.segments:
             assert s.T >= 0 and math.isfinite(s.T) and s.hold_s >= 0
@@ -187,7 +203,7 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(case):
         assert plan.t[-1] == pytest.approx(total, abs=1.0 / m.rate_hz + 1e-9)
     else:
         err = res.error
-        event(f"{vehicle}: infeasible ({err.constraint})")
+        event(f"infeasible ({err.constraint})")
         assert res.status == "infeasible" and isinstance(err, InfeasibleError)
         assert err.constraint in ALLOWED_CONSTRAINTS, str(err)
         assert err.detail.strip(), str(err)
@@ -265,9 +281,9 @@ def _fmt(path) -> str:
 
 
 @st.composite
-def invalid_edits(draw):
+def invalid_edits(draw, vehicle: str | None = None):
     """(vehicle, data, edited path, description, text expected in the problem or None)."""
-    vehicle, data = draw(valid_missions())
+    vehicle, data = draw(valid_missions(vehicle))
     data = copy.deepcopy(data)
     spec = VEHICLES[vehicle]
     keys = _allowed_keys()
@@ -303,8 +319,8 @@ def invalid_edits(draw):
         if "corridor" in data.get("limits", {}):
             edits.append((("start", "base_position"), "outside_corridor"))
     else:
-        edits += [(("start", "tool", "position"), "vec3"), (("start", "tool", "position"), "delete"),
-                  (("start", "tool"), "typo")]
+        tp = ("start", "tool", "position")
+        edits += [(tp, "vec3"), (tp, "delete"), (("start", "tool"), "typo")]
         orient = "rpy" if "rpy" in start["tool"] else "quaternion"
         edits.append((("start", "tool", orient), "vec3" if orient == "rpy" else "quat"))
     for i, wp in enumerate(wps):
@@ -326,7 +342,8 @@ def invalid_edits(draw):
     if "corridor" in data.get("limits", {}):
         edits += [(("limits", "corridor"), "box_reversed"), (("limits", "corridor", "lo"), "vec3"),
                   (("limits", "corridor", "hi"), "delete")]
-    path, kind = draw(st.sampled_from(edits))
+    kind = draw(st.sampled_from(sorted({k for _, k in edits})))  # kinds equally likely
+    path = draw(st.sampled_from([p for p, k in edits if k == kind]))
     want, expect = path, None
     if kind == "positive":
         value = draw(_positive())
@@ -377,7 +394,8 @@ def invalid_edits(draw):
         value = draw(st.one_of(st.just([]), _WRONG_TYPE, st.lists(st.integers(), min_size=1,
                                                                    max_size=2)))
     elif kind == "box_value":
-        value = draw(st.one_of(_WRONG_TYPE.filter(lambda v: v is not None), st.just({"lo": [0, 0, 0]}),
+        value = draw(st.one_of(st.text(min_size=1, max_size=6), st.booleans(), st.integers(),
+                               st.just({"lo": [0, 0, 0]}),
                                st.just({"lo": [0, 0, 0], "hi": [5, 5, 5], "mid": 1}),
                                st.just([])))
     elif kind == "box_narrow":
@@ -475,10 +493,11 @@ def invalid_edits(draw):
     return vehicle, data, want, f"{kind} {_fmt(path)} = {value!r}", expect
 
 
+@pytest.mark.parametrize("vehicle", sorted(VEHICLES))
 @settings(PROFILE)
-@given(invalid_edits())
-def test_random_invalid_edit_of_a_random_mission_names_its_field(case):
-    vehicle, data, path, what, expect = case
+@given(st.data())
+def test_random_invalid_edit_of_a_random_mission_names_its_field(vehicle, drawing):
+    _, data, path, what, expect = drawing.draw(invalid_edits(vehicle), label="edit")
     text = _dump(data)
     event(f"{what.split()[0]}")
     with pytest.raises(MissionError) as ei:

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import secrets
 from pathlib import Path
 from types import SimpleNamespace
 from typing import BinaryIO, Iterator
@@ -17,6 +15,7 @@ from typing import BinaryIO, Iterator
 import numpy as np
 
 from .. import __version__
+from ..atomic import atomic_path, check_interrupt
 from ..errors import AmplanError, ExportError
 from ..flatness import rotation_to_quat
 from ..plan_types import SampledPlan
@@ -460,6 +459,7 @@ def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, m
     seq = {name: 0 for name in channel_ids}
     counts = dict(seq)
     for topic, n, msg in iter_messages(plan, vm, start, mission):
+        check_interrupt()  # a deferred SIGINT/SIGTERM stops the write here (amplan.atomic)
         data = bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype))
         w.add_message(channel_ids[topic], log_time=n, data=data, publish_time=n,
                       sequence=seq[topic])
@@ -488,36 +488,15 @@ def write_mcap(plan: SampledPlan, vehicle_model, path, start_time_ns: int = 0,
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ExportError(str(path), f"cannot create the folder: {e.strerror or e}") from None
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "wb") as f:
+        # atomic_path: temporary file, fsync, rename, folder fsync; SIGINT/SIGTERM while the
+        # temporary file exists stop the write at the next message and remove it (amplan.atomic)
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
             counts = _write_stream(f, plan, vehicle_model, int(start_time_ns), mission)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
     except BaseException as e:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
         if isinstance(e, AmplanError) or not isinstance(e, Exception):
             raise
         raise ExportError(str(path), f"writing failed, nothing written: "
                                      f"{type(e).__name__}: {e}") from e
-    _fsync_dir(path.parent)
     log.info("wrote %s: %d messages on %d topics", path, sum(counts.values()), len(counts))
     return path
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)

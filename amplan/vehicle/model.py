@@ -29,6 +29,9 @@ class ArmJets:
     state: object = None
 
 
+_D_COM: dict[str, np.ndarray] = {}
+
+
 class VehicleModel:
     """Pinocchio model and derived properties of one vehicle description."""
 
@@ -189,7 +192,34 @@ class VehicleModel:
         return lo, hi
 
     @cached_property
+    def mass_fingerprint(self) -> str:
+        """Digest of everything c(η) depends on (base and link masses, CoMs, joint kinds, axes,
+        origins and position limits): equal fingerprints, equal d_com."""
+        import hashlib
+
+        h = hashlib.sha256()
+        b = self.desc.base
+        for x in (b.mass, b.com):
+            h.update(np.asarray(x, dtype=float).tobytes())
+        for j in self.desc.joints:
+            h.update(j.kind.encode())
+            for x in (j.axis, j.origin_R, j.origin_p, j.link.mass, j.link.com, j.lower, j.upper):
+                h.update(np.asarray(x, dtype=float).tobytes())
+        return h.hexdigest()
+
+    @property
     def d_com(self) -> np.ndarray:
+        """Max |c(η)| per axis in B over the joint box (paper's d_CoM), m. Shape (3,).
+
+        A pure function of the mass properties and joint limits, cached per process by
+        `mass_fingerprint` (planning many missions of one vehicle computes it once)."""
+        key = self.mass_fingerprint
+        got = _D_COM.get(key)
+        if got is None:
+            got = _D_COM[key] = self._d_com()
+        return got.copy()
+
+    def _d_com(self) -> np.ndarray:
         """Max |c(η)| per axis in B over the joint box (paper's d_CoM), m. Shape (3,).
 
         Evaluated on the box corners plus a fixed low-discrepancy sample, the best samples of each
@@ -205,14 +235,19 @@ class VehicleModel:
         pts = np.vstack([pts, corners, np.full((1, self.k), 0.5)])
         from scipy.optimize import minimize
 
-        vals = np.array([self.com_offset(lo + u * (hi - lo)) for u in pts])
+        vals = self.vdyn.com(lo + pts * (hi - lo))  # (n, 3), all samples at once
         best = np.abs(vals).max(axis=0)
         # refine the best samples of each axis and sign with a bounded local maximisation
+        # (analytic gradient: the CoM Jacobian)
         for ax in range(3):
             for sign in (1.0, -1.0):
+                def f(e, ax=ax, sign=sign):
+                    c, J = self.vdyn.com_jacobian(e[None, :])
+                    return -sign * c[0, ax], -sign * J[0, ax]
+
                 for idx in np.argsort(-sign * vals[:, ax])[:3]:
-                    r = minimize(lambda e: -sign * self.com_offset(e)[ax], lo + pts[idx] * (hi - lo),
-                                 method="L-BFGS-B", bounds=list(zip(lo, hi)))
+                    r = minimize(f, lo + pts[idx] * (hi - lo), jac=True, method="L-BFGS-B",
+                                 bounds=list(zip(lo, hi)))
                     best[ax] = max(best[ax], abs(self.com_offset(r.x)[ax]))
         return best * 1.02
 

@@ -1,0 +1,45 @@
+"""Co-simulation speed: simulated seconds per wall second of `amplan.verify.run_verify` (the
+plant FMU at 1 ms RK4 steps, the controller at 250 Hz) on the shipped recon mission's plan.
+The FMU is built (or found in its cache) before timing; the simulated time includes verify's
+settled-hover lead-in (Gains.settle_s) before t = 0.
+
+    .venv/bin/python benchmarks/bench_cosim.py [--repeats N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+from common import ROOT, load, median, timed
+
+
+def run(repeats: int = 3, task: str = "recon_4dof") -> dict:
+    from amplan.export import read_mcap, write_mcap
+    from amplan.plant.cache import ensure_fmu
+    from amplan.planner import plan_mission
+    from amplan.verify import Gains, run_verify
+    from amplan.vehicle.model import VehicleModel
+
+    m = load(ROOT / "tasks" / f"{task}.yaml")
+    res = plan_mission(m, toppra=False)
+    tmp = Path(tempfile.mkdtemp(prefix="amplan-bench-cosim-"))
+    mcap = write_mcap(res.plan, VehicleModel(m.vehicle), tmp / "plan.mcap", mission=m)
+    ensure_fmu(m.vehicle)
+    t_end = float(read_mcap(mcap).t[-1])
+    sim_s = t_end + Gains().settle_s
+    walls, passed = [], None
+    for _ in range(repeats):
+        vo, dt = timed(run_verify, mcap, None, mission=m)
+        walls.append(dt)
+        passed = bool(vo.passed)
+    wall = median(walls)
+    return {"value": sim_s / wall, "simulated_s": sim_s, "wall_s": wall, "mission": task,
+            "verify_passed": passed, "repeats": repeats}
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=3)
+    print(json.dumps(run(ap.parse_args().repeats), indent=2))

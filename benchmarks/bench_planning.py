@@ -1,0 +1,77 @@
+"""Planning time per segment against TOPPRA on the same paths, and durations against TOPPRA's
+lower bound, over the shipped missions (tasks/*.yaml), both modes.
+
+Per repeat and mission: plan_mission in optimal and in presolve mode (no TOPPRA inside), then
+amplan.toppra_check.toppra_duration on each optimal-mode segment path with the mission's limits
+(thrust, tilt, joint-velocity, yaw-rate and base-velocity relaxations: see its docstring),
+timed in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial +
+temporal (the temporal stage includes the 10× dense re-check).
+
+    .venv/bin/python benchmarks/bench_planning.py [--repeats N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+from common import TASKS, load, median, moving, timed
+
+
+def run(repeats: int = 5) -> dict:
+    from amplan.planner import plan_mission
+    from amplan.toppra_check import toppra_duration
+    from amplan.vehicle.model import VehicleModel
+
+    missions = [load(t) for t in TASKS]
+    for m in missions:  # warm-up: imports, CVXPY/toppra first calls, caches
+        plan_mission(m, toppra=False)
+    per_seg: dict[tuple, dict] = {}
+    stages = ("ik", "spatial", "temporal")
+    for _ in range(repeats):
+        for m in missions:
+            vm = VehicleModel(m.vehicle)
+            for mode in ("optimal", "presolve"):
+                res = plan_mission(m, mode=mode, toppra=False)
+                assert res.status == "ok", (m.name, res.error)
+                for s in moving(res):
+                    rec = per_seg.setdefault((m.name, s.index), {"name": s.name, "mission": m.name})
+                    rec.setdefault(f"{mode}_ms", []).append(s.timing_ms["total"])
+                    for st in stages:
+                        rec.setdefault(f"{mode}_{st}_ms", []).append(s.timing_ms[st])
+                    rec[f"{mode}_T"] = s.T
+                    rec[f"{mode}_binding"] = s.binding
+                    if mode == "optimal":
+                        T_tp, dt = timed(toppra_duration, vm, s.path, m.limits.tilt,
+                                         limits=m.limits)
+                        rec.setdefault("toppra_ms", []).append(dt * 1e3)
+                        rec["T_toppra"] = T_tp
+    segs = list(per_seg.values())
+    plan_opt = median([median(r["optimal_ms"]) for r in segs])
+    plan_pre = median([median(r["presolve_ms"]) for r in segs])
+    tp = median([median(r["toppra_ms"]) for r in segs])
+    ratios = [r["optimal_T"] / r["T_toppra"] for r in segs if r.get("T_toppra")]
+    failed = [f"{r['mission']}/{r['name']}" for r in segs if not r.get("T_toppra")]
+    return {
+        "plan_ms_per_segment": {"optimal": plan_opt, "presolve": plan_pre,
+                                "stages_optimal": {st: median([median(r[f"optimal_{st}_ms"])
+                                                               for r in segs]) for st in stages},
+                                "stages_presolve": {st: median([median(r[f"presolve_{st}_ms"])
+                                                                for r in segs]) for st in stages}},
+        "toppra_ms_per_segment": tp,
+        "plan_over_toppra_time": plan_opt / tp if plan_opt and tp else None,
+        "duration_over_toppra": {"median": median(ratios), "max": max(ratios) if ratios else None,
+                                 "segments": len(ratios), "toppra_failed": failed},
+        "presolve_over_optimal": median([r["presolve_T"] / r["optimal_T"] for r in segs]),
+        "segments": [{"mission": r["mission"], "segment": r["name"],
+                      "optimal_ms": median(r["optimal_ms"]), "presolve_ms": median(r["presolve_ms"]),
+                      "toppra_ms": median(r["toppra_ms"]), "T_optimal": r["optimal_T"],
+                      "T_presolve": r["presolve_T"], "T_toppra": r.get("T_toppra"),
+                      "binding": r["optimal_binding"]} for r in segs],
+        "repeats": repeats,
+    }
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    print(json.dumps(run(ap.parse_args().repeats), indent=2))

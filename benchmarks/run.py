@@ -1,0 +1,100 @@
+"""`make bench`: every benchmark of this folder, outputs/bench/bench.json (atomic) and a table.
+
+    .venv/bin/python benchmarks/run.py [-o outputs/bench] [--quick]
+
+Goals (issue 7): plan_ms_per_segment.optimal ≤ 5 ms, plan_over_toppra_time ≤ 1.0,
+duration_over_toppra ≤ 1.25, scaling at most linear. The machine may be shared: timings are
+medians of repeated runs, comparisons ratios measured in the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_cosim  # noqa: E402
+import bench_jobs  # noqa: E402
+import bench_memory  # noqa: E402
+import bench_planning  # noqa: E402
+import bench_scaling  # noqa: E402
+from common import ROOT, machine  # noqa: E402
+
+SCHEMA = "amplan.bench/1"
+
+
+def _f(x, fmt="{:.2f}"):
+    return "n/a" if x is None else fmt.format(x)
+
+
+def table(b: dict) -> str:
+    p = b["plan_ms_per_segment"]
+    d = b["duration_over_toppra"]
+    k = b["scaling_k"]["ms_per_segment"]
+    w = b["scaling_waypoints"]["total_s"]
+    o = b["scaling_order"]
+    j = b["jobs_speedup"]
+    rows = [
+        ("plan_ms_per_segment (optimal)", _f(p["optimal"]), "≤ 5 ms"),
+        ("plan_ms_per_segment (presolve)", _f(p["presolve"]), ""),
+        ("  stages, optimal: ik / spatial / temporal",
+         " / ".join(_f(p["stages_optimal"][s]) for s in ("ik", "spatial", "temporal")), ""),
+        ("toppra_ms_per_segment", _f(b["toppra_ms_per_segment"]), ""),
+        ("plan_over_toppra_time", _f(b["plan_over_toppra_time"]), "≤ 1.0"),
+        ("duration_over_toppra median / max", f"{_f(d['median'])} / {_f(d['max'])}", "≤ 1.25"),
+        ("presolve_over_optimal (duration)", _f(b["presolve_over_optimal"], "{:.3f}"), "≥ 1"),
+        ("scaling_k ms/segment, k = " + ",".join(k), " ".join(_f(v, "{:.1f}") for v in k.values()),
+         "≤ linear"),
+        ("scaling_waypoints total s, n = " + ",".join(w),
+         " ".join(_f(v, "{:.3f}") for v in w.values()), "linear"),
+        ("scaling_order ms/segment, m = " + ",".join(o),
+         " ".join(_f(v["ms_per_segment"], "{:.1f}") for v in o.values()), ""),
+        ("jobs_speedup (32 missions, 1 → 2 jobs)", _f(j.get("value")) if j.get("value") else
+         f"null ({j.get('reason')})", ""),
+        ("cosim_realtime_factor", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),
+        ("peak_rss_mb (64-waypoint mission)", _f(b["peak_rss_mb"]["value"], "{:.0f}"), ""),
+    ]
+    wid = max(len(r[0]) for r in rows)
+    wv = max(len(r[1]) for r in rows)
+    lines = [f"{'metric'.ljust(wid)}  {'value'.ljust(wv)}  goal", "-" * (wid + wv + 10)]
+    lines += [f"{a.ljust(wid)}  {v.ljust(wv)}  {g}" for a, v, g in rows]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", default=str(ROOT / "outputs" / "bench"))
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    a = ap.parse_args(argv)
+    rep = 1 if a.quick else 5
+    t0 = time.time()
+    b: dict = {"schema": SCHEMA, "machine": machine(),
+               "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0))}
+    print("planning vs TOPPRA …", file=sys.stderr)
+    b.update(bench_planning.run(repeats=rep))
+    print("scaling …", file=sys.stderr)
+    b.update(bench_scaling.run(repeats=max(1, rep // 2 + 1)))
+    print("--jobs …", file=sys.stderr)
+    b["jobs_speedup"] = bench_jobs.run(repeats=1 if a.quick else 2)
+    print("co-simulation …", file=sys.stderr)
+    b["cosim_realtime_factor"] = bench_cosim.run(repeats=1 if a.quick else 3)
+    print("memory …", file=sys.stderr)
+    b["peak_rss_mb"] = bench_memory.run()
+    b["machine"]["load_average_end"] = list(__import__("os").getloadavg())
+    b["wall_s"] = time.time() - t0
+    from amplan.atomic import write_text
+
+    out = Path(a.output)
+    write_text(out / "bench.json", json.dumps(b, indent=2, sort_keys=False) + "\n")
+    mach = b["machine"]
+    print(f"{mach['cpu']}, {mach['cores']} cores, load {mach['load_average'][0]:.2f}")
+    print(table(b))
+    print(f"wrote {out / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
