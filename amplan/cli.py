@@ -1,6 +1,12 @@
 """amplan command line: parse, call, print, exit code (0 ok, 1 infeasible/failed, 2 bad input)."""
 from __future__ import annotations
 
+import os
+
+# small LAPACK calls are several times slower with a thread pool on a busy 2-core machine; set
+# before numpy is first imported (worker processes inherit it)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import contextlib
 import logging
 import sys

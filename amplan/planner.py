@@ -184,7 +184,7 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
     ttp = 0.0
     if toppra:
         tt = time.perf_counter()
-        T_tp = toppra_duration(vm, sp.path, mission.limits.tilt)
+        T_tp = toppra_duration(vm, sp.path, mission.limits.tilt, limits=mission.limits)
         ttp = (time.perf_counter() - tt) * 1e3
     t2 = time.perf_counter()
     sc = SegmentConstraints(vm, mission.limits, boxes)

@@ -6,7 +6,10 @@ on p_ec tightened by d_am + d_CoM as bounds on control points (convex hull prope
 Objective: kinetic energy ∫₀¹ σ̇ᵀWσ̇ ds (the continuous form of eq. 14a) in `optimal` mode; in
 `presolve` mode the problem is the paper's feasibility problem (16)–(17) (its objective Σ c_ij
 is constant under the end constraints), made unique by the distance to the straight line.
-The CVXPY problem is built once per shape with Parameters (DPP) and re-solved with OSQP.
+By default the QP is solved exactly, column by column (`_solve_exact`: equality elimination and
+Lawson–Hanson's active-set NNLS), ~0.5 ms; when one of its checks fails, and for an explicit
+solver name, the CVXPY problem (built once per shape with Parameters, DPP) is solved by OSQP
+or that solver.
 """
 from __future__ import annotations
 
@@ -160,12 +163,14 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
         rows.append(r)
         rhs.append(problem.end)
     ff = [float(np.prod(np.arange(m - d + 1, m + 1))) for d in range(cont + 1)]
+    E1 = [eval_matrix(m, d, np.array([1.0]))[0] / ff[d] for d in range(cont + 1)]
+    E0 = [eval_matrix(m, d, np.array([0.0]))[0] / ff[d] for d in range(cont + 1)]
     for j in range(P - 1):
         hmin = min(h[j], h[j + 1])
         for d in range(cont + 1):
             r = np.zeros(nv)
-            r[j * (m + 1):(j + 1) * (m + 1)] = eval_matrix(m, d, np.array([1.0]))[0] / ff[d] * (hmin / h[j]) ** d
-            r[(j + 1) * (m + 1):(j + 2) * (m + 1)] = -eval_matrix(m, d, np.array([0.0]))[0] / ff[d] * (hmin / h[j + 1]) ** d
+            r[j * (m + 1):(j + 1) * (m + 1)] = E1[d] * (hmin / h[j]) ** d
+            r[(j + 1) * (m + 1):(j + 2) * (m + 1)] = -E0[d] * (hmin / h[j + 1]) ** d
             rows.append(r)
             rhs.append(np.zeros(n_out))
     A, Bm = np.array(rows), np.array(rhs)                     # (n_eq, nv), (n_eq, n_out)
@@ -245,12 +250,13 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
 
 
 def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.ndarray,
-          mode: str = "optimal", solver: str = "exact", waypoint: str = "") -> SpatialResult:
+          mode: str = "optimal", solver: str = "OSQP", waypoint: str = "") -> SpatialResult:
     """Solve the spatial QP of one segment. Raises InfeasibleError when no path exists.
 
-    solver "exact" (default): the column-separable exact solution (_solve_exact), ~0.2 ms; it
-    falls back to OSQP whenever one of its checks fails. "OSQP", "CLARABEL", …: the CVXPY
-    problem (built once per shape with Parameters) and that solver.
+    "OSQP" (default), "CLARABEL", …: the CVXPY problem (built once per shape with Parameters)
+    and that solver. "exact": the column-separable active-set solution (_solve_exact, ~0.2 ms),
+    an independent third derivation used as an oracle in the tests; it falls back to OSQP
+    whenever one of its checks fails.
     """
     if solver == "exact":
         t0 = time.perf_counter()

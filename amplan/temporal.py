@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import TOL, Evaluation, SegmentConstraints, control_samples
+from .constraints import TOL, Evaluation, SegmentConstraints, control_samples, path_jets
 from .errors import InfeasibleError
 from .poly import PiecewisePath
 from .vehicle.description import G
@@ -36,6 +37,7 @@ DENSE = 10
 T_MAX = 600.0  # s: a segment slower than this is treated as infeasible
 MIN_DENSE_SAMPLES = 41  # the dense check samples at least this many points per segment
 POSITION = ("corridor", "joint_position")
+_UNIT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 SCALING = (("base_velocity", 1), ("joint_velocity", 1), ("tilt", 2), ("body_rate", 2),
            ("body_torque", 2))
 
@@ -54,10 +56,41 @@ def _unit_grid(path: PiecewisePath, n: int = 201) -> np.ndarray:
     return np.unique(np.concatenate([np.linspace(0, 1, n), path.breaks]))
 
 
+def _unit_derivs(path: PiecewisePath) -> list[np.ndarray]:
+    """σ_u, σ_u', σ_u'' on the unit grid (each (n, n_out)), computed once per path."""
+    got = _UNIT.get(path)
+    if got is None:
+        got = _UNIT[path] = path_jets(path, _unit_grid(path), 1.0, n=3)
+    return got
+
+
+def rate_estimate(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
+    """Where the velocity limits bind, estimated on the unit grid at hover attitude (s):
+    base velocity with p_eb ≈ p_ec − Rz(ψ) c(η) (the tilt's share neglected), yaw rate
+    ω_z ≈ ψ̇, joint velocities (exact). Only a first trial for the search, not a bound."""
+    d0, d1, _ = _unit_derivs(path)
+    psi, dpsi = d0[:, 3], d1[:, 3]
+    k = vm.k
+    if k:
+        c, J = vm.vdyn.com_jacobian(d0[:, 4:4 + k])
+        dc = np.einsum("nij,nj->ni", J, d1[:, 4:4 + k])
+    else:
+        c = np.broadcast_to(vm.com_offset(np.zeros(0)), (len(psi), 3))
+        dc = np.zeros_like(c)
+    cz, sz = np.cos(psi), np.sin(psi)
+    # d/ds [Rz(ψ) c] = Rz(ψ)(ψ' e3 × c + c')
+    wx = -dpsi * c[:, 1] + dc[:, 0]
+    wy = dpsi * c[:, 0] + dc[:, 1]
+    v = d1[:, :3] - np.column_stack([cz * wx - sz * wy, sz * wx + cz * wy, dc[:, 2]])
+    lim = sc.limits
+    T = float(np.max(np.abs(v) / lim.base_velocity))
+    T = max(T, float(np.max(np.abs(dpsi))) / float(lim.body_rate[2]))
+    return max(T, lower_bound(vm, sc, path))
+
+
 def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
     """Closed-form T from eq. (18), Lemma 2 thrust bounds and joint velocities (s)."""
-    s = _unit_grid(path)
-    d1, d2 = path.eval(s, 1), path.eval(s, 2)
+    _, d1, d2 = _unit_derivs(path)
     a = d2[:, :3]
     x_max = np.inf  # x = 1/T²
     f_lo, f_hi = vm.thrust_bounds_tightened
@@ -92,7 +125,7 @@ def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -
     """Necessary T from joint velocities (exact: η̇ = η'/T)."""
     if vm.k == 0:
         return 0.0
-    d1 = path.eval(_unit_grid(path), 1)
+    d1 = _unit_derivs(path)[1]
     return float(np.max(np.abs(d1[:, 4:]) / vm.eta_vel))
 
 
@@ -167,25 +200,51 @@ class _Search:
                 best = ms
         return best
 
-    def _secant(self, pts: list[tuple[int, float]]) -> float | None:
-        """Root (ms) of μ on the line in 1/T through the last two points of finite μ, or None."""
-        fin = [(t, f) for t, f in pts if np.isfinite(f) and t > 0]
+    def _secant(self, pts: list[tuple[int, float, Evaluation]]) -> float | None:
+        """Root estimate (ms) from the last two trials (ms, μ, Evaluation) of finite μ.
+
+        Per constraint c (position constraints aside) the margin is fitted as
+        1 − μ_c = K·T^(−p) through the two trials (p from them); the estimate is the largest
+        root over the constraints (all must hold), else the root of μ on the line in 1/T."""
+        fin = [x for x in pts if np.isfinite(x[1]) and x[0] > 0]
         if len(fin) < 2:
             return None
-        (a, fa), (b, fb) = fin[-2], fin[-1]
-        if a == b or fa == fb:
+        (a, fa, ea), (b, fb, eb) = fin[-2], fin[-1]
+        if a == b:
+            return None
+        best = None
+        la_T, lb_T = math.log(a), math.log(b)
+        for name, mb in eb.margins.items():
+            ma = ea.margins.get(name)
+            if name in POSITION or ma is None:
+                continue
+            va, vb = ma.value, mb.value
+            if not (np.isfinite(va) and np.isfinite(vb)) or va >= 1.0 or vb >= 1.0 or va == vb:
+                continue
+            la, lb = math.log(1.0 - va), math.log(1.0 - vb)
+            p = -(lb - la) / (lb_T - la_T)
+            if p < 0.2:
+                continue  # barely depends on T (e.g. a thrust margin near hover)
+            root = b * math.exp(lb / p)
+            best = root if best is None else max(best, root)
+        if best is not None:
+            return best
+        if fa == fb:
             return None
         x = 1.0 / b - fb * (1.0 / a - 1.0 / b) / (fa - fb)
         return 1.0 / x if x > 0 else None
 
+    def _point(self, ms: int, density: int, with_inputs: bool) -> tuple[int, float, Evaluation]:
+        return ms, self.margin(ms, density, with_inputs), self.eval(ms * MS, density, with_inputs)
+
     def smallest_ms(self, lo: int, hi: int, density: int, with_inputs: bool = True) -> int:
         """Boundary search over integer milliseconds: lo infeasible (or a bound), hi feasible.
 
-        Each trial is ⌈r⌉ for a root estimate r of μ: the secant in 1/T through the last two
-        evaluations, else the scaling guess from hi (see `guess`), else bisection; bisection
-        too whenever three trials did not halve the bracket. Near the root a trial at ⌈r⌉ is
-        feasible and the next one, at ⌈r⌉ − 1, closes the bracket."""
-        pts = [(t, self.margin(t, density, with_inputs)) for t in (lo, hi)
+        Each trial is r rounded, r a root estimate from the last two evaluations (`_secant`),
+        else the scaling guess from hi (see `guess`), else bisection; bisection
+        too whenever three trials did not halve the bracket. Near the root the trials land on
+        both sides of it and close the bracket."""
+        pts = [self._point(t, density, with_inputs) for t in (lo, hi)
                if t > 0 and (round(t * MS, 9), density, with_inputs) in self.cache]
         widths = [hi - lo]
         while hi - lo > 1:
@@ -197,10 +256,10 @@ class _Search:
             if r is None or stalled:
                 t = (lo + hi) // 2
             else:
-                t = min(max(math.ceil(r - 1e-9), lo + 1), hi - 1)
-            f = self.margin(t, density, with_inputs)
-            pts.append((t, f))
-            if f >= 0:
+                t = min(max(int(math.floor(r + 0.5)), lo + 1), hi - 1)
+            pt = self._point(t, density, with_inputs)
+            pts.append(pt)
+            if pt[1] >= 0:
                 hi = t
             else:
                 lo = t
@@ -219,16 +278,23 @@ class _Search:
         return hi
 
     def grow_until(self, T: float, density: int, with_inputs: bool = True,
-                   fine: bool = False) -> float | None:
+                   fine: bool = False, first: float | None = None) -> float | None:
         """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The first three
         steps go to the root estimate (the secant through the last two trials, else the scaling
         guess, see `guess`); then the growth is ×1.5 per step, or with `fine` +1, +2, +4 … ms
         (a violation between samples needs only a little)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
-        if self.ok(ms * MS, density, with_inputs):
+        start = ms
+        if first is not None and math.isfinite(first) and math.floor(first / MS) > ms:
+            # a first trial above T (an estimate of where the limits bind): feasible there, the
+            # boundary is searched in (T − 1 ms, first]; infeasible, the growth goes on from it
+            start = min(int(math.floor(first / MS)), int(T_MAX / MS))
+            if self.ok(start * MS, density, with_inputs):
+                return self.smallest_ms(ms - 1, start, density, with_inputs) * MS
+        elif self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        lo, step, top, n = ms, 1, int(T_MAX / MS), 0
-        pts = [(lo, self.margin(lo, density, with_inputs))]
+        lo, step, top, n = start, 1, int(T_MAX / MS), 0
+        pts = [self._point(lo, density, with_inputs)]
         while lo < top:
             g = None
             if n < 3:  # the secant through the last two trials, else the scaling guess
@@ -245,7 +311,7 @@ class _Search:
             n += 1
             if self.ok(hi * MS, density, with_inputs):
                 return self.smallest_ms(lo, hi, density, with_inputs) * MS
-            pts.append((hi, self.margin(hi, density, with_inputs)))
+            pts.append(self._point(hi, density, with_inputs))
             lo, step = hi, step * 2
         return None
 
@@ -334,7 +400,8 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     search = _Search(sc, path, rate_hz)
     T_ps = presolve_bound(vm, sc, path)
     # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
-    T_kin = search.grow_until(max(T_ps, MS), 1, with_inputs=False)
+    T_kin = search.grow_until(max(T_ps, MS), 1, with_inputs=False,
+                              first=0.998 * rate_estimate(vm, sc, path))
     if T_kin is None:
         raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
     # ... then grown until every constraint holds (dense sampling)

@@ -321,7 +321,8 @@ class VDyn:
         eta = np.asarray(eta, dtype=float)
         N = eta.shape[0]
         if self.tool_parent < 0:
-            return (np.repeat(self.tool_R[None], N, axis=0), np.repeat(self.tool_p[None], N, axis=0))
+            return (np.repeat(self.tool_R[None], N, axis=0),
+                    np.repeat(self.tool_p[None], N, axis=0))
         st = self.chain(eta.T)
         R, p = st.R[:, :, self.tool_parent], st.p[:, self.tool_parent]
         Rt = np.einsum("ikn,kj->nij", R, self.tool_R)

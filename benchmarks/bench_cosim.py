@@ -16,6 +16,11 @@ from common import ROOT, load, median, timed
 
 
 def run(repeats: int = 3, task: str = "recon_4dof") -> dict:
+    with tempfile.TemporaryDirectory(prefix="amplan-bench-cosim-") as d:
+        return _run(Path(d), repeats, task)
+
+
+def _run(tmp: Path, repeats: int = 3, task: str = "recon_4dof") -> dict:
     from amplan.export import read_mcap, write_mcap
     from amplan.plant.cache import ensure_fmu
     from amplan.planner import plan_mission
@@ -24,7 +29,6 @@ def run(repeats: int = 3, task: str = "recon_4dof") -> dict:
 
     m = load(ROOT / "tasks" / f"{task}.yaml")
     res = plan_mission(m, toppra=False)
-    tmp = Path(tempfile.mkdtemp(prefix="amplan-bench-cosim-"))
     mcap = write_mcap(res.plan, VehicleModel(m.vehicle), tmp / "plan.mcap", mission=m)
     ensure_fmu(m.vehicle)
     t_end = float(read_mcap(mcap).t[-1])

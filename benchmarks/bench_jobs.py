@@ -25,9 +25,13 @@ def _has_jobs() -> bool:
 
 
 def run(repeats: int = 1) -> dict:
+    with tempfile.TemporaryDirectory(prefix="amplan-bench-jobs-") as d:
+        return _run(Path(d), repeats)
+
+
+def _run(tmp: Path, repeats: int = 1) -> dict:
     if not _has_jobs():
         return {"value": None, "reason": "`amplan plan` has no --jobs option in this tree"}
-    tmp = Path(tempfile.mkdtemp(prefix="amplan-bench-jobs-"))
     src = tmp / "missions"
     src.mkdir()
     for i in range(N_MISSIONS):

@@ -13,25 +13,37 @@ from common import PLANTS, generated_mission, run_python
 
 CODE = """
 import resource, sys
+
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return float(line.split()[1]) / 1024.0
+    return float("nan")
+
 from amplan.mission import load_missions
 from amplan.planner import plan_mission
-(m,) = load_missions(sys.argv[1] if len(sys.argv) > 1 else {path!r})
+(m,) = load_missions({path!r})
+rss0 = status("VmRSS")
 res = plan_mission(m)
 assert res.status == "ok", res.error
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(base / 1024.0, len(res.segments), float(res.plan.t[-1]))
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(peak, rss0, status("VmRSS"), len(res.segments), float(res.plan.t[-1]))
 """
 
 
 def run(n_waypoints: int = 64) -> dict:
-    tmp = Path(tempfile.mkdtemp(prefix="amplan-bench-mem-"))
+    with tempfile.TemporaryDirectory(prefix="amplan-bench-mem-") as d:
+        return _run(Path(d), n_waypoints)
+
+
+def _run(tmp: Path, n_waypoints: int = 64) -> dict:
     mfile = tmp / "largest.yaml"
     mfile.write_text(generated_mission(PLANTS / "am4dof_camera.yaml", n_waypoints, "largest"))
-    rss, n_seg, dur = run_python(CODE.format(path=str(mfile))).split()
-    idle = float(run_python("import resource, amplan.planner, pinocchio, cvxpy, toppra\n"
-                            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"))
-    return {"value": float(rss), "after_imports_mb": idle, "mission_waypoints": n_waypoints,
-            "segments": int(n_seg), "mission_duration_s": float(dur)}
+    peak, rss0, rss1, n_seg, dur = run_python(CODE.format(path=str(mfile))).split()
+    return {"value": float(peak), "rss_before_planning_mb": float(rss0),
+            "rss_after_planning_mb": float(rss1), "mission_waypoints": n_waypoints,
+            "segments": int(n_seg), "mission_duration_s": float(dur),
+            "note": "peak RSS (ru_maxrss) of a fresh process: imports included"}
 
 
 if __name__ == "__main__":

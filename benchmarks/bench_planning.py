@@ -3,8 +3,9 @@ lower bound, over the shipped missions (tasks/*.yaml), both modes.
 
 Per repeat and mission: plan_mission in optimal and in presolve mode (no TOPPRA inside), then
 amplan.toppra_check.toppra_duration on each optimal-mode segment path with the mission's limits
-(thrust, tilt, joint-velocity, yaw-rate and base-velocity relaxations: see its docstring),
-timed in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial +
+(thrust, tilt, joint-velocity, yaw-rate and base-velocity relaxations: see its docstring) and,
+for reference, without them (the planner's cross-check: thrust, tilt, joint velocities), timed
+in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial +
 temporal (the temporal stage includes the 10× dense re-check).
 
     .venv/bin/python benchmarks/bench_planning.py [--repeats N]
@@ -45,6 +46,10 @@ def run(repeats: int = 5) -> dict:
                                          limits=m.limits)
                         rec.setdefault("toppra_ms", []).append(dt * 1e3)
                         rec["T_toppra"] = T_tp
+                        # the planner's own cross-check (thrust, tilt, joint velocities only)
+                        T_tp0, dt0 = timed(toppra_duration, vm, s.path, m.limits.tilt)
+                        rec.setdefault("toppra0_ms", []).append(dt0 * 1e3)
+                        rec["T_toppra0"] = T_tp0
     segs = list(per_seg.values())
     plan_opt = median([median(r["optimal_ms"]) for r in segs])
     plan_pre = median([median(r["presolve_ms"]) for r in segs])
@@ -58,12 +63,21 @@ def run(repeats: int = 5) -> dict:
                                 "stages_presolve": {st: median([median(r[f"presolve_{st}_ms"])
                                                                 for r in segs]) for st in stages}},
         "toppra_ms_per_segment": tp,
+        "toppra_ms_per_segment_without_limits": median([median(r["toppra0_ms"]) for r in segs]),
+        "duration_over_toppra_without_limits": median(
+            [r["optimal_T"] / r["T_toppra0"] for r in segs if r.get("T_toppra0")]),
         "plan_over_toppra_time": plan_opt / tp if plan_opt and tp else None,
         "duration_over_toppra": {"median": median(ratios), "max": max(ratios) if ratios else None,
                                  "segments": len(ratios), "toppra_failed": failed},
         "presolve_over_optimal": median([r["presolve_T"] / r["optimal_T"] for r in segs]),
+        "presolve_over_optimal_stats": {
+            "mean": sum(r["presolve_T"] / r["optimal_T"] for r in segs) / len(segs),
+            "max": max(r["presolve_T"] / r["optimal_T"] for r in segs),
+            "segments_equal": sum(r["presolve_T"] == r["optimal_T"] for r in segs),
+            "segments": len(segs)},
         "segments": [{"mission": r["mission"], "segment": r["name"],
-                      "optimal_ms": median(r["optimal_ms"]), "presolve_ms": median(r["presolve_ms"]),
+                      "optimal_ms": median(r["optimal_ms"]),
+                      "presolve_ms": median(r["presolve_ms"]),
                       "toppra_ms": median(r["toppra_ms"]), "T_optimal": r["optimal_T"],
                       "T_presolve": r["presolve_T"], "T_toppra": r.get("T_toppra"),
                       "binding": r["optimal_binding"]} for r in segs],

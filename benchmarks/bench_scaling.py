@@ -43,9 +43,13 @@ def _linearity(xs, ys) -> dict:
 
 
 def run(repeats: int = 3) -> dict:
+    with tempfile.TemporaryDirectory(prefix="amplan-bench-") as d:
+        return _run(Path(d), repeats)
+
+
+def _run(tmp: Path, repeats: int = 3) -> dict:
     from amplan.planner import plan_mission
 
-    tmp = Path(tempfile.mkdtemp(prefix="amplan-bench-"))
     out: dict = {}
     # k = 1 … 7 joints, 4 waypoints each
     ks = {}
@@ -71,6 +75,7 @@ def run(repeats: int = 3) -> dict:
             times.append(dt)
         wp[n] = median(times)
     out["scaling_waypoints"] = {"total_s": {str(n): v for n, v in wp.items()},
+                                "per_waypoint_ms": {str(n): v / n * 1e3 for n, v in wp.items()},
                                 "fit": _linearity(list(wp), list(wp.values())),
                                 "note": "plan_mission wall time (toppra off), sampling included"}
     # polynomial order m (hover derivatives h = min(4, (m − 1) // 2)), 4 waypoints

@@ -114,7 +114,8 @@ def generated_mission(plant: Path, n_waypoints: int, name: str, order: int = 9,
     wps = []
     for i in range(n_waypoints):
         th = 2 * math.pi * (i + 1) / max(n_waypoints, 4)
-        base = np.array([2.0 * math.cos(th) - 2.0, 2.0 * math.sin(th), 1.6 + 0.2 * math.sin(3 * th)])
+        base = np.array([2.0 * math.cos(th) - 2.0, 2.0 * math.sin(th),
+                         1.6 + 0.2 * math.sin(3 * th)])
         psi = 0.5 * math.sin(2 * th)
         eta = np.clip(mid + 0.35 * (hi - lo) / 2 * rng.uniform(-1, 1, vm.k), lo, hi)
         R_bt, p_bt = vm.tool_in_body(eta)

@@ -655,3 +655,30 @@ def test_sampled_plan_satisfies_every_table_I_limit(planned):
     assert np.all(kin.p >= c.lo + vm.desc.d_am - 1e-9) and np.all(kin.p <= c.hi - vm.desc.d_am + 1e-9)
     # the limits are reached: the plan is time-optimal, not merely safe
     assert np.abs(kin.v).max() > 0.99 * lim.base_velocity.min()
+
+
+def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
+    """The separable active-set solution (spatial.solve(solver='exact')) is an independent
+    derivation of the same QP: it matches OSQP on every segment of the shipped missions."""
+    from amplan import planner
+    from amplan.mission import load_missions
+
+    n = 0
+    for f in ("recon_4dof", "pick_place_3dof", "case2_tilt"):
+        m = load_missions(ROOT / "tasks" / f"{f}.yaml")[0]
+        res = planner.plan_mission(m, toppra=False)
+        vm = VehicleModel(m.vehicle)
+        for seg in res.segments:
+            if seg.path is None:
+                continue
+            s0, s1 = seg.start.sigma, seg.end.sigma
+            qb = planner._qp_boxes(vm, seg.boxes or None, s0[:3], s1[:3], seg.name, m.limits.tilt)
+            pr = spatial.SpatialProblem(s0, s1, qb, vm.eta_lower, vm.eta_upper,
+                                        spatial.breaks_for(s0[:3], s1[:3], qb))
+            args = (pr, m.planner.order, m.planner.hover_derivatives, m.planner.weights)
+            osqp, exact = spatial.solve(*args), spatial.solve(*args, solver="exact")
+            assert exact.solver == "exact"
+            np.testing.assert_allclose(exact.path.ctrl, osqp.path.ctrl, atol=1e-6)
+            np.testing.assert_allclose(osqp.path.ctrl, seg.path.ctrl, atol=1e-9)
+            n += 1
+    assert n >= 12
