@@ -235,49 +235,66 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     except AmplanError:
         raise
     n_settle = int(round(gains.settle_s / dt))
+    # setpoints per MCAP sample for this feedforward mode (the loop only indexes them)
+    full, none = ff == "full", ff == "none"
+    p_d = rec.base_position
+    v_d = np.zeros_like(rec.base_velocity) if none else rec.base_velocity
+    F_ff = rec.thrust[:, None] * Rd_all[:, :, 2] if full else np.tile(m_t * G * e3, (N, 1))
+    w_d = rec.body_rates if full else np.zeros((N, 3))
+    tau_ff = rec.torque if full else None
+    eta_d = rec.joint_position
+    deta_d = np.zeros_like(rec.joint_velocity) if none else rec.joint_velocity
+    eff_ff = rec.joint_effort if full else np.zeros((N, k))
+    eff_max = vm.eta_effort
     with sim:
-        s = sim.state()
+        sl = sim.output_slices
+        sl_p, sl_q, sl_v, sl_w = sl["p"], sl["quat"], sl["v"], sl["omega"]
+        sl_eta, sl_deta, sl_tool = sl["eta"], sl["deta"], sl["tool_position"]
+
+        class _S:  # the outputs the loop needs, read from the FMU's buffer (no PlantState)
+            __slots__ = ("p", "R", "v", "omega", "eta", "deta", "tool_position")
+
+            def __init__(self, o):
+                self.p, self.v, self.omega = o[sl_p].copy(), o[sl_v].copy(), o[sl_w].copy()
+                self.eta, self.deta = o[sl_eta].copy(), o[sl_deta].copy()
+                self.tool_position = o[sl_tool].copy()
+                self.R = _quat_to_R(o[sl_q])
+
+        s = _S(sim.read_outputs())
         next_i = 0
         tnow = -n_settle * dt
-        prev = (tnow, s.p.copy(), s.tool_position.copy())
+        prev = (tnow, s.p, s.tool_position)
         for n in range(-n_settle, n_steps):
             i = max(0, min(int(math.floor(tnow * rate + 1e-9)), N - 1))   # zero-order hold
             R = s.R
             w = s.omega
-            ep = s.p - rec.base_position[i]
-            ev = s.v - (rec.base_velocity[i] if ff != "none" else 0.0)
+            ep = s.p - p_d[i]
+            ev = s.v - v_d[i]
             ip = np.minimum(np.maximum(ip + ep * dt, -ip_max), ip_max)
-            acc = -Kp * ep - Kv * ev - Ki * ip
-            if ff == "full":
-                F = m_t * acc + rec.thrust[i] * Rd_all[i][:, 2]
-            else:
-                F = m_t * (acc + G * e3)
+            F = m_t * (-Kp * ep - Kv * ev - Ki * ip) + F_ff[i]
             if F[2] <= 0.1 * m_t * G:
                 F[2] = 0.1 * m_t * G
             Rdes = _R_from_z_yaw(F / math.sqrt(float(F @ F)), yaw_all[i])
             f_t = float(F @ R[:, 2])
             eR = 0.5 * _vee(Rdes.T @ R - R.T @ Rdes)
-            wdes = rec.body_rates[i] if ff == "full" else np.zeros(3)
-            ew = w - R.T @ Rdes @ wdes
+            ew = w - R.T @ (Rdes @ w_d[i])
             iR = np.minimum(np.maximum(iR + eR * dt, -iR_max), iR_max)
             tau = -KR @ eR - Kw @ ew - KRi @ iR
-            tau = tau + (rec.torque[i] if ff == "full" else _cross3(w, J @ w))
+            tau = tau + (tau_ff[i] if tau_ff is not None else _cross3(w, J @ w))
             cmd = Dp @ np.concatenate([[f_t], tau])
             clipped = np.minimum(np.maximum(cmd, 0.0), fmax)
             saturated = bool(np.any(np.abs(clipped - cmd) > 1e-9))
             if k:
-                ejp = rec.joint_position[i] - s.eta
-                ejv = (rec.joint_velocity[i] if ff != "none" else 0.0) - s.deta
+                ejp = eta_d[i] - s.eta
+                ejv = deta_d[i] - s.deta
                 ij = np.minimum(np.maximum(ij + ejp * dt, -ij_max), ij_max)
-                eff = Kjp * ejp + Kjd * ejv + Kji * ij
-                if ff == "full":
-                    eff = eff + rec.joint_effort[i]
-                eff = np.minimum(np.maximum(eff, -vm.eta_effort), vm.eta_effort)
+                eff = Kjp * ejp + Kjd * ejv + Kji * ij + eff_ff[i]
+                eff = np.minimum(np.maximum(eff, -eff_max), eff_max)
             else:
                 eff = np.zeros(0)
             sim.step(dt, clipped, eff)
             tnow = (n + 1) * dt
-            s = sim.state()
+            s = _S(sim.read_outputs())
             if saturated and tnow > 0:
                 sat_time += dt
             while next_i < N and rec.t[next_i] <= tnow + 1e-12:
@@ -287,7 +304,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
                 tool_err[next_i] = tool0 + a * (s.tool_position - tool0) - rec.tool_position[next_i]
                 sat[next_i] = saturated
                 next_i += 1
-            prev = (tnow, s.p.copy(), s.tool_position.copy())
+            prev = (tnow, s.p, s.tool_position)
             if progress is not None and n % 250 == 0 and n >= 0:
                 progress(tnow / max(t_end, 1e-9))
             if not (abs(ep[0]) + abs(ep[1]) + abs(ep[2]) < 50.0):   # also catches NaN

@@ -310,6 +310,21 @@ class PlantSim:
         return PlantState(t=self.t, kinetic_energy=float(o[self._out_slices["kinetic_energy"]][0]),
                           potential_energy=float(o[self._out_slices["potential_energy"]][0]), **kw)
 
+    def read_outputs(self) -> np.ndarray:
+        """All outputs now (one fmi2GetReal) as the raw buffer, without building a PlantState:
+        a view that the next call overwrites; `output_slices[field]` indexes it (hot loops)."""
+        f = self._fmu
+        try:
+            f.fmi2GetReal(f.component, self._vr_out, len(self._out), self._out)
+        except Exception as e:
+            raise self._fail("fmi2GetReal", e) from None
+        return self._out_np
+
+    @property
+    def output_slices(self) -> dict[str, slice]:
+        """PlantState field name → slice of `read_outputs()`."""
+        return dict(self._out_slices)
+
     def get(self, *names: str) -> np.ndarray:
         """Values of the named variables (any causality), shape (len(names),)."""
         try:
