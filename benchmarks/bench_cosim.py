@@ -33,14 +33,17 @@ def _run(tmp: Path, repeats: int = 3, task: str = "recon_4dof") -> dict:
     ensure_fmu(m.vehicle)
     t_end = float(read_mcap(mcap).t[-1])
     sim_s = t_end + Gains().settle_s
-    walls, passed = [], None
+    walls, loops, passed = [], [], None
     for _ in range(repeats):
         vo, dt = timed(run_verify, mcap, None, mission=m)
         walls.append(dt)
+        loops.append(float(vo.report["realtime_factor"]))
         passed = bool(vo.passed)
     wall = median(walls)
-    return {"value": sim_s / wall, "simulated_s": sim_s, "wall_s": wall, "mission": task,
-            "verify_passed": passed, "repeats": repeats}
+    # value: the whole run_verify call (reading the MCAP, instantiating the FMU, the loop);
+    # loop_value: the co-simulation loop alone, as verify.json's realtime_factor reports it
+    return {"value": sim_s / wall, "loop_value": median(loops), "simulated_s": sim_s,
+            "wall_s": wall, "mission": task, "verify_passed": passed, "repeats": repeats}
 
 
 if __name__ == "__main__":

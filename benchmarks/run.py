@@ -54,7 +54,8 @@ def table(b: dict) -> str:
          " ".join(_f(v["ms_per_segment"], "{:.1f}") for v in o.values()), ""),
         ("jobs_speedup (32 missions, 1 → 2 jobs)", _f(j.get("value")) if j.get("value") else
          f"null ({j.get('reason')})", ""),
-        ("cosim_realtime_factor", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),
+        ("cosim_realtime_factor (whole verify)", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),
+        ("  co-simulation loop alone", _f(b["cosim_realtime_factor"]["loop_value"], "{:.1f}"), "≥ 50"),
         ("peak_rss_mb (64-waypoint mission)", _f(b["peak_rss_mb"]["value"], "{:.0f}"), ""),
     ]
     wid = max(len(r[0]) for r in rows)
