@@ -59,10 +59,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InfeasibleError
-from .flatness import FlatJets, _cross, kinematics, rotation_to_quat
+from .flatness import FlatJets, _cross, kinematics
 from .mission.types import Box, Mission
-from .plan_types import SampledPlan, SegmentInfo
-from .planner import PlanResult, SegmentResult, Timeline, _segment_boxes, hover_steps
+from .plan_types import SampledPlan
+from .planner import PlanResult, SegmentResult, Timeline, _segment_boxes, hover_steps, plan_fields
 from .vehicle.description import G
 from .vehicle.model import ArmJets, VehicleModel
 
@@ -437,27 +437,5 @@ def sample_waypoint_plan(vm: VehicleModel, mission: Mission, segments) -> Sample
     t = np.arange(n + 1) / mission.rate_hz
     q, dq, ddq, dddq = config_jets(segments, t, 4 + vm.k)
     kin = waypoint_kinematics(vm, t, q, dq, ddq, dddq)
-    tool_p = np.empty((len(t), 3))
-    tool_R = np.empty((len(t), 3, 3))
-    for i in range(len(t)):
-        R_bt, p_bt = vm.tool_in_body(kin.eta[i])
-        tool_p[i] = kin.p[i] + kin.R[i] @ p_bt
-        tool_R[i] = kin.R[i] @ R_bt
-    seg = tl.locate(t)
-    local = t - tl.starts[seg]
-    moving = np.array([local[i] < segments[seg[i]].T for i in range(len(t))], dtype=bool)
-    grip = np.array([segments[j].gripper for j in seg], dtype=object)
-    infos = []
-    for j, s in enumerate(segments):
-        wp_q = rotation_to_quat(s.end.tool_R[None])[0]
-        infos.append(SegmentInfo(j, s.name, float(tl.starts[j]), float(tl.starts[j] + s.T),
-                                 float(tl.starts[j] + s.T + s.hold_s), s.gripper,
-                                 s.end.tool_position, wp_q, tuple(s.boxes)))
-    d = mission.vehicle
-    return SampledPlan(
-        mission_name=mission.name, rate_hz=mission.rate_hz, t=t, kin=kin, inp=None,
-        base_jerk=dddq[:, :3].copy(), tool_position=tool_p, tool_quat=rotation_to_quat(tool_R),
-        segment=seg, moving=moving, gripper=grip, segments=tuple(infos), planner=PLANNER,
-        has_feedforward=False, mission_file=mission.file, mission_text=mission.text,
-        vehicle_file=d.file, vehicle_text=d.source_text, mission_sha256=mission.sha256,
-        vehicle_sha256=d.sha256)
+    return SampledPlan(kin=kin, inp=None, base_jerk=dddq[:, :3].copy(), planner=PLANNER,
+                       has_feedforward=False, **plan_fields(vm, mission, segments, tl, t, kin))

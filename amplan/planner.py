@@ -341,17 +341,26 @@ def sample_plan(vm: VehicleModel, mission: Mission, segments) -> SampledPlan:
     dt = (t + JERK_H).clip(max=tl.total) - np.maximum(t - JERK_H, 0.0)
     jerk = (kp.a - km.a) / np.where(dt > 0, dt, 1.0)[:, None]
     jerk[dt <= 0] = 0.0
+    return SampledPlan(kin=kin, inp=state.inp, base_jerk=jerk,
+                       **plan_fields(vm, mission, segments, tl, t, kin))
+
+
+def plan_fields(vm: VehicleModel, mission: Mission, segments, tl: Timeline, t: np.ndarray,
+                kin) -> dict:
+    """The SampledPlan fields every planner fills the same way: tool pose (E) from the base pose
+    and the arm's FK, per-sample segment/moving/gripper, the segment table, mission and vehicle
+    identity. t (N,) s; kin: FlatKinematics at t."""
+    from .flatness import rotation_to_quat
+
     tool_p = np.empty((len(t), 3))
     tool_R = np.empty((len(t), 3, 3))
     for i in range(len(t)):
         R_bt, p_bt = vm.tool_in_body(kin.eta[i])
         tool_p[i] = kin.p[i] + kin.R[i] @ p_bt
         tool_R[i] = kin.R[i] @ R_bt
-    from .flatness import rotation_to_quat
-
     seg = tl.locate(t)
     local = t - tl.starts[seg]
-    moving = np.array([local[i] < segments[seg[i]].T for i in range(len(t))])
+    moving = np.array([local[i] < segments[seg[i]].T for i in range(len(t))], dtype=bool)
     grip = np.array([segments[j].gripper for j in seg], dtype=object)
     infos = []
     for j, s in enumerate(segments):
@@ -360,9 +369,8 @@ def sample_plan(vm: VehicleModel, mission: Mission, segments) -> SampledPlan:
                                  float(tl.starts[j] + s.T + s.hold_s), s.gripper,
                                  s.end.tool_position, wp_q, tuple(s.boxes)))
     d = mission.vehicle
-    return SampledPlan(
-        mission_name=mission.name, rate_hz=mission.rate_hz, t=t, kin=kin, inp=state.inp,
-        base_jerk=jerk, tool_position=tool_p, tool_quat=rotation_to_quat(tool_R), segment=seg,
-        moving=moving, gripper=grip, segments=tuple(infos), mission_file=mission.file,
-        mission_text=mission.text, vehicle_file=d.file, vehicle_text=d.source_text,
-        mission_sha256=mission.sha256, vehicle_sha256=d.sha256)
+    return dict(mission_name=mission.name, rate_hz=mission.rate_hz, t=t, tool_position=tool_p,
+                tool_quat=rotation_to_quat(tool_R), segment=seg, moving=moving, gripper=grip,
+                segments=tuple(infos), mission_file=mission.file, mission_text=mission.text,
+                vehicle_file=d.file, vehicle_text=d.source_text, mission_sha256=mission.sha256,
+                vehicle_sha256=d.sha256)
