@@ -157,6 +157,16 @@ def _figure(name: str, title: str, **size_kw):
 
 # ------------------------------------------------------------------------------ time plots
 
+def _position_panel(ax, plan: SampledPlan, xyz: np.ndarray, name: str, ylabel: str) -> None:
+    """Top panel of a time plot: x, y, z of `xyz` (N, 3), holds shaded, segment names on top."""
+    for i, c in enumerate("xyz"):
+        ax.plot(plan.t, xyz[:, i], color=_XYZ[i], label=f"{name} {c}")
+    ax.set_ylabel(ylabel)
+    _shade(ax, plan, label=True)
+    _segment_axis(ax, plan)
+    _legend(ax)
+
+
 def _flat_outputs(plan: SampledPlan, title: str, desc):
     kin = plan.kin
     t = plan.t
@@ -167,13 +177,7 @@ def _flat_outputs(plan: SampledPlan, title: str, desc):
                   else f"{title} — flat outputs σ = [p_ec, ψ] (k = 0: no arm joints)")
     n = 2 + len(groups)
     axs = fig.subplots(n, 1, sharex=True, height_ratios=[1.3, 1.0] + [1.3] * len(groups))
-    ax = axs[0]
-    for i, c in enumerate("xyz"):
-        ax.plot(t, kin.p_ec[:, i], color=_XYZ[i], label=f"p_ec {c}")
-    ax.set_ylabel("CoM position p_ec [m]")
-    _shade(ax, plan, label=True)
-    _segment_axis(ax, plan)
-    _legend(ax)
+    _position_panel(axs[0], plan, kin.p_ec, "p_ec", "CoM position p_ec [m]")
     ax = axs[1]
     ax.plot(t, np.unwrap(kin.rpy[:, 2]), color="#9467bd", label="ψ (unwrapped)")
     ax.set_ylabel("yaw ψ [rad]")
@@ -194,13 +198,7 @@ def _base(plan: SampledPlan, title: str, limits):
     kin, t = plan.kin, plan.t
     fig = _figure("base.png", f"{title} — multirotor base")
     axs = fig.subplots(4, 1, sharex=True)
-    ax = axs[0]
-    for i, c in enumerate("xyz"):
-        ax.plot(t, kin.p[:, i], color=_XYZ[i], label=f"p_eb {c}")
-    ax.set_ylabel("base position [m]")
-    _shade(ax, plan, label=True)
-    _segment_axis(ax, plan)
-    _legend(ax)
+    _position_panel(axs[0], plan, kin.p, "p_eb", "base position [m]")
     ax = axs[1]
     vlim = np.broadcast_to(np.asarray(limits.base_velocity, float), (3,))
     for i, c in enumerate("xyz"):

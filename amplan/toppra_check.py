@@ -69,68 +69,68 @@ def _directions(n: int = 64) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
+def _linear_constraint(params):
+    """A TOPPRA canonical linear constraint (collocation, identical F/g at every grid point)
+    whose parameters come from `params(path, gridpoints)` → (a, b, c, F, g, ubound, xbound)."""
+    from toppra.constraint import DiscretizationType, LinearConstraint
+
+    class _Linear(LinearConstraint):
+        def __init__(self):
+            super().__init__()
+            self.dof = -1
+            self.identical = True
+            self.set_discretization_type(DiscretizationType.Collocation)
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            return params(path, gridpoints)
+
+    return _Linear()
+
+
 def _cone_constraint(thrust_max_acc: float, kappa: float, n_dirs: int = 64, n_circle: int = 32):
     """Outer polyhedral relaxation of the thrust ball ‖p̈_ec + g e3‖ ≤ F/m and of the tilt cone
     ‖A_xy‖ ≤ κ A_z (A = p̈_ec + g e3) as a TOPPRA canonical linear constraint:
     rows n·(p' u + p'' x + g e3) ≤ h, u = s̈, x = ṡ². Every row is implied by the exact cone, so
     TOPPRA's duration stays a lower bound. (TOPPRA 0.6.10 disables its ECOS conic wrapper.)"""
-    from toppra.constraint import DiscretizationType, LinearConstraint
-
     D = _directions(n_dirs)
     ang = 2 * np.pi * np.arange(n_circle) / n_circle
     C = np.column_stack([np.cos(ang), np.sin(ang), np.full(n_circle, -kappa)])
     F = np.vstack([D, C])
     h = np.concatenate([np.full(n_dirs, thrust_max_acc), np.zeros(n_circle)])
 
-    class ThrustTiltConstraint(LinearConstraint):
-        def __init__(self):
-            super().__init__()
-            self.dof = -1
-            self.identical = True
-            self.set_discretization_type(DiscretizationType.Collocation)
+    def params(path, gridpoints):
+        d1 = path(gridpoints, 1)[:, :3]
+        d2 = path(gridpoints, 2)[:, :3]
+        c = np.tile([0.0, 0.0, G], (len(gridpoints), 1))
+        xbound = np.tile([0.0, SD_MAX ** 2], (len(gridpoints), 1))
+        ubound = np.tile([-SDD_MAX, SDD_MAX], (len(gridpoints), 1))
+        return d1, d2, c, F, h, ubound, xbound
 
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            d1 = path(gridpoints, 1)[:, :3]
-            d2 = path(gridpoints, 2)[:, :3]
-            c = np.tile([0.0, 0.0, G], (len(gridpoints), 1))
-            xbound = np.tile([0.0, SD_MAX ** 2], (len(gridpoints), 1))
-            ubound = np.tile([-SDD_MAX, SDD_MAX], (len(gridpoints), 1))
-            return d1, d2, c, F, h, ubound, xbound
-
-    return ThrustTiltConstraint()
+    return _linear_constraint(params)
 
 
 def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float):
     """The base-velocity relaxation (module docstring) as a TOPPRA bound on x = ṡ² per grid point."""
-    from toppra.constraint import DiscretizationType, LinearConstraint
+    def params(path, gridpoints):
+        d1 = path(gridpoints, 1)
+        k = vm.k
+        if k:
+            eta = path(gridpoints, 0)[:, 4:4 + k]
+            c, J = vm.vdyn.com_jacobian(eta)
+            cn = np.linalg.norm(c, axis=1)
+            dcn = np.linalg.norm(np.einsum("nij,nj->ni", J, d1[:, 4:4 + k]), axis=1)
+        else:
+            cn = np.full(len(gridpoints), float(np.linalg.norm(vm.com_offset(np.zeros(0)))))
+            dcn = np.zeros(len(gridpoints))
+        den = np.abs(d1[:, :3]) - dcn[:, None]
+        num = v_max[None, :] + w_norm * cn[:, None]
+        with np.errstate(divide="ignore"):
+            sd = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), np.inf)
+        x_max = np.minimum(np.min(sd, axis=1) ** 2, SD_MAX ** 2)
+        xbound = np.column_stack([np.zeros(len(gridpoints)), x_max])
+        return None, None, None, None, None, None, xbound
 
-    class BaseVelocityRelaxation(LinearConstraint):
-        def __init__(self):
-            super().__init__()
-            self.dof = -1
-            self.identical = True
-            self.set_discretization_type(DiscretizationType.Collocation)
-
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            d1 = path(gridpoints, 1)
-            k = vm.k
-            if k:
-                eta = path(gridpoints, 0)[:, 4:4 + k]
-                c, J = vm.vdyn.com_jacobian(eta)
-                cn = np.linalg.norm(c, axis=1)
-                dcn = np.linalg.norm(np.einsum("nij,nj->ni", J, d1[:, 4:4 + k]), axis=1)
-            else:
-                cn = np.full(len(gridpoints), float(np.linalg.norm(vm.com_offset(np.zeros(0)))))
-                dcn = np.zeros(len(gridpoints))
-            den = np.abs(d1[:, :3]) - dcn[:, None]
-            num = v_max[None, :] + w_norm * cn[:, None]
-            with np.errstate(divide="ignore"):
-                sd = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), np.inf)
-            x_max = np.minimum(np.min(sd, axis=1) ** 2, SD_MAX ** 2)
-            xbound = np.column_stack([np.zeros(len(gridpoints)), x_max])
-            return None, None, None, None, None, None, xbound
-
-    return BaseVelocityRelaxation()
+    return _linear_constraint(params)
 
 
 def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,

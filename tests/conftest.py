@@ -91,6 +91,34 @@ def tool_pose(desc, eta):
 # Hypothesis profiles of the property tests (tests/test_fuzz.py): "ci" (default, in `make test`:
 # a few dozen examples per test, derandomized so CI runs are reproducible) and "fuzz"
 # (`make fuzz`: ≥ 2,000 examples per test). Selected with AMPLAN_FUZZ_PROFILE.
+WEAK_SHOULDER_ETA0 = [0.0, 0.6, -0.3, 0.0]
+WEAK_SHOULDER_MISSION = """\
+name: weak shoulder
+plant: weak.yaml
+rate_hz: 20
+start:
+  base_position: [0.0, 0.0, 1.5]
+  yaw: 0.0
+  joints: [0.0, 0.6, -0.3, 0.0]
+waypoints:
+  - name: reach
+    position: [1.0, 0.0, 1.5]
+    rpy: [0.0, 0.2, 0.0]
+"""
+
+
+def write_weak_shoulder_mission(tmp: Path) -> Path:
+    """In tmp: weak.yaml, the am4dof_camera vehicle whose shoulder cannot even hold the arm at
+    hover (effort 0.05 N·m), and weak_mission.yaml, a one-waypoint mission for it."""
+    text = (ROOT / "plants" / "am4dof_camera.yaml").read_text()
+    old = "limits: {lower: -1.6, upper: 1.6, velocity: 5.5, effort: 6.0}"
+    assert text.count(old) == 1
+    (tmp / "weak.yaml").write_text(text.replace(old, old.replace("effort: 6.0", "effort: 0.05")))
+    path = tmp / "weak_mission.yaml"
+    path.write_text(WEAK_SHOULDER_MISSION)
+    return path
+
+
 def _register_fuzz_profiles() -> str:
     import os
 

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, write_weak_shoulder_mission
 
 PLANT = ROOT / "plants"
 
@@ -31,19 +31,6 @@ waypoints:
     hold_s: 0.5
 """
 
-WEAK_MISSION = """\
-name: weak shoulder
-plant: weak.yaml
-rate_hz: 20
-start:
-  base_position: [0.0, 0.0, 1.5]
-  yaw: 0.0
-  joints: [0.0, 0.6, -0.3, 0.0]
-waypoints:
-  - name: reach
-    position: [1.0, 0.0, 1.5]
-    rpy: [0.0, 0.2, 0.0]
-"""
 
 
 def amplan(*args, cwd=None):
@@ -59,11 +46,7 @@ def write(tmp, name, text):
 
 def weak_shoulder(tmp):
     """A vehicle whose shoulder cannot hold the arm at hover (0.05 N·m), and a mission for it."""
-    text = (PLANT / "am4dof_camera.yaml").read_text()
-    old = "limits: {lower: -1.6, upper: 1.6, velocity: 5.5, effort: 6.0}"
-    assert text.count(old) == 1
-    write(tmp, "weak.yaml", text.replace(old, old.replace("effort: 6.0", "effort: 0.05")))
-    return write(tmp, "weak_mission.yaml", WEAK_MISSION)
+    return write_weak_shoulder_mission(tmp)
 
 
 def no_traceback(r):

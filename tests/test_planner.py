@@ -31,7 +31,7 @@ from amplan.planner import com_margin_world, plan_mission
 from amplan.summary import SCHEMA, summary_dict, summary_json
 from amplan.vehicle import VehicleModel
 
-from conftest import ROOT, com_offset, model, tool_pose
+from conftest import ROOT, WEAK_SHOULDER_ETA0, com_offset, model, tool_pose, write_weak_shoulder_mission
 
 PLANT = ROOT / "plants"
 MS = 1e-3
@@ -427,26 +427,8 @@ def test_optimal_is_between_toppra_and_presolve(planned, climb_file):
 # ============================================================ infeasibility: hover joint torque
 
 def weak_shoulder_mission(tmp) -> tuple:
-    """A vehicle whose shoulder cannot even hold the arm at hover (effort 0.05 N·m), and a mission
-    for it."""
-    text = (PLANT / "am4dof_camera.yaml").read_text()
-    old = "limits: {lower: -1.6, upper: 1.6, velocity: 5.5, effort: 6.0}"
-    assert text.count(old) == 1
-    write(tmp, "weak.yaml", text.replace(old, old.replace("effort: 6.0", "effort: 0.05")))
-    mission = write(tmp, "weak_mission.yaml", """\
-name: weak shoulder
-plant: weak.yaml
-rate_hz: 20
-start:
-  base_position: [0.0, 0.0, 1.5]
-  yaw: 0.0
-  joints: [0.0, 0.6, -0.3, 0.0]
-waypoints:
-  - name: reach
-    position: [1.0, 0.0, 1.5]
-    rpy: [0.0, 0.2, 0.0]
-""")
-    return mission, [0.0, 0.6, -0.3, 0.0]
+    """A vehicle whose shoulder cannot even hold the arm at hover, a mission for it, its start η."""
+    return write_weak_shoulder_mission(tmp), WEAK_SHOULDER_ETA0
 
 
 def test_hover_torque_infeasible_mission_names_joint_torque(tmp_path):
