@@ -40,6 +40,9 @@ class Evaluation:
     t: np.ndarray                 # (N,) sample times in the segment (s)
     margins: dict[str, Margin]
     kin: FlatKinematics | None
+    # per constraint, the margin at each sample (min over its components), shape (N,); None
+    # where not kept (singular evaluations, merged dense ones)
+    profile: dict[str, np.ndarray] | None = None
 
     @property
     def feasible(self) -> bool:
@@ -53,12 +56,17 @@ class Evaluation:
         return [n for n, m in self.margins.items() if m.value < -TOL]
 
 
-def _worst(values: np.ndarray, labels: list[str]) -> tuple[float, int, str]:
-    """values (N, c) of normalized margins → (min, sample index, label of the component)."""
+def _worst(values: np.ndarray, labels: list[str], profile: dict | None = None,
+           name: str = "") -> tuple[float, int, str]:
+    """values (N, c) of normalized margins → (min, sample index, label of the component); the
+    per-sample minimum over the components goes to profile[name] when a dict is given."""
     if values.size == 0:
         return np.inf, 0, ""
-    flat = int(np.argmin(values))
-    i, c = divmod(flat, values.shape[1])
+    row = values.min(axis=1)
+    if profile is not None:
+        profile[name] = row
+    i = int(np.argmin(row))
+    c = int(np.argmin(values[i]))
     return float(values[i, c]), i, labels[c]
 
 
@@ -88,38 +96,68 @@ def _binom(n: int) -> np.ndarray:
     return comb(n, np.arange(n + 1))
 
 
+@lru_cache(maxsize=None)
+def _elevate(n: int, m: int) -> np.ndarray:
+    """(m + 1, n + 1): control points of a degree-n Bernstein curve written in degree m ≥ n
+    (degree elevation: exact, each row a convex combination)."""
+    E = np.eye(n + 1)
+    for q in range(n, m):  # q → q + 1: c'_i = i/(q + 1) c_{i−1} + (1 − i/(q + 1)) c_i
+        a = np.arange(q + 2) / (q + 1)
+        step = np.zeros((q + 2, q + 1))
+        step[np.arange(1, q + 2), np.arange(q + 1)] = a[1:]
+        step[np.arange(q + 1), np.arange(q + 1)] += 1.0 - a[:-1]
+        E = step @ E
+    return E
+
+
+_STACK: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _stacked_ctrl(path: PiecewisePath, n: int) -> np.ndarray:
+    """(P, m + 1, n·n_out): per piece, the control points of σ_u, σ_u', … σ_u⁽ⁿ⁻¹⁾ (w.r.t. s)
+    side by side, each elevated to degree m, so one degree-m basis evaluates them all."""
+    got = _STACK.get(path)
+    if got is not None and got[0] == n:
+        return got[1]
+    m = path.order
+    ctrl = _deriv_ctrl(path, n)
+    blocks = []
+    for d in range(n):
+        if d > m:
+            blocks.append(np.zeros((path.ctrl.shape[0], m + 1, path.n_out)))
+        else:
+            blocks.append(np.einsum("ij,pjk->pik", _elevate(m - d, m), ctrl[d]))
+    out = np.concatenate(blocks, axis=2)
+    _STACK[path] = (n, out)
+    return out
+
+
 def path_jets(path: PiecewisePath, s: np.ndarray, T: float, n: int = 5) -> list[np.ndarray]:
     """[σ, σ̇, σ̈, …] (n arrays (N, n_out)) at unit times s (N,) for duration T: the same values
-    as PiecewisePath.jets, evaluated with one Bernstein basis build per degree."""
+    as PiecewisePath.jets, from one degree-m Bernstein basis per piece and one product
+    (the derivatives' control points degree-elevated, `_stacked_ctrl`)."""
     s = np.atleast_1d(np.asarray(s, dtype=float))
-    ctrl = _deriv_ctrl(path, n)
-    m = path.order
+    X = _stacked_ctrl(path, n)
+    m, k = path.order, path.n_out
+    scale = np.repeat(T ** -np.arange(n, dtype=float), k)
     P = path.ctrl.shape[0]
     if P == 1:
         pieces = [(None, np.clip(s, 0.0, 1.0))]
     else:
         j, u = path.locate(s)
         pieces = [(j == p, u[j == p]) for p in range(P)]
-    out = [np.empty((len(s), path.n_out)) for _ in range(n)]
+    vals = np.empty((len(s), n * k))
     for p, (sel, u) in enumerate(pieces):
         if u.size == 0:
             continue
         U = np.vander(u, m + 1, increasing=True)           # u^i
-        V = np.vander(1.0 - u, m + 1, increasing=True)     # (1 − u)^i
-        for d in range(n):
-            deg = m - d
-            if deg < 0:
-                val = np.zeros((u.size, path.n_out))
-            else:
-                B = _binom(deg) * U[:, :deg + 1] * V[:, deg::-1]
-                val = B @ ctrl[d][p]
-            if d:
-                val = val * (1.0 / T ** d)
-            if sel is None:
-                out[d] = val
-            else:
-                out[d][sel] = val
-    return out
+        V = np.vander(1.0 - u, m + 1)                      # (1 − u)^(m − i)
+        v = ((_binom(m) * U * V) @ X[p]) * scale
+        if sel is None:
+            vals = v
+        else:
+            vals[sel] = v
+    return [vals[:, d * k:(d + 1) * k] for d in range(n)]
 
 
 class SegmentConstraints:
@@ -153,7 +191,8 @@ class SegmentConstraints:
             i = int(np.argmin(np.abs(jets.t - (e.t or 0.0))))
             bad = Margin(-np.inf, i, e.detail)
             return Evaluation(T, jets.t, {"tilt": bad, "total_thrust": bad}, None), None
-        return Evaluation(T, jets.t, self._kinematic_margins(path, s, pk), None), pk
+        prof: dict[str, np.ndarray] = {}
+        return Evaluation(T, jets.t, self._kinematic_margins(path, s, pk, prof), None, prof), pk
 
     def finish(self, ev: Evaluation, pk: PartialKinematics | None,
                with_inputs: bool = True) -> Evaluation:
@@ -162,11 +201,13 @@ class SegmentConstraints:
             return ev
         kin = complete(pk)
         m = dict(ev.margins)
+        prof = dict(ev.profile) if ev.profile is not None else None
         if with_inputs:
-            m.update(self.input_margins(kin))
-        return Evaluation(ev.T, ev.t, m, kin)
+            m.update(self.input_margins(kin, prof))
+        return Evaluation(ev.T, ev.t, m, kin, prof)
 
-    def _kinematic_margins(self, path: PiecewisePath, s: np.ndarray, kin) -> dict[str, Margin]:
+    def _kinematic_margins(self, path: PiecewisePath, s: np.ndarray, kin,
+                           prof: dict | None = None) -> dict[str, Margin]:
         m: dict[str, Margin] = {}
         vm, lim = self.vm, self.limits
         # corridor on the base, piece by piece
@@ -177,43 +218,43 @@ class SegmentConstraints:
                 piece = path.piece_of(s)
                 lo, hi, half = self._box_lo[piece], self._box_hi[piece], self._box_half[piece]
             vals = np.hstack([(kin.p - lo) / half, (hi - kin.p) / half])
-            m["corridor"] = Margin(*_worst(vals, ["x lower", "y lower", "z lower",
-                                                  "x upper", "y upper", "z upper"]))
+            m["corridor"] = Margin(*_worst(vals, ["x lower", "y lower", "z lower", "x upper",
+                                                  "y upper", "z upper"], prof, "corridor"))
         else:
             m["corridor"] = Margin(np.inf, 0, "")
         k = vm.k
         if k:
             half = (vm.eta_upper - vm.eta_lower) / 2
             vals = np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half])
-            m["joint_position"] = Margin(*_worst(vals, [f"{n} lower" for n in self.names] +
-                                                 [f"{n} upper" for n in self.names]))
+            labels = [f"{n} lower" for n in self.names] + [f"{n} upper" for n in self.names]
+            m["joint_position"] = Margin(*_worst(vals, labels, prof, "joint_position"))
             vals = (vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel
-            m["joint_velocity"] = Margin(*_worst(vals, self.names))
+            m["joint_velocity"] = Margin(*_worst(vals, self.names, prof, "joint_velocity"))
         else:
             m["joint_position"] = m["joint_velocity"] = Margin(np.inf, 0, "")
         vals = (lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt
-        m["tilt"] = Margin(*_worst(vals, ["roll", "pitch"]))
+        m["tilt"] = Margin(*_worst(vals, ["roll", "pitch"], prof, "tilt"))
         vals = (lim.base_velocity - np.abs(kin.v)) / lim.base_velocity
-        m["base_velocity"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        m["base_velocity"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "base_velocity"))
         vals = (lim.body_rate - np.abs(kin.omega)) / lim.body_rate
-        m["body_rate"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        m["body_rate"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "body_rate"))
         return m
 
-    def input_margins(self, kin: FlatKinematics) -> dict[str, Margin]:
+    def input_margins(self, kin: FlatKinematics, prof: dict | None = None) -> dict[str, Margin]:
         inp = inputs(self.vm, kin)
         m = {}
         f = inp.rotor_thrust
         n = f.shape[1]
         vals = np.hstack([f / self.f_max, (self.f_max - f) / self.f_max])
-        m["rotor_thrust"] = Margin(*_worst(vals, [f"rotor {i + 1} min" for i in range(n)] +
-                                           [f"rotor {i + 1} max" for i in range(n)]))
+        labels = [f"rotor {i + 1} min" for i in range(n)] + [f"rotor {i + 1} max" for i in range(n)]
+        m["rotor_thrust"] = Margin(*_worst(vals, labels, prof, "rotor_thrust"))
         vals = np.column_stack([inp.f_t / self.ft_max, (self.ft_max - inp.f_t) / self.ft_max])
-        m["total_thrust"] = Margin(*_worst(vals, ["min", "max"]))
+        m["total_thrust"] = Margin(*_worst(vals, ["min", "max"], prof, "total_thrust"))
         vals = (self.tau_max - np.abs(inp.tau_b)) / self.tau_max
-        m["body_torque"] = Margin(*_worst(vals, ["x", "y", "z"]))
+        m["body_torque"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "body_torque"))
         if self.vm.k:
             vals = (self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort
-            m["joint_torque"] = Margin(*_worst(vals, self.names))
+            m["joint_torque"] = Margin(*_worst(vals, self.names, prof, "joint_torque"))
         else:
             m["joint_torque"] = Margin(np.inf, 0, "")
         return m

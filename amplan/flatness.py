@@ -9,6 +9,7 @@ z_b and its lateral part is returned as a diagnostic.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -49,7 +50,6 @@ class FlatKinematics:
     v: np.ndarray          # base velocity ṗ_eb
     a: np.ndarray          # base acceleration p̈_eb
     R: np.ndarray
-    quat: np.ndarray
     rpy: np.ndarray
     omega: np.ndarray      # ω_b (rad/s)
     alpha: np.ndarray      # α_b = ω̇_b (rad/s²)
@@ -58,6 +58,12 @@ class FlatKinematics:
     ddeta: np.ndarray
     arm: ArmJets
     f_t: np.ndarray
+
+    @cached_property
+    def quat(self) -> np.ndarray:
+        """R as unit quaternions (N, 4), (x, y, z, w), w ≥ 0 (computed when first asked for:
+        the constraint checks do not need it)."""
+        return rotation_to_quat(self.R)
 
     @property
     def tilt(self) -> np.ndarray:
@@ -240,7 +246,7 @@ def partial_kinematics(vm: VehicleModel, jets: FlatJets,
 
 
 def complete(pk: PartialKinematics) -> FlatKinematics:
-    """Stage 2 of `kinematics`: α_b, the base acceleration, c̈, the quaternion."""
+    """Stage 2 of `kinematics`: α_b, the base acceleration, c̈ (the quaternion on demand)."""
     vm, jets = pk.vm, pk.jets
     s2, s3, s4 = jets.s2, jets.s3, jets.s4
     da, dda = s3[:, :3].T, s4[:, :3].T
@@ -279,7 +285,7 @@ def complete(pk: PartialKinematics) -> FlatKinematics:
     acc = s2[:, :3].T - vd.rot(R, vd.cross(alpha, c) + vd.cross(omega, wxc + 2 * dc) + ddc)
     return FlatKinematics(
         t=jets.t, p_ec=jets.s0[:, :3], v_ec=jets.s1[:, :3], a_ec=s2[:, :3], p=pk.p, v=pk.v,
-        a=acc.T, R=pk.R, quat=rotation_to_quat(pk.R), rpy=pk.rpy, omega=pk.omega,
+        a=acc.T, R=pk.R, rpy=pk.rpy, omega=pk.omega,
         alpha=alpha.T, eta=pk.eta, deta=pk.deta, ddeta=pk.ddeta, arm=arm, f_t=vm.m_t * n)
 
 

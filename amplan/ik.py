@@ -117,16 +117,270 @@ def rotvec(E: np.ndarray) -> np.ndarray:
 
 
 def _jr_inv(r: np.ndarray) -> np.ndarray:
-    """Inverse right Jacobian of SO(3) at the rotation vector r: log(exp(r) exp(δ)) ≈ r + Jr⁻¹ δ."""
-    th = float(np.linalg.norm(r))
-    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    """Inverse right Jacobian of SO(3) at the rotation vector r: log(exp(r) exp(δ)) ≈ r + Jr⁻¹ δ.
+
+    Jr⁻¹ = I + ½[r]× + c·[r]×², written out with [r]×² = r rᵀ − θ² I (scalar arithmetic: this
+    runs once per residual evaluation)."""
+    x, y, z = (float(v) for v in r)
+    th2 = x * x + y * y + z * z
+    th = math.sqrt(th2)
     if th < 1e-4:
-        c = 1.0 / 12.0 + th * th / 720.0
+        c = 1.0 / 12.0 + th2 / 720.0
     elif th > np.pi - 1e-6:
-        c = 1.0 / th ** 2  # the log is not differentiable at π; any bounded value will do
+        c = 1.0 / th2  # the log is not differentiable at π; any bounded value will do
     else:
-        c = 1.0 / th ** 2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
-    return np.eye(3) + 0.5 * K + c * (K @ K)
+        c = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    a = 1.0 - c * th2
+    cxy, cxz, cyz = c * x * y, c * x * z, c * y * z
+    return np.array([[a + c * x * x, cxy - z / 2, cxz + y / 2],
+                     [cxy + z / 2, a + c * y * y, cyz - x / 2],
+                     [cxz - y / 2, cyz + x / 2, a + c * z * z]])
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalized: scipy's
+    Rotation.from_quat(quat).as_matrix() (to rounding) without its per-call overhead."""
+    q = np.asarray(quat, dtype=float)
+    n = float(np.sqrt(q @ q)) if q.shape == (4,) else 0.0
+    if not n > 0.0 or not math.isfinite(n):
+        return Rotation.from_quat(quat).as_matrix()  # scipy's own error for a bad quaternion
+    x, y, z, w = (q / n).tolist()
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.array([[x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+                     [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+                     [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2]])
+
+
+class _Orientation:
+    """The orientation residual of x = [ψ, η_free] and its derivatives, for one target.
+
+    c(x) = log(R_targetᵀ·Rz(ψ)·R_bt(η)) (rotation vector, rad); J_b(x) = R_btᵀ [e3, J_ω(free
+    joints)], the tool's angular velocity in its own frame per unit rate; ∂c/∂x = Jr⁻¹(c)·J_b.
+    One Pinocchio call (computeFrameJacobian, which also places the tool frame) per x, and the
+    last x is cached: least_squares and SLSQP ask for the residual and its Jacobian at the same x.
+    Callers must not modify the returned arrays.
+    """
+
+    def __init__(self, vm: VehicleModel, R_target: np.ndarray, base_eta: np.ndarray,
+                 free: list[int]):
+        import pinocchio as pin
+
+        self._model, self._data, self._frame = vm.model, vm.data, vm.tool_frame
+        self._jacobian = pin.computeFrameJacobian
+        self._ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self._q = vm.q_body(base_eta)
+        self._qi = 7 + np.asarray(free, dtype=int)
+        self._cols = 6 + np.asarray(free, dtype=int)
+        self._RtT = np.ascontiguousarray(R_target.T)
+        self._key = None
+        self._out = None
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(c (3,), J_b (3, n), ∂c/∂x (3, n)) at x (n,)."""
+        key = x.tobytes()
+        if key == self._key:
+            return self._out
+        q = self._q
+        q[self._qi] = x[1:]
+        J = self._jacobian(self._model, self._data, q, self._frame, self._ref)
+        R_bt = np.array(self._data.oMf[self._frame].rotation)
+        c = rotvec(self._RtT @ rz(x[0]) @ R_bt)
+        Jw = np.empty((3, len(x)))
+        Jw[:, 0] = (0.0, 0.0, 1.0)
+        Jw[:, 1:] = J[3:, self._cols]
+        Jb = R_bt.T @ Jw
+        self._key, self._out = key, (c, Jb, _jr_inv(c) @ Jb)
+        return self._out
+
+
+# The fast path (_root_fast, _closest_newton): SciPy's bounded solvers run instead whenever it
+# gives up, so these only trade speed, never the answer's guarantees.
+_MAX_STEPS = 50  # iterations of each fast-path stage before it gives up
+_MAX_EXITS = 4  # steps out of the joint limits the first stage retries (shorter) before giving up
+_DELTA0 = 1.0  # initial trust radius of the first stage (rad, 2-norm in x): keeps the first
+#                steps from jumping to a farther solution branch, as TRF's trust region does
+
+
+def _inside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool((x >= lo).all() and (x <= hi).all())
+
+
+def _fraction_inside(x: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest t ≤ 1 with lo ≤ x + t·d ≤ hi, for x within the limits."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d > 0, (hi - x) / d, np.where(d < 0, (lo - x) / d, np.inf))
+    return float(min(1.0, max(0.0, t.min())))
+
+
+def _tr_step(A: np.ndarray, g: np.ndarray, delta: float) -> np.ndarray | None:
+    """argmin gᵀd + ½ dᵀA d s.t. ‖d‖ ≤ Δ for a positive definite A: the Newton step when it is
+    short enough, else d(μ) = −(A + μI)⁻¹ g with ‖d(μ)‖ ≈ Δ (Newton's method on the secular
+    equation 1/‖d(μ)‖ = 1/Δ over A's eigendecomposition, to 10 %, as SciPy's TRF does)."""
+    from scipy.linalg.lapack import dposv
+
+    _, d, info = dposv(A, g)
+    if info != 0:
+        return None
+    d = -d
+    if float(np.sqrt(d @ d)) <= delta:
+        return d
+    lam, V = np.linalg.eigh(A)
+    b = V.T @ g
+    mu = 0.0
+    for _ in range(30):
+        q = b / (lam + mu)
+        nq = float(np.sqrt(q @ q))
+        if nq <= 1.1 * delta:
+            break
+        mu += (nq / delta - 1.0) * nq * nq / float(q @ (q / (lam + mu)))
+    return -(V @ q)
+
+
+def _root_fast(ori: _Orientation, x0: np.ndarray, x_prev: np.ndarray, d2: np.ndarray,
+               lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """The fast path of one start: the same two stages as the SciPy path, without bounds.
+
+    1. a trust-region Gauss–Newton (Levenberg–Marquardt) on the regularized residual
+       [c(x); reg·w·(x − x_prev)] (d2 = (reg·w)², the normal equations are positive definite),
+       from x0 to its minimum near the previous configuration (this picks the solution branch,
+       as the regularized TRF solve does: the trust region keeps the first steps from jumping
+       across branches);
+    2. Gauss–Newton with minimum-norm steps on c(x) alone (the polish), converging
+       quadratically onto a zero of the orientation residual.
+
+    Returns the polished x, or None when the iterates keep leaving the joint limits (a bound
+    would become active), a stage does not converge, or the orientation residual stays above
+    ORIENTATION_TOL (then the caller runs the bounded SciPy path, which handles all of these)."""
+    from scipy.linalg.lapack import dposv
+
+    x = x0.copy()
+    c, _, Jc = ori(x)
+    dx = x - x_prev
+    F = float(c @ c + d2 @ (dx * dx))
+    delta = _DELTA0
+    exits = 0
+    for _ in range(_MAX_STEPS):  # 1. regularized trust-region Gauss–Newton
+        g = Jc.T @ c + d2 * dx  # ½ ∇F
+        A = Jc.T @ Jc
+        A.flat[::len(x) + 1] += d2
+        d = _tr_step(A, g, delta)
+        if d is None:
+            return None
+        xn = x + d
+        if not _inside(xn, lo, hi):
+            # a step out of the limits: retry shorter, to half the way to the nearest limit on
+            # its way; a minimum beyond a limit keeps doing this (then TRF's bounded path runs)
+            exits += 1
+            t = _fraction_inside(x, d, lo, hi)
+            if exits > _MAX_EXITS or t <= 0.0:
+                return None
+            delta = 0.5 * t * float(np.sqrt(d @ d))
+            continue
+        cn, _, Jcn = ori(xn)
+        dxn = xn - x_prev
+        Fn = float(cn @ cn + d2 @ (dxn * dxn))
+        pred = -float(2.0 * (g @ d) + d @ (A @ d))  # decrease of the linear model of F
+        step = float(np.sqrt(d @ d))
+        ratio = (F - Fn) / pred if pred > 0 else 0.0
+        if ratio < 0.25:
+            delta = 0.25 * step
+        elif ratio > 0.75 and step > 0.95 * delta:
+            delta *= 2.0
+        if Fn < F:
+            x, c, Jc, dx, F_prev, F = xn, cn, Jcn, dxn, F, Fn
+            if step <= 1e-10 * (1.0 + float(np.abs(x).max())) or \
+                    (F_prev - F < 1e-12 * F_prev and ratio > 0.25):
+                break
+        elif step <= 1e-10 * (1.0 + float(np.abs(x).max())) or pred <= 1e-15 * F:
+            break  # no decrease left at rounding level: converged
+    else:
+        return None
+    n = len(x)
+    norm_c = float(np.sqrt(c @ c))
+    for _ in range(_MAX_STEPS):  # 2. polish: minimum-norm Gauss–Newton on c(x) = 0
+        if n >= 3:  # d = −Jcᵀ (Jc Jcᵀ)⁻¹ c
+            _, y, info = dposv(Jc @ Jc.T, c)
+            d = -(Jc.T @ y)
+        else:  # fewer unknowns than residuals: the least-squares step
+            _, d, info = dposv(Jc.T @ Jc, -(Jc.T @ c))
+        if info != 0:
+            return None
+        x = x + d
+        if not _inside(x, lo, hi):
+            return None
+        c, _, Jc = ori(x)
+        norm_prev, norm_c = norm_c, float(np.sqrt(c @ c))
+        if norm_c > 2.0 * norm_prev + 1e-14:
+            return None  # diverging: leave it to the trust-region solver
+        if float(np.abs(d).max()) <= 1e-13 * (1.0 + float(np.abs(x).max())):
+            break
+    else:
+        return None
+    return x if norm_c <= ORIENTATION_TOL else None
+
+
+def _constraint_hessian(Jb: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Σ_k λ_k ∇²c_k at a zero of c (n × n): ½ λ·(J_b,i × J_b,j) for i before j in the chain
+    (ψ first, then the free joints in index order: the arm is serial, joint i's parent is joint
+    i − 1; symmetric, zero diagonal).
+
+    With c = log(E), E = R_targetᵀ R(x), Jr⁻¹(c) = I + ½[c]× + O(c²) gives ∂(∂c/∂x_j)/∂x_i =
+    ½ J_b,i × J_b,j + ∂J_b,j/∂x_i at c = 0, and for a serial chain in the tool frame ∂J_b,j/∂x_i =
+    J_b,j × J_b,i when joint i is after joint j (0 otherwise)."""
+    lx, ly, lz = (float(v) for v in lam)
+    L = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
+    S = Jb.T @ (L.T @ Jb)  # S_ij = λ·(J_b,i × J_b,j), antisymmetric
+    return 0.5 * (np.triu(S) - np.tril(S))
+
+
+def _closest_newton(ori: _Orientation, x: np.ndarray, x_prev: np.ndarray, w2: np.ndarray,
+                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Fast path of _closest_on_manifold: Newton's method on the KKT conditions of
+    min ½‖√w2 (x − x_prev)‖² s.t. c(x) = 0, from a zero x of c, with the exact Hessian of the
+    Lagrangian (diag(w2) + _constraint_hessian).
+
+    Returns the local minimum (reduced Hessian positive definite, strictly within the joint limits,
+    orientation residual ≤ ORIENTATION_TOL), or None (then the caller runs SLSQP with bounds)."""
+    from scipy.linalg.lapack import dgesv, dposv, dpotrf
+
+    n = len(x)
+    c, Jb, Jc = ori(x)
+    g = w2 * (x - x_prev)
+    _, lam, info = dposv(Jc @ Jc.T, -(Jc @ g))  # least-squares multipliers at the start
+    if info != 0:
+        return None
+    K = np.zeros((n + 3, n + 3))
+    rhs = np.empty(n + 3)
+    for _ in range(_MAX_STEPS):
+        H = _constraint_hessian(Jb, lam)
+        H.flat[::n + 1] += w2
+        K[:n, :n] = H
+        K[:n, n:] = Jc.T
+        K[n:, :n] = Jc
+        rhs[:n], rhs[n:] = -g, -c
+        _, _, sol, info = dgesv(K, rhs)
+        if info != 0:
+            return None
+        d, lam = sol[:n], sol[n:]
+        x = x + d
+        if not _inside(x, lo, hi):
+            return None
+        c, Jb, Jc = ori(x)
+        g = w2 * (x - x_prev)
+        if float(np.abs(d).max()) <= 1e-13 * (1.0 + float(np.abs(x).max())):
+            break
+    else:
+        return None
+    # a minimum, not a saddle: the Hessian of the Lagrangian is positive definite on the tangent
+    # space of the solution manifold (the null space of ∂c/∂x)
+    Z = np.linalg.svd(Jc)[2][3:].T
+    H = _constraint_hessian(Jb, lam)
+    H.flat[::n + 1] += w2
+    _, info = dpotrf(Z.T @ H @ Z)
+    if info != 0 or float(np.sqrt(c @ c)) > ORIENTATION_TOL:
+        return None
+    return x
 
 
 def _wrap_near(psi: float, ref: float) -> float:
@@ -157,8 +411,13 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
 
     weights: (1 + k,) weights of ψ and η in the distance to the previous configuration.
     Raises InfeasibleError naming the waypoint, the Case and the remaining orientation error.
+
+    Each start first runs a fast path (_root_fast: trust-region Gauss–Newton then a Gauss–Newton
+    polish, with the analytic Jacobian, no bounds) and falls back to SciPy's bounded TRF when a
+    joint limit would become active or that path does not converge; likewise _closest_newton
+    (Newton on the KKT conditions) before SLSQP for the redundancy resolution.
     """
-    R_target = Rotation.from_quat(quat).as_matrix()
+    R_target = _quat_matrix(quat)
     k = vm.k
     fixed = dict(fixed or {})
     last = vm.desc.tool.parent
@@ -171,6 +430,7 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
     w_free = np.sqrt(np.concatenate([[w[0]], w[1:][free]]))
     lo = np.concatenate([[-np.inf], vm.eta_lower[free]])
     hi = np.concatenate([[np.inf], vm.eta_upper[free]])
+    ori = _Orientation(vm, R_target, base_eta, free)
 
     def unpack(x):
         eta = base_eta.copy()
@@ -178,46 +438,46 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
         return x[0], eta
 
     def resid(x, reg):
-        psi, eta = unpack(x)
-        R_bt, _ = vm.tool_in_body(eta)
-        r = rotvec(R_target.T @ rz(psi) @ R_bt)
-        return np.concatenate([r, reg * w_free * (x - x_prev)])
+        return np.concatenate([ori(x)[0], reg * w_free * (x - x_prev)])
 
     def jac(x, reg):
         """∂resid/∂x: the orientation rows are Jr⁻¹(r)·R_btᵀ [e3, J_ω(free joints)] (the tool's
         angular velocity in its own frame per unit rate, through SO(3)'s inverse right
         Jacobian), the regularization rows reg·diag(w)."""
-        psi, eta = unpack(x)
-        R_bt, _ = vm.tool_in_body(eta)
-        r = rotvec(R_target.T @ rz(psi) @ R_bt)
-        Jw = np.empty((3, len(x)))
-        Jw[:, 0] = (0.0, 0.0, 1.0)
-        if len(x) > 1:
-            Jw[:, 1:] = vm.tool_jacobian_body(eta)[3:, free]
         J = np.empty((3 + len(x), len(x)))
-        J[:3] = _jr_inv(r) @ (R_bt.T @ Jw)
+        J[:3] = ori(x)[2]
         J[3:] = np.diag(reg * w_free)
         return J
 
     x_prev = np.concatenate([[prev_psi], base_eta[free]])
     x_prev_c = np.clip(x_prev, lo, hi)
-    yaw_t = float(Rotation.from_matrix(R_target).as_euler("ZYX")[0])
-    mid = np.concatenate([[0.0], (vm.eta_lower[free] + vm.eta_upper[free]) / 2])
-    starts = [x_prev_c]
-    for yaw in (yaw_t, yaw_t + np.pi, yaw_t - np.pi / 2, yaw_t + np.pi / 2):
-        for base in (x_prev_c, mid):
-            s = base.copy()
-            s[0] = _wrap_near(yaw, prev_psi)
-            starts.append(s)
+
+    def starts():
+        """The previous configuration, then (only if needed) yaws facing the target's heading
+        and its opposite/perpendiculars, each from the previous joints and the mid-range ones."""
+        yield x_prev_c
+        yaw_t = float(Rotation.from_matrix(R_target).as_euler("ZYX")[0])
+        mid = np.concatenate([[0.0], (vm.eta_lower[free] + vm.eta_upper[free]) / 2])
+        for yaw in (yaw_t, yaw_t + np.pi, yaw_t - np.pi / 2, yaw_t + np.pi / 2):
+            for base in (x_prev_c, mid):
+                s = base.copy()
+                s[0] = _wrap_near(yaw, prev_psi)
+                yield s
+
+    reg = 1e-3
+    d2 = (reg * w_free) ** 2
+    lo_c, hi_c = np.where(np.isfinite(lo), lo, -1e9), np.where(np.isfinite(hi), hi, 1e9)
     best = None
-    for x0 in starts:
-        x0 = np.clip(x0, np.where(np.isfinite(lo), lo, -1e9), np.where(np.isfinite(hi), hi, 1e9))
-        r1 = least_squares(resid, x0, jac=jac, bounds=(lo, hi), args=(1e-3,), xtol=1e-12,
-                           ftol=1e-12)
-        r2 = least_squares(resid, r1.x, jac=jac, bounds=(lo, hi), args=(0.0,), xtol=1e-14,
-                           ftol=1e-14, gtol=1e-14)
-        err = float(np.linalg.norm(r2.fun[:3]))
-        x = r2.x.copy()
+    for x0 in starts():
+        x0 = np.clip(x0, lo_c, hi_c)
+        x = _root_fast(ori, x0, x_prev, d2, lo, hi)
+        if x is None:  # a bound is active or the fast path failed: SciPy's TRF with bounds
+            r1 = least_squares(resid, x0, jac=jac, bounds=(lo, hi), args=(reg,), xtol=1e-12,
+                               ftol=1e-12)
+            r2 = least_squares(resid, r1.x, jac=jac, bounds=(lo, hi), args=(0.0,), xtol=1e-14,
+                               ftol=1e-14, gtol=1e-14)
+            x = r2.x.copy()
+        err = float(np.linalg.norm(ori(x)[0]))
         x[0] = _wrap_near(x[0], prev_psi)
         dist = float(np.sum((w_free * (x - x_prev)) ** 2))
         key = (err > ORIENTATION_TOL, dist if err <= ORIENTATION_TOL else err)
@@ -227,8 +487,9 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
             break  # the local solution from the previous configuration is the closest one
     _, x, err = best
     if err <= ORIENTATION_TOL and len(x) > 3:
-        x = _closest_on_manifold(x, x_prev, w_free, lo, hi, resid, jac)
-        err = float(np.linalg.norm(resid(x, 0.0)[:3]))
+        xc = _closest_newton(ori, x, x_prev, w_free ** 2, lo, hi)
+        x = xc if xc is not None else _closest_on_manifold(x, x_prev, w_free, lo, hi, resid, jac)
+        err = float(np.linalg.norm(ori(x)[0]))
     if err > ORIENTATION_TOL:
         case, dirs = classify(vm)
         realize = {1: "Rz(ψ)·R_bt (roll and pitch fixed by the base/boom)",

@@ -352,16 +352,13 @@ def plan_fields(vm: VehicleModel, mission: Mission, segments, tl: Timeline, t: n
     identity. t (N,) s; kin: FlatKinematics at t."""
     from .flatness import rotation_to_quat
 
-    tool_p = np.empty((len(t), 3))
-    tool_R = np.empty((len(t), 3, 3))
-    for i in range(len(t)):
-        R_bt, p_bt = vm.tool_in_body(kin.eta[i])
-        tool_p[i] = kin.p[i] + kin.R[i] @ p_bt
-        tool_R[i] = kin.R[i] @ R_bt
+    R_bt, p_bt = vm.vdyn.tool(kin.eta)  # vectorized FK (= Pinocchio, tests/test_vdyn.py)
+    tool_p = kin.p + np.einsum("nij,nj->ni", kin.R, p_bt)
+    tool_R = np.einsum("nij,njk->nik", kin.R, R_bt)
     seg = tl.locate(t)
     local = t - tl.starts[seg]
-    moving = np.array([local[i] < segments[seg[i]].T for i in range(len(t))], dtype=bool)
-    grip = np.array([segments[j].gripper for j in seg], dtype=object)
+    moving = local < np.array([s.T for s in segments])[seg]
+    grip = np.array([s.gripper for s in segments], dtype=object)[seg]
     infos = []
     for j, s in enumerate(segments):
         wp_q = rotation_to_quat(s.end.tool_R[None])[0]

@@ -6,10 +6,11 @@ on p_ec tightened by d_am + d_CoM as bounds on control points (convex hull prope
 Objective: kinetic energy ∫₀¹ σ̇ᵀWσ̇ ds (the continuous form of eq. 14a) in `optimal` mode; in
 `presolve` mode the problem is the paper's feasibility problem (16)–(17) (its objective Σ c_ij
 is constant under the end constraints), made unique by the distance to the straight line.
-By default the QP is solved exactly, column by column (`_solve_exact`: equality elimination and
-Lawson–Hanson's active-set NNLS), ~0.5 ms; when one of its checks fails, and for an explicit
-solver name, the CVXPY problem (built once per shape with Parameters, DPP) is solved by OSQP
-or that solver.
+The QP is the CVXPY problem (built once per shape with Parameters, DPP) solved by OSQP (or a
+named solver). When the hover ends alone determine the path (one piece, 2(h + 1) = m + 1: the
+paper's 9th order with h = 4 in a single corridor box) its feasible set is one point, taken
+directly (`_determined`). `solver="exact"` is an independent active-set solution per output
+column kept as a test oracle (`_solve_exact`).
 """
 from __future__ import annotations
 
@@ -249,15 +250,54 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
     return ctrl, obj, calls
 
 
+def _determined(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray, mode: str,
+                waypoint: str) -> SpatialResult:
+    """One piece with 2(h + 1) = m + 1 (the paper's 9th order with h = 4): the hover ends fix
+    every control point (the first h + 1 equal the start, the last h + 1 the end), so the QP's
+    feasible set is that single path and no solver is needed. Feasible exactly when both end
+    values lie in the (tightened) box and the joint limits (then, by the convex hull property,
+    the whole path does); otherwise the QP would be infeasible and the same error is raised.
+    The objective is reported as the QP would (kinetic energy, or the distance to the line)."""
+    t0 = time.perf_counter()
+    n_out = len(problem.start)
+    ctrl = np.empty((1, m + 1, n_out))
+    ctrl[0, : hd + 1] = problem.start
+    ctrl[0, m - hd:] = problem.end
+    box = problem.boxes[0]
+    ends = np.array([problem.start, problem.end])
+    if (np.any(ends[:, :3] < box.lo - 1e-12) or np.any(ends[:, :3] > box.hi + 1e-12) or
+            np.any(ends[:, 4:] < problem.eta_lo - 1e-12) or np.any(ends[:, 4:] > problem.eta_hi + 1e-12)):
+        raise InfeasibleError(waypoint, "corridor",
+                              "no path through the 1 corridor box(es) within the joint limits "
+                              "(the hover ends lie outside them); consecutive boxes must overlap "
+                              "by more than 2·(d_am + d_CoM): widen the overlaps")
+    W = np.asarray(weights, dtype=float)
+    if mode == "optimal":
+        D1 = diff_matrix(m, 1)
+        blk = D1.T @ gram(m - 1) @ D1
+        obj = float(np.einsum("ic,ij,jc,c->", ctrl[0], blk, ctrl[0], W))
+    else:
+        u = np.linspace(0.0, 1.0, m + 1)
+        lin = problem.start[None, :] + u[:, None] * (problem.end - problem.start)[None, :]
+        obj = float(np.sum((ctrl[0] - lin) ** 2 * W[None, :]))
+    return SpatialResult(PiecewisePath(ctrl, problem.breaks), problem.boxes, "determined",
+                         "optimal", 0, obj, (time.perf_counter() - t0) * 1e3)
+
+
 def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.ndarray,
-          mode: str = "optimal", solver: str = "OSQP", waypoint: str = "") -> SpatialResult:
+          mode: str = "optimal", solver: str | None = None, waypoint: str = "") -> SpatialResult:
     """Solve the spatial QP of one segment. Raises InfeasibleError when no path exists.
 
-    "OSQP" (default), "CLARABEL", …: the CVXPY problem (built once per shape with Parameters)
-    and that solver. "exact": the column-separable active-set solution (_solve_exact, ~0.2 ms),
+    None (default): the determined path when the hover ends fix it (`_determined`), else OSQP.
+    "OSQP", "CLARABEL", …: the CVXPY problem (built once per shape with Parameters) and that
+    solver. "exact": the column-separable active-set solution (_solve_exact, ~0.2 ms),
     an independent third derivation used as an oracle in the tests; it falls back to OSQP
     whenever one of its checks fails.
     """
+    if solver is None:
+        if len(problem.boxes) == 1 and 2 * (hover_derivatives + 1) == m + 1:
+            return _determined(problem, m, hover_derivatives, weights, mode, waypoint)
+        solver = "OSQP"
     if solver == "exact":
         t0 = time.perf_counter()
         got = _solve_exact(problem, m, hover_derivatives, weights, mode)

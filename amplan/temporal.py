@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import TOL, Evaluation, SegmentConstraints, control_samples, path_jets
+from .constraints import TOL, Evaluation, Margin, SegmentConstraints, control_samples, path_jets
 from .errors import InfeasibleError
 from .poly import PiecewisePath
 from .vehicle.description import G
@@ -36,6 +36,8 @@ MS = 1e-3
 DENSE = 10
 T_MAX = 600.0  # s: a segment slower than this is treated as infeasible
 MIN_DENSE_SAMPLES = 41  # the dense check samples at least this many points per segment
+REFINE_MIN_PERIODS = 40  # shorter segments: the dense check evaluates every dense sample
+REFINE_ABS = 1e-3        # margin band added to the curvature bound
 POSITION = ("corridor", "joint_position")
 _UNIT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 SCALING = (("base_velocity", 1), ("joint_velocity", 1), ("tilt", 2), ("body_rate", 2),
@@ -129,6 +131,42 @@ def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -
     return float(np.max(np.abs(d1[:, 4:]) / vm.eta_vel))
 
 
+def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """Which of the n − 1 control periods (between consecutive samples) the dense check must
+    look inside, (n − 1,) bool, from the per-sample margins of each constraint (n,).
+
+    Between two samples a smooth margin μ dips below the chord by at most |μ''|Δ²/8; the
+    period's second differences (the largest of the neighbouring ones, ≈ |μ''|Δ²) bound that
+    dip 8× over. A period is looked inside when μ could reach, between its ends, below its
+    lowest sampled value (so each constraint's dense minimum is found) or within REFINE_ABS of
+    0 (feasibility); a flat margin (hover ends) cannot. Kinks of the margins (|·|, the minimum
+    over components) are concave and cannot dip below the chord."""
+    flags = np.zeros(n - 1, dtype=bool)
+    for mu in profile.values():
+        if len(mu) != n or not np.all(np.isfinite(mu)):
+            return np.ones(n - 1, dtype=bool)
+        d2 = np.abs(mu[:-2] - 2.0 * mu[1:-1] + mu[2:])               # at samples 1 … n − 2
+        at = np.concatenate([d2[:1], d2, d2[-1:]])                    # at every sample
+        w = np.maximum(at[:-1], at[1:])                               # per period
+        w = np.maximum(w, np.maximum(np.concatenate([w[:1], w[:-1]]),
+                                     np.concatenate([w[1:], w[-1:]])))
+        low = np.minimum(mu[:-1], mu[1:]) - w
+        lowest = float(mu.min())
+        flags |= (low < lowest - 1e-12) | (low <= REFINE_ABS)
+    return flags
+
+
+def _merge(base: Evaluation, extra: Evaluation) -> Evaluation:
+    """One Evaluation over the samples of both (t concatenated; no kin, no profile)."""
+    n0 = len(base.t)
+    margins = dict(base.margins)
+    for name, b in extra.margins.items():
+        a = margins.get(name)
+        if a is None or b.value < a.value:
+            margins[name] = Margin(b.value, b.sample + n0, b.detail)
+    return Evaluation(base.T, np.concatenate([base.t, extra.t]), margins, None, None)
+
+
 class _Search:
     """Constraint evaluations of one segment at trial durations on the 1 ms grid, cached.
 
@@ -146,21 +184,56 @@ class _Search:
     def eval(self, T: float, density: int = 1, with_inputs: bool = True) -> Evaluation:
         """The Evaluation at T. Kinematic-only ones come from stage 1 of the flatness map
         (SegmentConstraints.screen: no `kin`); the full map and the inputs are computed only
-        when asked for and the kinematic constraints hold."""
+        when asked for and the kinematic constraints hold. density > 1: see `_dense`."""
         key = (round(T, 9), density, with_inputs)
         if key not in self.cache:
+            if density > 1:
+                self.cache[key] = self._dense(T, density, with_inputs)
+                return self.cache[key]
             self.count += 1
             kin_key = (round(T, 9), density, False)
             if kin_key not in self.cache:
                 s = control_samples(T, self.rate, density)
-                if density > 1:  # a segment shorter than a few control periods: look inside too
-                    s = np.union1d(s, np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
                 self.cache[kin_key], self.partial[kin_key] = self.sc.screen(self.path, T, s)
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
                 ev = self.sc.finish(ev, self.partial.pop(kin_key), with_inputs=True)
             self.cache[key] = ev
         return self.cache[key]
+
+    def _dense(self, T: float, density: int, with_inputs: bool) -> Evaluation:
+        """The dense check at T: every `density`-th fraction of a control period (and at least
+        MIN_DENSE_SAMPLES points over the segment), evaluated where it can matter.
+
+        From the control-rate Evaluation at T (usually known already) each constraint's
+        per-sample margin says which control periods the dense samples must look inside
+        (`refine_intervals`): those where the margin could come down to its minimum over the
+        samples (or to 0) between them, judged from its second differences. Elsewhere a smooth
+        margin stays above that minimum, so the result equals evaluating every dense sample:
+        same feasibility, same minimum per constraint. Short segments (< REFINE_MIN_PERIODS periods)
+        are evaluated at every dense sample."""
+        base = self.eval(T, 1, with_inputs)
+        s_all = np.union1d(control_samples(T, self.rate, density),
+                           np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
+        s_c = base.t / T if T > 0 else base.t
+        n = len(s_c)
+        if not base.feasible:
+            return base  # a control-rate sample already violates: so does the dense check
+        self.count += 1
+        if base.profile is None or n - 1 < REFINE_MIN_PERIODS:
+            s = s_all
+            base = None
+        else:
+            flags = refine_intervals(base.profile, n)
+            j = np.clip(np.searchsorted(s_c, s_all, side="right") - 1, 0, n - 2)
+            gap = np.minimum(np.abs(s_all - s_c[j]), np.abs(s_c[j + 1] - s_all))
+            s = s_all[flags[j] & (gap > 1e-12)]
+            if s.size == 0:
+                return base
+        ev, pk = self.sc.screen(self.path, T, s)
+        if with_inputs and ev.feasible:
+            ev = self.sc.finish(ev, pk, with_inputs=True)
+        return ev if base is None else _merge(base, ev)
 
     def ok(self, T: float, density: int = 1, with_inputs: bool = True) -> bool:
         return self.eval(T, density, with_inputs).feasible

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from common import TASKS, load, median, moving, timed
+from common import TASKS, load, median, moving, over_toppra, timed, toppra_T
 
 
 def run(repeats: int = 5) -> dict:
@@ -42,8 +42,7 @@ def run(repeats: int = 5) -> dict:
                     rec[f"{mode}_T"] = s.T
                     rec[f"{mode}_binding"] = s.binding
                     if mode == "optimal":
-                        T_tp, dt = timed(toppra_duration, vm, s.path, m.limits.tilt,
-                                         limits=m.limits)
+                        T_tp, dt = timed(toppra_T, vm, m, s)
                         rec.setdefault("toppra_ms", []).append(dt * 1e3)
                         rec["T_toppra"] = T_tp
                         # the planner's own cross-check (thrust, tilt, joint velocities only)
@@ -54,8 +53,6 @@ def run(repeats: int = 5) -> dict:
     plan_opt = median([median(r["optimal_ms"]) for r in segs])
     plan_pre = median([median(r["presolve_ms"]) for r in segs])
     tp = median([median(r["toppra_ms"]) for r in segs])
-    ratios = [r["optimal_T"] / r["T_toppra"] for r in segs if r.get("T_toppra")]
-    failed = [f"{r['mission']}/{r['name']}" for r in segs if not r.get("T_toppra")]
     return {
         "plan_ms_per_segment": {"optimal": plan_opt, "presolve": plan_pre,
                                 "stages_optimal": {st: median([median(r[f"optimal_{st}_ms"])
@@ -67,8 +64,8 @@ def run(repeats: int = 5) -> dict:
         "duration_over_toppra_without_limits": median(
             [r["optimal_T"] / r["T_toppra0"] for r in segs if r.get("T_toppra0")]),
         "plan_over_toppra_time": plan_opt / tp if plan_opt and tp else None,
-        "duration_over_toppra": {"median": median(ratios), "max": max(ratios) if ratios else None,
-                                 "segments": len(ratios), "toppra_failed": failed},
+        "duration_over_toppra": over_toppra([(f"{r['mission']}/{r['name']}", r["optimal_T"],
+                                              r.get("T_toppra")) for r in segs]),
         "presolve_over_optimal": median([r["presolve_T"] / r["optimal_T"] for r in segs]),
         "presolve_over_optimal_stats": {
             "mean": sum(r["presolve_T"] / r["optimal_T"] for r in segs) / len(segs),

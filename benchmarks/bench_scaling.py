@@ -2,6 +2,11 @@
 total mission time against the number of waypoints. Generated vehicles and missions (see
 common.py) are written to a temporary folder.
 
+Per order m, also the durations on the shipped missions (tasks/*.yaml) replanned at that order
+(hover derivatives h = min(4, (m − 1) // 2)): T / T_toppra over their moving segments, as in
+bench_planning's duration_over_toppra (TOPPRA on each segment's own path with the mission's
+limits), the median T and T_toppra, and what binds T (SegmentResult.binding), counted.
+
     .venv/bin/python benchmarks/bench_scaling.py [--repeats N]
 """
 from __future__ import annotations
@@ -11,11 +16,12 @@ import json
 import tempfile
 from pathlib import Path
 
-from common import PLANTS, generated_mission, load, median, moving, synthetic_plant, timed
+from common import (PLANTS, TASKS, generated_mission, load, median, moving, over_toppra,
+                    synthetic_plant, timed, toppra_T, with_order)
 
 KS = (1, 2, 3, 4, 5, 6, 7)
 WAYPOINTS = (1, 4, 16, 64)
-ORDERS = (5, 7, 9, 11, 15)
+ORDERS = (5, 7, 9, 11, 13, 15)
 
 
 def _per_segment_ms(m, repeats: int) -> float:
@@ -29,6 +35,37 @@ def _per_segment_ms(m, repeats: int) -> float:
         for s in moving(res):
             per.setdefault(s.index, []).append(s.timing_ms["total"])
     return median([median(v) for v in per.values()])
+
+
+def _hover(m_: int) -> int:
+    return min(4, (m_ - 1) // 2)
+
+
+def _durations_by_order(missions, m_: int) -> dict:
+    """The shipped missions replanned at order m_: duration_over_toppra statistics (median, max,
+    segments, toppra_failed), median T and T_toppra, binding counts, missions not planned; and
+    T per segment label."""
+    from amplan.planner import plan_mission
+    from amplan.vehicle.model import VehicleModel
+
+    rows, binding, not_ok = [], {}, []
+    for mis in missions:
+        mo = with_order(mis, m_, _hover(m_))
+        res = plan_mission(mo, toppra=False)
+        if res.status != "ok":
+            not_ok.append(f"{mis.name}: {res.status} ({res.error})")
+            continue
+        vm = VehicleModel(mo.vehicle)
+        for s in moving(res):
+            rows.append((f"{mis.name}/{s.name}", s.T, toppra_T(vm, mo, s)))
+            binding[s.binding] = binding.get(s.binding, 0) + 1
+    out = over_toppra(rows)
+    out.update({"T_median": median([T for _, T, _ in rows]),
+                "T_toppra_median": median([Tt for _, _, Tt in rows]),
+                "T_sum": sum(T for _, T, _ in rows),
+                "binding": dict(sorted(binding.items(), key=lambda kv: (-kv[1], kv[0]))),
+                "not_planned": not_ok})
+    return out, {lab: T for lab, T, _ in rows}
 
 
 def _linearity(xs, ys) -> dict:
@@ -78,15 +115,28 @@ def _run(tmp: Path, repeats: int = 3) -> dict:
                                 "per_waypoint_ms": {str(n): v / n * 1e3 for n, v in wp.items()},
                                 "fit": _linearity(list(wp), list(wp.values())),
                                 "note": "plan_mission wall time (toppra off), sampling included"}
-    # polynomial order m (hover derivatives h = min(4, (m − 1) // 2)), 4 waypoints
-    orders = {}
+    # polynomial order m (hover derivatives h = min(4, (m − 1) // 2)), 4 waypoints; durations
+    # on the shipped missions at that order (deterministic: planned once)
+    from amplan.mission.types import PlannerOptions
+
+    orders, seg_T = {}, {}
+    shipped = [load(t) for t in TASKS]
     for m_ in ORDERS:
-        h = min(4, (m_ - 1) // 2)
+        h = _hover(m_)
         mfile = tmp / f"m{m_}.yaml"
         mfile.write_text(generated_mission(PLANTS / "am4dof_camera.yaml", 4, f"scaling m{m_}",
                                            order=m_, hover=h))
         orders[m_] = {"ms_per_segment": _per_segment_ms(load(mfile), repeats),
-                      "hover_derivatives": h}
+                      "hover_derivatives": h,
+                      "duration_over_toppra": None}
+        orders[m_]["duration_over_toppra"], seg_T[m_] = _durations_by_order(shipped, m_)
+    # T against the default order's on the same segment (TOPPRA-independent, every segment)
+    ref = seg_T.get(PlannerOptions().order)
+    for m_, d in orders.items():
+        r = [T / ref[lab] for lab, T in seg_T[m_].items() if ref and ref.get(lab)]
+        d["duration_over_toppra"]["T_over_default_order"] = {
+            "order": PlannerOptions().order, "median": median(r),
+            "min": min(r) if r else None, "max": max(r) if r else None, "segments": len(r)}
     out["scaling_order"] = {str(k): v for k, v in orders.items()}
     return out
 

@@ -64,6 +64,31 @@ def moving(res):
     return [s for s in res.segments if s.path is not None]
 
 
+def with_order(mission, order: int, hover: int):
+    """The mission with another polynomial order m and number of hover derivatives h."""
+    from dataclasses import replace
+
+    return replace(mission, planner=replace(mission.planner, order=order,
+                                            hover_derivatives=hover))
+
+
+def toppra_T(vm, mission, seg):
+    """TOPPRA's time-optimal duration of a planned segment's path with the mission's limits
+    (amplan.toppra_check.toppra_duration; None on failure): the reference of
+    duration_over_toppra."""
+    from amplan.toppra_check import toppra_duration
+
+    return toppra_duration(vm, seg.path, mission.limits.tilt, limits=mission.limits)
+
+
+def over_toppra(rows) -> dict:
+    """duration_over_toppra statistics of rows (label, T, T_toppra): median and max of
+    T / T_toppra over the segments TOPPRA solved, and the labels of those it did not."""
+    ratios = [T / Tt for _, T, Tt in rows if Tt]
+    return {"median": median(ratios), "max": max(ratios) if ratios else None,
+            "segments": len(ratios), "toppra_failed": [lab for lab, _, Tt in rows if not Tt]}
+
+
 # ------------------------------------------------------------------ generated vehicles
 
 def synthetic_plant(k: int) -> str:

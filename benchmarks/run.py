@@ -52,6 +52,9 @@ def table(b: dict) -> str:
          " ".join(_f(v, "{:.3f}") for v in w.values()), "linear"),
         ("scaling_order ms/segment, m = " + ",".join(o),
          " ".join(_f(v["ms_per_segment"], "{:.1f}") for v in o.values()), ""),
+        ("duration_over_toppra med/max, m = " + ",".join(o),
+         " ".join(_f(d["median"]) + "/" + _f(d["max"])
+                  for d in (v["duration_over_toppra"] for v in o.values())), "≤ 1.25"),
         ("jobs_speedup (32 missions, 1 → 2 jobs)", _f(j.get("value")) if j.get("value") else
          f"null ({j.get('reason')})", ""),
         ("cosim_realtime_factor (whole verify)", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),

@@ -645,7 +645,7 @@ def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
     from amplan import planner
     from amplan.mission import load_missions
 
-    n = 0
+    n = determined = 0
     for f in ("recon_4dof", "pick_place_3dof", "case2_tilt"):
         m = load_missions(ROOT / "tasks" / f"{f}.yaml")[0]
         res = planner.plan_mission(m, toppra=False)
@@ -658,9 +658,80 @@ def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
             pr = spatial.SpatialProblem(s0, s1, qb, vm.eta_lower, vm.eta_upper,
                                         spatial.breaks_for(s0[:3], s1[:3], qb))
             args = (pr, m.planner.order, m.planner.hover_derivatives, m.planner.weights)
-            osqp, exact = spatial.solve(*args), spatial.solve(*args, solver="exact")
-            assert exact.solver == "exact"
+            osqp, exact = spatial.solve(*args, solver="OSQP"), spatial.solve(*args, solver="exact")
+            assert exact.solver == "exact" and osqp.solver == "OSQP"
             np.testing.assert_allclose(exact.path.ctrl, osqp.path.ctrl, atol=1e-6)
-            np.testing.assert_allclose(osqp.path.ctrl, seg.path.ctrl, atol=1e-9)
+            # the planner's path: OSQP's, or the determined one where the hover ends fix it
+            np.testing.assert_allclose(osqp.path.ctrl, seg.path.ctrl, atol=1e-6)
+            auto = spatial.solve(*args)
+            if len(qb) == 1:
+                assert auto.solver == "determined" and auto.iterations == 0
+                np.testing.assert_allclose(auto.objective, osqp.objective, rtol=1e-6)
+                determined += 1
+            else:
+                assert auto.solver == "OSQP"
+                np.testing.assert_allclose(osqp.path.ctrl, seg.path.ctrl, atol=1e-9)
+            np.testing.assert_array_equal(auto.path.ctrl, seg.path.ctrl)
             n += 1
-    assert n >= 12
+    assert n >= 12 and determined >= 8 and n - determined >= 4
+
+
+def test_path_jets_equal_the_path_derivatives():
+    """constraints.path_jets (one degree-elevated Bernstein product) = PiecewisePath.jets (one
+    basis per derivative), for orders 5 … 15, one and several pieces."""
+    from amplan.constraints import path_jets
+    from amplan.poly import PiecewisePath
+
+    rng = np.random.default_rng(3)
+    for m in (5, 9, 11, 15):
+        for P in (1, 3):
+            br = np.concatenate([[0.0], np.sort(rng.uniform(0.1, 0.9, P - 1)), [1.0]])
+            path = PiecewisePath(rng.normal(size=(P, m + 1, 6)), br)
+            s = np.concatenate([np.linspace(0.0, 1.0, 157), br])
+            for T in (0.4, 3.7):
+                for a, b in zip(path_jets(path, s, T), path.jets(s, T)):
+                    assert np.abs(a - b).max() <= 1e-12 * max(1.0, np.abs(b).max())
+
+
+def test_dense_check_equals_evaluating_every_dense_sample():
+    """The planner's dense re-check looks inside only the control periods where a margin could
+    reach its sampled minimum or 0 (temporal.refine_intervals); on every segment of the shipped
+    missions, at the chosen T and at T − 1 ms, it gives the same feasibility and the same
+    margin per constraint as evaluating all 10× samples, and it evaluates fewer of them."""
+    from amplan.temporal import DENSE, MIN_DENSE_SAMPLES, _Search
+
+    evaluated = total = 0
+    for f in ("recon_4dof", "pick_place_3dof", "case1_boom"):
+        m = load_missions(ROOT / "tasks" / f"{f}.yaml")[0]
+        res = plan_mission(m, toppra=False)
+        vm = VehicleModel(m.vehicle)
+        for seg in _moving(res):
+            sc = SegmentConstraints(vm, m.limits, seg.boxes)
+            for T in (seg.T, seg.T - MS):
+                got = _Search(sc, seg.path, m.rate_hz).eval(T, DENSE)
+                s = np.union1d(control_samples(T, m.rate_hz, DENSE),
+                               np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
+                full = sc.evaluate(seg.path, T, s)
+                assert got.feasible == full.feasible, (seg.name, T)
+                if full.feasible:
+                    for name, mg in full.margins.items():
+                        assert got.margins[name].value == pytest.approx(mg.value, abs=1e-12), \
+                            (seg.name, name)
+                    evaluated += len(got.t)
+                    total += len(s)
+    assert total and evaluated < 0.7 * total
+
+
+def test_refine_intervals_finds_a_dip_between_samples():
+    """A margin that dips below 0 between two samples (a narrow parabola) is looked inside; a
+    flat margin and one far from its minimum and from 0 are not."""
+    from amplan.temporal import refine_intervals
+
+    s = np.linspace(0.0, 1.0, 41)
+    mu = np.minimum(0.5, 0.2 + 30.0 * (s - 0.4875) ** 2)    # min 0.2 between samples 19 and 20
+    flags = refine_intervals({"a": mu}, len(s))
+    assert flags[19] and not flags[0] and not flags[-1] and flags.sum() <= 8
+    # a narrow dip below 0 between samples 10 and 11, sampled at 0.3 on both sides
+    nu = 1.0 - 0.7 * np.exp(-((s - 0.2625) / 0.02) ** 2) / np.exp(-(0.0125 / 0.02) ** 2)
+    assert refine_intervals({"b": nu}, len(s))[10]
+    assert not refine_intervals({"flat": np.full(41, 0.3)}, 41).any()
