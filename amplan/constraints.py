@@ -184,31 +184,49 @@ class SegmentConstraints:
                s: np.ndarray) -> tuple[Evaluation, PartialKinematics | None]:
         """The kinematic margins from stage 1 of the flatness map only: an Evaluation without
         `kin`, and the partial state that `finish` completes (None at a singularity)."""
+        ev, _, pk = self.screen_split(path, T, s, None)
+        return ev, pk
+
+    def screen_split(self, path: PiecewisePath, T: float, s: np.ndarray, head: int | None):
+        """`screen` over s, and (head not None) also the Evaluation of its first `head`
+        samples alone, from the same flatness-map call: (ev, ev_head | None, partial)."""
         jets = FlatJets(s * T, *path_jets(path, s, T))
         try:
             pk = partial_kinematics(self.vm, jets)
         except SingularityError as e:
             i = int(np.argmin(np.abs(jets.t - (e.t or 0.0))))
-            bad = Margin(-np.inf, i, e.detail)
-            return Evaluation(T, jets.t, {"tilt": bad, "total_thrust": bad}, None), None
-        prof: dict[str, np.ndarray] = {}
-        return Evaluation(T, jets.t, self._kinematic_margins(path, s, pk, prof), None, prof), pk
+            bad = {"tilt": Margin(-np.inf, i, e.detail), "total_thrust": Margin(-np.inf, i, e.detail)}
+            ev = Evaluation(T, jets.t, bad, None)
+            if head is None:
+                return ev, None, None
+            t_head = jets.t[:head]
+            bad_h = ({n: Margin(-np.inf, i, e.detail) for n in bad} if i < head else
+                     self.screen_split(path, T, s[:head], None)[0].margins)
+            return ev, Evaluation(T, t_head, bad_h, None), None
+        values = self._kinematic_values(path, s, pk)
+        ev = _evaluation(T, jets.t, values, None, None)
+        ev_h = None if head is None else _evaluation(T, jets.t, values, None, head)
+        return ev, ev_h, pk
 
     def finish(self, ev: Evaluation, pk: PartialKinematics | None,
                with_inputs: bool = True) -> Evaluation:
         """The full Evaluation (kin, and the input margins if asked) from `screen`'s result."""
-        if pk is None:
-            return ev
-        kin = complete(pk)
-        m = dict(ev.margins)
-        prof = dict(ev.profile) if ev.profile is not None else None
-        if with_inputs:
-            m.update(self.input_margins(kin, prof))
-        return Evaluation(ev.T, ev.t, m, kin, prof)
+        return self.finish_split(ev, None, pk, with_inputs)[0]
 
-    def _kinematic_margins(self, path: PiecewisePath, s: np.ndarray, kin,
-                           prof: dict | None = None) -> dict[str, Margin]:
-        m: dict[str, Margin] = {}
+    def finish_split(self, ev: Evaluation, ev_head: Evaluation | None,
+                     pk: PartialKinematics | None, with_inputs: bool = True):
+        """`finish` of a `screen_split` result: (ev, ev_head | None), both completed."""
+        if pk is None:
+            return ev, ev_head
+        kin = complete(pk)
+        values = self._input_values(kin) if with_inputs else {}
+        out = _extend(ev, values, kin, None)
+        return out, (None if ev_head is None else _extend(ev_head, values, None, len(ev_head.t)))
+
+    def _kinematic_values(self, path: PiecewisePath, s: np.ndarray, kin) -> dict:
+        """Per kinematic constraint: (values (N, c) of normalized margins, component labels),
+        or None where the constraint does not apply."""
+        v: dict = {}
         vm, lim = self.vm, self.limits
         # corridor on the base, piece by piece
         if self.boxes is not None:
@@ -217,47 +235,65 @@ class SegmentConstraints:
             else:
                 piece = path.piece_of(s)
                 lo, hi, half = self._box_lo[piece], self._box_hi[piece], self._box_half[piece]
-            vals = np.hstack([(kin.p - lo) / half, (hi - kin.p) / half])
-            m["corridor"] = Margin(*_worst(vals, ["x lower", "y lower", "z lower", "x upper",
-                                                  "y upper", "z upper"], prof, "corridor"))
+            v["corridor"] = (np.hstack([(kin.p - lo) / half, (hi - kin.p) / half]),
+                             ["x lower", "y lower", "z lower", "x upper", "y upper", "z upper"])
         else:
-            m["corridor"] = Margin(np.inf, 0, "")
-        k = vm.k
-        if k:
+            v["corridor"] = None
+        if vm.k:
             half = (vm.eta_upper - vm.eta_lower) / 2
-            vals = np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half])
-            labels = [f"{n} lower" for n in self.names] + [f"{n} upper" for n in self.names]
-            m["joint_position"] = Margin(*_worst(vals, labels, prof, "joint_position"))
-            vals = (vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel
-            m["joint_velocity"] = Margin(*_worst(vals, self.names, prof, "joint_velocity"))
+            v["joint_position"] = (
+                np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half]),
+                [f"{n} lower" for n in self.names] + [f"{n} upper" for n in self.names])
+            v["joint_velocity"] = ((vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel, self.names)
         else:
-            m["joint_position"] = m["joint_velocity"] = Margin(np.inf, 0, "")
-        vals = (lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt
-        m["tilt"] = Margin(*_worst(vals, ["roll", "pitch"], prof, "tilt"))
-        vals = (lim.base_velocity - np.abs(kin.v)) / lim.base_velocity
-        m["base_velocity"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "base_velocity"))
-        vals = (lim.body_rate - np.abs(kin.omega)) / lim.body_rate
-        m["body_rate"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "body_rate"))
-        return m
+            v["joint_position"] = v["joint_velocity"] = None
+        v["tilt"] = ((lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt, ["roll", "pitch"])
+        v["base_velocity"] = ((lim.base_velocity - np.abs(kin.v)) / lim.base_velocity,
+                              ["x", "y", "z"])
+        v["body_rate"] = ((lim.body_rate - np.abs(kin.omega)) / lim.body_rate, ["x", "y", "z"])
+        return v
 
-    def input_margins(self, kin: FlatKinematics, prof: dict | None = None) -> dict[str, Margin]:
+    def _input_values(self, kin: FlatKinematics) -> dict:
+        """As `_kinematic_values`, for the input constraints (one inverse-dynamics call)."""
         inp = inputs(self.vm, kin)
-        m = {}
+        v: dict = {}
         f = inp.rotor_thrust
         n = f.shape[1]
-        vals = np.hstack([f / self.f_max, (self.f_max - f) / self.f_max])
-        labels = [f"rotor {i + 1} min" for i in range(n)] + [f"rotor {i + 1} max" for i in range(n)]
-        m["rotor_thrust"] = Margin(*_worst(vals, labels, prof, "rotor_thrust"))
-        vals = np.column_stack([inp.f_t / self.ft_max, (self.ft_max - inp.f_t) / self.ft_max])
-        m["total_thrust"] = Margin(*_worst(vals, ["min", "max"], prof, "total_thrust"))
-        vals = (self.tau_max - np.abs(inp.tau_b)) / self.tau_max
-        m["body_torque"] = Margin(*_worst(vals, ["x", "y", "z"], prof, "body_torque"))
-        if self.vm.k:
-            vals = (self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort
-            m["joint_torque"] = Margin(*_worst(vals, self.names, prof, "joint_torque"))
-        else:
-            m["joint_torque"] = Margin(np.inf, 0, "")
-        return m
+        v["rotor_thrust"] = (np.hstack([f / self.f_max, (self.f_max - f) / self.f_max]),
+                             [f"rotor {i + 1} min" for i in range(n)] +
+                             [f"rotor {i + 1} max" for i in range(n)])
+        v["total_thrust"] = (np.column_stack([inp.f_t / self.ft_max,
+                                              (self.ft_max - inp.f_t) / self.ft_max]),
+                             ["min", "max"])
+        v["body_torque"] = ((self.tau_max - np.abs(inp.tau_b)) / self.tau_max, ["x", "y", "z"])
+        v["joint_torque"] = (((self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort,
+                              self.names) if self.vm.k else None)
+        return v
+
+
+def _margins(values: dict, head: int | None, prof: dict | None) -> dict[str, Margin]:
+    """Margins (and per-sample profiles into prof) of a value table, over its first `head`
+    rows (None: all)."""
+    out = {}
+    for name, got in values.items():
+        if got is None:
+            out[name] = Margin(np.inf, 0, "")
+            continue
+        vals, labels = got
+        out[name] = Margin(*_worst(vals if head is None else vals[:head], labels, prof, name))
+    return out
+
+
+def _evaluation(T, t, values, kin, head) -> Evaluation:
+    prof: dict[str, np.ndarray] = {}
+    return Evaluation(T, t if head is None else t[:head], _margins(values, head, prof), kin, prof)
+
+
+def _extend(ev: Evaluation, values: dict, kin, head) -> Evaluation:
+    prof = dict(ev.profile) if ev.profile is not None else {}
+    m = dict(ev.margins)
+    m.update(_margins(values, head, prof))
+    return Evaluation(ev.T, ev.t, m, kin, prof)
 
 
 def control_samples(T: float, rate_hz: float, density: int = 1) -> np.ndarray:

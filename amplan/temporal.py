@@ -156,6 +156,14 @@ def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
     return flags
 
 
+def _inside(s_all: np.ndarray, s_c: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """The samples of s_all strictly inside the flagged periods of the sorted samples s_c."""
+    n = len(s_c)
+    j = np.clip(np.searchsorted(s_c, s_all, side="right") - 1, 0, n - 2)
+    gap = np.minimum(np.abs(s_all - s_c[j]), np.abs(s_c[j + 1] - s_all))
+    return s_all[flags[j] & (gap > 1e-12)]
+
+
 def _merge(base: Evaluation, extra: Evaluation) -> Evaluation:
     """One Evaluation over the samples of both (t concatenated; no kin, no profile)."""
     n0 = len(base.t)
@@ -180,6 +188,7 @@ class _Search:
         self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
         self.cache: dict[tuple, Evaluation] = {}
         self.partial: dict[tuple, object] = {}  # stage-1 states awaiting completion
+        self.periods: dict[float, np.ndarray] = {}  # T → periods its dense check looked inside
 
     def eval(self, T: float, density: int = 1, with_inputs: bool = True) -> Evaluation:
         """The Evaluation at T. Kinematic-only ones come from stage 1 of the flatness map
@@ -197,7 +206,15 @@ class _Search:
                 self.cache[kin_key], self.partial[kin_key] = self.sc.screen(self.path, T, s)
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
-                ev = self.sc.finish(ev, self.partial.pop(kin_key), with_inputs=True)
+                pk = self.partial.pop(kin_key, None)
+                if isinstance(pk, tuple):  # screened together with dense samples (`_dense`)
+                    _, e_all, e_head, p_all = pk
+                    ev = self.sc.finish_split(e_all, e_head, p_all, with_inputs=True)[1]
+                else:
+                    if pk is None:  # not kept: once more
+                        ev, pk = self.sc.screen(self.path, T,
+                                                control_samples(T, self.rate, density))
+                    ev = self.sc.finish(ev, pk, with_inputs=True)
             self.cache[key] = ev
         return self.cache[key]
 
@@ -205,35 +222,87 @@ class _Search:
         """The dense check at T: every `density`-th fraction of a control period (and at least
         MIN_DENSE_SAMPLES points over the segment), evaluated where it can matter.
 
-        From the control-rate Evaluation at T (usually known already) each constraint's
-        per-sample margin says which control periods the dense samples must look inside
-        (`refine_intervals`): those where the margin could come down to its minimum over the
-        samples (or to 0) between them, judged from its second differences. Elsewhere a smooth
-        margin stays above that minimum, so the result equals evaluating every dense sample:
-        same feasibility, same minimum per constraint. Short segments (< REFINE_MIN_PERIODS periods)
-        are evaluated at every dense sample."""
-        base = self.eval(T, 1, with_inputs)
+        From the control-rate Evaluation at T each constraint's per-sample margin says which
+        control periods the dense samples must look inside (`refine_intervals`): those where
+        the margin could come down to its minimum over the samples (or to 0) between them,
+        judged from its second differences. Elsewhere a smooth margin stays above that minimum,
+        so the result equals evaluating every dense sample: same feasibility, same minimum per
+        constraint. Short segments (< REFINE_MIN_PERIODS periods) are evaluated at every dense
+        sample.
+
+        When the control-rate Evaluation at T is not known yet but a dense check a little
+        away is (the searches step by milliseconds), the periods that one looked inside are
+        evaluated in the same flatness-map call as the control samples;
+        any period the new margins call for beyond those is evaluated after. A short segment's
+        dense and control-rate samples are all evaluated in one call."""
         s_all = np.union1d(control_samples(T, self.rate, density),
                            np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
-        s_c = base.t / T if T > 0 else base.t
+        s_c = control_samples(T, self.rate)
         n = len(s_c)
-        if not base.feasible:
-            return base  # a control-rate sample already violates: so does the dense check
+        short = n - 1 < REFINE_MIN_PERIODS
+        pred = None
+        if (round(T, 9), 1, with_inputs) not in self.cache:
+            pred = np.ones(n - 1, dtype=bool) if short else self._predicted_periods(T, n)
         self.count += 1
-        if base.profile is None or n - 1 < REFINE_MIN_PERIODS:
-            s = s_all
-            base = None
-        else:
+        if pred is not None:
+            got = self.partial.pop((round(T, 9), density, False), None)
+            if with_inputs and got is not None and got[0] == pred.tobytes():
+                _, ev, base, pk = got  # the kinematic-only dense check at T, to be completed
+            else:
+                s_pred = _inside(s_all, s_c, pred)
+                ev, base, pk = self.sc.screen_split(self.path, T,
+                                                    np.concatenate([s_c, s_pred]), n)
+                self.cache.setdefault((round(T, 9), 1, False), base)
+                if not with_inputs:
+                    self.partial[(round(T, 9), density, False)] = (pred.tobytes(), ev, base, pk)
+            if with_inputs and base.feasible and ev.feasible:
+                ev, base = self.sc.finish_split(ev, base, pk, with_inputs=True)
+                self.cache[(round(T, 9), 1, True)] = base
+            elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
+                self.partial[(round(T, 9), 1, False)] = ("split", ev, base, pk)
+            if not (base.feasible and ev.feasible) or short:
+                return base if not base.feasible else ev
             flags = refine_intervals(base.profile, n)
-            j = np.clip(np.searchsorted(s_c, s_all, side="right") - 1, 0, n - 2)
-            gap = np.minimum(np.abs(s_all - s_c[j]), np.abs(s_c[j + 1] - s_all))
-            s = s_all[flags[j] & (gap > 1e-12)]
-            if s.size == 0:
-                return base
-        ev, pk = self.sc.screen(self.path, T, s)
-        if with_inputs and ev.feasible:
-            ev = self.sc.finish(ev, pk, with_inputs=True)
-        return ev if base is None else _merge(base, ev)
+            self.periods[round(T, 9)] = flags
+            more = flags & ~pred
+            if not more.any():
+                return ev
+            s = _inside(s_all, s_c, more)
+        else:
+            base = self.eval(T, 1, with_inputs)
+            if not base.feasible:
+                return base  # a control-rate sample already violates: so does the dense check
+            if base.profile is None or short:
+                s, base = s_all, None
+            else:
+                flags = refine_intervals(base.profile, n)
+                self.periods[round(T, 9)] = flags
+                s = _inside(s_all, s_c, flags)
+                if s.size == 0:
+                    return base
+            ev = base
+        extra, pk = self.sc.screen(self.path, T, s)
+        if with_inputs and extra.feasible:
+            extra = self.sc.finish(extra, pk, with_inputs=True)
+        return extra if ev is None else _merge(ev, extra)
+
+    def _predicted_periods(self, T: float, n: int) -> np.ndarray | None:
+        """The control periods (n − 1,) a dense check at T will likely look inside: those of
+        the nearest dense check within a quarter period of T (the samples sit at the same
+        times t = i/rate; the path under them moves by less than |ΔT|·rate periods, and the
+        margins change little), or None. `_dense` adds any period the margins at T call for."""
+        if not self.periods:
+            return None
+        T0 = min(self.periods, key=lambda x: abs(x - T))
+        if abs(T0 - T) > 0.25 / self.rate:
+            return None
+        w = self.periods[T0]
+        out = np.ones(n - 1, dtype=bool)
+        m = min(n - 1, len(w))
+        out[:m] = w[:m]
+        if m:
+            out[m - 1] = True  # the last, partial period changes length with T
+        return out
 
     def ok(self, T: float, density: int = 1, with_inputs: bool = True) -> bool:
         return self.eval(T, density, with_inputs).feasible
@@ -472,13 +541,18 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     """Choose T for one segment. Raises InfeasibleError naming the binding constraint."""
     search = _Search(sc, path, rate_hz)
     T_ps = presolve_bound(vm, sc, path)
+    T_rate = rate_estimate(vm, sc, path)
+    # d: the sampling the searches run on. A short segment (fewer than REFINE_MIN_PERIODS
+    # control periods) is searched on the dense samples directly: there they cost about as
+    # much as the control-rate ones (call overhead), they include them, and the dense re-check
+    # then holds by construction.
+    d = DENSE if max(T_ps, T_rate) * rate_hz < REFINE_MIN_PERIODS else 1
     # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
-    T_kin = search.grow_until(max(T_ps, MS), 1, with_inputs=False,
-                              first=0.998 * rate_estimate(vm, sc, path))
+    T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate)
     if T_kin is None:
         raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
     # ... then grown until every constraint holds (dense sampling)
-    T_full = search.grow_until(T_kin, 1)
+    T_full = search.grow_until(T_kin, d)
     T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
         raise _infeasible(waypoint, search.eval(T_MAX, DENSE), sc, path)
@@ -490,24 +564,24 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
         # before its dense re-check), lo the largest known infeasible below it, else the
         # necessary joint-velocity (and TOPPRA) bound
         hi_ms = int(round(T_full / MS))
-        lo_ms = search.known_infeasible_below(hi_ms, 1)
+        lo_ms = search.known_infeasible_below(hi_ms, d)
         if lo_ms is None:
             lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
         if lo_ms >= hi_ms:
             lo_ms = max(0, hi_ms - 1)
-        lo_key = (round(lo_ms * MS, 9), 1, False)
+        lo_key = (round(lo_ms * MS, 9), d, False)
         if lo_key in search.cache and search.cache[lo_key].feasible:
             # lo fails an input limit only: the boundary is an input one, in (lo, hi]
-            T = search.smallest_ms(lo_ms, hi_ms, 1) * MS
+            T = search.smallest_ms(lo_ms, hi_ms, d) * MS
         else:
             # kinematic constraints first (stage 1 of the flatness map only: cheap), stepping
             # down while they still hold just below (non-monotone grids, or a lower bound
             # that sampling undercuts), then the inputs at that boundary
-            Tk = search.smallest_ms(lo_ms, hi_ms, 1, with_inputs=False) if hi_ms - lo_ms > 1 \
+            Tk = search.smallest_ms(lo_ms, hi_ms, d, with_inputs=False) if hi_ms - lo_ms > 1 \
                 else hi_ms
-            Tk = search.descend(Tk, 1, with_inputs=False)
-            T = Tk * MS if search.ok(Tk * MS, 1) else search.smallest_ms(Tk, hi_ms, 1) * MS
-        T = search.descend(int(round(T / MS)), 1) * MS
+            Tk = search.descend(Tk, d, with_inputs=False)
+            T = Tk * MS if search.ok(Tk * MS, d) else search.smallest_ms(Tk, hi_ms, d) * MS
+        T = search.descend(int(round(T / MS)), d) * MS
         # dense re-check: grow until nothing is violated between samples
         Td = search.grow_until(T, DENSE, fine=True)
         T = min(Td, T_ps_ok) if Td is not None else T_ps_ok

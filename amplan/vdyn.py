@@ -208,7 +208,7 @@ class VDyn:
                       else np.einsum("ikn,kj->ijn", Rp, jd.R0))
                 d[:, j] += u[:, j] * eta[j]
             R[:, :, j] = Rj
-            V = np.tensordot(self._vecs[j].T, Rj, axes=([1], [1]))  # (m, 3, N)
+            V = np.einsum("km,ikn->min", self._vecs[j], Rj)  # (m, 3, N): Rj @ each column
             e[:, j] = V[0]
             if j + 1 < k:
                 u[:, j + 1] = V[1]
