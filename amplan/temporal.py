@@ -141,19 +141,19 @@ def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
     lowest sampled value (so each constraint's dense minimum is found) or within REFINE_ABS of
     0 (feasibility); a flat margin (hover ends) cannot. Kinks of the margins (|·|, the minimum
     over components) are concave and cannot dip below the chord."""
-    flags = np.zeros(n - 1, dtype=bool)
-    for mu in profile.values():
-        if len(mu) != n or not np.all(np.isfinite(mu)):
-            return np.ones(n - 1, dtype=bool)
-        d2 = np.abs(mu[:-2] - 2.0 * mu[1:-1] + mu[2:])               # at samples 1 … n − 2
-        at = np.concatenate([d2[:1], d2, d2[-1:]])                    # at every sample
-        w = np.maximum(at[:-1], at[1:])                               # per period
-        w = np.maximum(w, np.maximum(np.concatenate([w[:1], w[:-1]]),
-                                     np.concatenate([w[1:], w[-1:]])))
-        low = np.minimum(mu[:-1], mu[1:]) - w
-        lowest = float(mu.min())
-        flags |= (low < lowest - 1e-12) | (low <= REFINE_ABS)
-    return flags
+    if not profile or n < 3:
+        return np.ones(max(n - 1, 0), dtype=bool)
+    mu = np.array(list(profile.values()))                            # (C, n)
+    if mu.shape[1] != n or not np.all(np.isfinite(mu)):
+        return np.ones(n - 1, dtype=bool)
+    d2 = np.abs(mu[:, :-2] - 2.0 * mu[:, 1:-1] + mu[:, 2:])          # at samples 1 … n − 2
+    at = np.concatenate([d2[:, :1], d2, d2[:, -1:]], axis=1)          # at every sample
+    w = np.maximum(at[:, :-1], at[:, 1:])                             # per period
+    w = np.maximum(w, np.maximum(np.concatenate([w[:, :1], w[:, :-1]], axis=1),
+                                 np.concatenate([w[:, 1:], w[:, -1:]], axis=1)))
+    low = np.minimum(mu[:, :-1], mu[:, 1:]) - w
+    lowest = mu.min(axis=1, keepdims=True)
+    return np.any((low < lowest - 1e-12) | (low <= REFINE_ABS), axis=0)
 
 
 def _inside(s_all: np.ndarray, s_c: np.ndarray, flags: np.ndarray) -> np.ndarray:
@@ -590,8 +590,12 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
 
 
 def _binding(search: _Search, T: float, ev: Evaluation) -> str:
-    """The constraint violated just below T (control rate, else dense); else the smallest margin."""
-    if T > MS:
+    """The constraint violated just below T (control rate, else dense); else the smallest margin.
+
+    Only when the search looked at T − 1 ms (T is a boundary it found): a presolve duration
+    taken from the closed-form bound, feasible at once, has no violation just below it."""
+    below_key = round(T - MS, 9)
+    if T > MS and any(k[0] == below_key for k in search.cache):
         for density in (1, DENSE):
             below = search.eval(T - MS, density)
             bad = below.violations()
