@@ -1,16 +1,18 @@
 """Read an amplan plan.mcap back: CRC-validated scan (`mcap_info`) and decoded plan (`read_mcap`).
 
-Every record is read linearly with the mcap library's CRC checks (chunk CRCs and the data
-section CRC in DataEnd), plus the summary-section CRC in the Footer and each attachment's CRC,
-which the library does not check. Messages are decoded with mcap-ros2-support from the schema
-texts stored in the file (not from amplan's own type definitions).
+The records come from mcap_scan's CRC-validated scan, which also gives the McapInfo summary
+here (with the Statistics record checked against what the file holds). Messages are decoded
+from the schema texts stored in the file (not from amplan's own type definitions), as
+mcap-ros2-support decodes them: topics whose messages share one CDR layout in bulk as numpy
+columns (cdr_bulk), because decoding them one by one in pure Python made `amplan verify` slow;
+any other topic, or one failing a check, message by message by mcap-ros2-support, which raises
+the errors. This module checks that the file is a complete, consistent amplan plan and
+assembles the PlanRecording. `_read_generic` is the reference path alone (library scan,
+mcap-ros2-support decoder), kept for the tests.
 """
 from __future__ import annotations
 
-import io
 import json
-import struct
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,9 +20,9 @@ import numpy as np
 
 from ..errors import ExportError
 from . import ros
-
-FOOTER_SIZE = 1 + 8 + 8 + 8 + 4   # opcode, length, summary_start, summary_offset_start, crc
-MAGIC = b"\x89MCAP0\r\n"
+from .cdr_bulk import _bulk, _Table
+from .mcap_scan import _Scan, _scan_file
+from .mcap_scan import _Fallback, _scan_fast  # noqa: F401 – the tests reach them as reader._…
 
 
 @dataclass(frozen=True)
@@ -163,66 +165,16 @@ class PlanRecording:
 
 # ---------------------------------------------------------------------------------- scanning
 
-@dataclass
-class _Scan:
-    header: object = None
-    schemas: dict = field(default_factory=dict)
-    channels: dict = field(default_factory=dict)
-    messages: dict = field(default_factory=dict)   # channel id → list of Message
-    attachments: list = field(default_factory=list)
-    metadata: dict = field(default_factory=dict)
-    statistics: object = None
-    chunk_count: int = 0
-    compressions: set = field(default_factory=set)
+def _scan(path: Path, fast: bool = True) -> tuple[_Scan, McapInfo]:
+    """CRC-validated scan. fast=False: the mcap library's StreamReader only (reference)."""
+    s = _scan_file(path, fast)
+    return s, _info(str(path), s)
 
 
-def _scan(path: Path) -> tuple[_Scan, McapInfo]:
-    from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, Header, Message,
-                              Metadata, Schema, Statistics)
-    from mcap.stream_reader import StreamReader, breakup_chunk
-
-    name = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except OSError as e:
-        raise ExportError(name, f"cannot read the file: {e.strerror or e}") from None
-    if len(data) < 2 * len(MAGIC) + FOOTER_SIZE or not data.startswith(MAGIC):
-        raise ExportError(name, "not an MCAP file (no MCAP magic at the start)")
-    if not data.endswith(MAGIC):
-        raise ExportError(name, "truncated MCAP file (no MCAP magic at the end)")
-    s = _Scan()
-    att_index = []
-    try:
-        # emit_chunks: count and CRC-check chunks ourselves so compressions are known
-        for r in StreamReader(io.BytesIO(data), emit_chunks=True, validate_crcs=True).records:
-            if isinstance(r, Chunk):
-                s.chunk_count += 1
-                s.compressions.add(r.compression)
-                for cr in breakup_chunk(r, validate_crc=True):
-                    _take(s, cr, Schema, Channel, Message)
-            elif isinstance(r, Header):
-                s.header = r
-            elif isinstance(r, Attachment):
-                s.attachments.append(r)
-            elif isinstance(r, AttachmentIndex):
-                att_index.append(r)
-            elif isinstance(r, Metadata):
-                s.metadata[r.name] = dict(r.metadata)
-            elif isinstance(r, Statistics):
-                s.statistics = r
-            else:
-                _take(s, r, Schema, Channel, Message)
-        _check_summary_crc(data)
-        for ai in att_index:
-            _check_attachment_crc(data, ai)
-    except ExportError:
-        raise
-    except Exception as e:  # mcap raises CRCValidationError, McapError, EndOfFile, struct.error…
-        raise ExportError(name, f"corrupted MCAP file: {type(e).__name__}: {e}") from None
-    if s.header is None:
-        raise ExportError(name, "corrupted MCAP file: no Header record")
-
-    counts = {cid: len(s.messages.get(cid, [])) for cid in s.channels}
+def _info(name: str, s: _Scan) -> McapInfo:
+    """What the scan found; ExportError when its Statistics record does not count the messages
+    the file holds."""
+    counts = {cid: len(s.messages[cid]) if cid in s.messages else 0 for cid in s.channels}
     if s.statistics is not None:
         st = s.statistics
         if st.message_count != sum(counts.values()):
@@ -239,44 +191,16 @@ def _scan(path: Path) -> tuple[_Scan, McapInfo]:
         qos = ch.metadata.get("offered_qos_profiles", "")
         topics.append(TopicStats(ch.topic, schema.name if schema else "", counts[cid], qos,
                                  "durability: 1" in qos or "transient_local" in qos))
-    times = [m.log_time for ms in s.messages.values() for m in ms]
-    info = McapInfo(
+    n_messages = sum(len(m) for m in s.messages.values())
+    starts = [int(m.log_time.min()) for m in s.messages.values() if len(m)]
+    ends = [int(m.log_time.max()) for m in s.messages.values() if len(m)]
+    return McapInfo(
         path=name, profile=s.header.profile, library=s.header.library, topics=tuple(topics),
-        message_count=len(times), start_ns=min(times) if times else 0,
-        end_ns=max(times) if times else 0, metadata=dict(s.metadata),
+        message_count=n_messages, start_ns=min(starts) if starts else 0,
+        end_ns=max(ends) if ends else 0, metadata=dict(s.metadata),
         attachments=tuple(AttachmentInfo(a.name, a.media_type, len(a.data)) for a in s.attachments),
         chunk_count=s.chunk_count, compressions=tuple(sorted(s.compressions)),
         has_statistics=s.statistics is not None)
-    return s, info
-
-
-def _take(s: _Scan, r, Schema, Channel, Message) -> None:
-    if isinstance(r, Schema):
-        s.schemas[r.id] = r
-    elif isinstance(r, Channel):
-        s.channels[r.id] = r
-    elif isinstance(r, Message):
-        s.messages.setdefault(r.channel_id, []).append(r)
-
-
-def _check_summary_crc(data: bytes) -> None:
-    """Footer summary_crc: CRC32 of the summary section through the footer's offset field."""
-    footer = len(data) - len(MAGIC) - FOOTER_SIZE
-    summary_start, _, crc = struct.unpack_from("<QQI", data, footer + 9)
-    if summary_start and crc:
-        actual = zlib.crc32(data[summary_start:footer + FOOTER_SIZE - 4])
-        if actual != crc:
-            raise ValueError(f"summary section CRC mismatch (expected {crc:#010x}, "
-                             f"calculated {actual:#010x})")
-
-
-def _check_attachment_crc(data: bytes, index) -> None:
-    """An Attachment record ends with the CRC32 of its fields before it (0 = not computed)."""
-    start, length = index.offset, index.length
-    body = data[start + 9:start + length]
-    (crc,) = struct.unpack_from("<I", body, len(body) - 4)
-    if crc and zlib.crc32(body[:-4]) != crc:
-        raise ValueError(f"CRC mismatch in attachment '{index.name}'")
 
 
 def mcap_info(path) -> McapInfo:
@@ -305,44 +229,150 @@ def read_mcap(path) -> PlanRecording:
     Raises ExportError naming the file when it is unreadable, corrupted (any CRC), not an amplan
     plan (no `amplan` metadata record, missing topics) or internally inconsistent (per-sample
     topics with different counts or stamps, headers in the wrong frame).
+
+    Topics whose messages all share one CDR layout (every per-sample topic of a plan amplan
+    wrote) are decoded in bulk with numpy; any other topic, and any topic failing a check, goes
+    through mcap-ros2-support's decoder, which gives exactly the same arrays and errors.
     """
-    from mcap_ros2.decoder import DecoderFactory
+    return _read_bulk(Path(path))
 
-    path = Path(path)
-    name = str(path)
-    s, info = _scan(path)
-    md = s.metadata.get("amplan")
-    if md is None:
-        raise ExportError(name, "not an amplan plan file: no 'amplan' metadata record")
-    has_ff = md.get("has_feedforward") == "true"
-    by_topic = {ch.topic: cid for cid, ch in s.channels.items()}
-    needed = [*_PER_SAMPLE, ros.ROBOT_DESCRIPTION, ros.MARKERS, *(_FEEDFORWARD if has_ff else ())]
-    missing = [t for t in needed if t not in by_topic]
-    if missing:
-        raise ExportError(name, f"not a complete amplan plan file: missing topics {missing}")
 
-    factory = DecoderFactory()
+# ------------------------------------------------------------------------ reading a plan file
+#
+# A topic is read as a cdr_bulk _Table (or _Strings) when it decodes in bulk, else as _Objects
+# (its messages decoded by mcap-ros2-support), which has the same methods.
 
-    def decoded(topic: str) -> list:
-        cid = by_topic[topic]
+class _Objects:
+    """Messages decoded by mcap-ros2-support; the reference path's array expressions."""
+
+    def __init__(self, msgs: list):
+        self.msgs = msgs
+
+    def get(self, path: str) -> list:
+        out = self.msgs
+        for name in path.split("."):
+            out = [getattr(m, name) for m in out]
+        return out
+
+    def vec(self, path: str) -> np.ndarray:
+        return np.array([_xyz(v) for v in self.get(path)])
+
+    def quat(self, path: str) -> np.ndarray:
+        return np.array([_xyz(q) + [q.w] for q in self.get(path)])
+
+    def arr(self, path: str, dtype) -> np.ndarray:
+        return np.array(self.get(path), dtype=dtype)
+
+    def seq(self, path: str) -> np.ndarray:
+        return np.array([list(v) for v in self.get(path)], dtype=float)
+
+    def scalar(self, path: str) -> np.ndarray:
+        return np.array(self.get(path))
+
+    def names0(self, path: str) -> tuple[str, ...]:
+        return tuple(getattr(self.msgs[0], path)) if self.msgs else ()
+
+    def strings(self, path: str) -> list[str]:
+        return self.get(path)
+
+
+# the fields read_mcap reads of each topic, as _Table.require takes them
+_HEADER = (("header.stamp.sec", "<i4|<u4"), ("header.stamp.nanosec", "<u4|<i4"),
+           ("header.frame_id", "text"))
+_POSE = _HEADER + tuple((f"pose.position.{c}", "<f8") for c in "xyz") \
+    + tuple((f"pose.orientation.{c}", "<f8") for c in "xyzw")
+_TWIST = _HEADER + tuple((f"twist.{v}.{c}", "<f8") for v in ("linear", "angular") for c in "xyz")
+_ACCEL = _HEADER + tuple((f"accel.{v}.{c}", "<f8") for v in ("linear", "angular") for c in "xyz")
+_WRENCH = _HEADER + (("wrench.force.z", "<f8"),) + tuple((f"wrench.torque.{c}", "<f8")
+                                                         for c in "xyz")
+_SETPOINT = (("timestamp", "<u8"), *((f, "<f4", True) for f in
+                                     ("position", "velocity", "acceleration", "jerk")),
+             ("yaw", "<f4"), ("yawspeed", "<f4"))
+_JOINTS = _HEADER + (("name", "texts"), ("position", "<f8", True), ("velocity", "<f8", True),
+                     ("effort", "<f8", True))
+_FLOATS = (("data", "<f8", True),)
+_TEXT = (("data", "text"),)
+
+
+class _PlanFile:
+    """A scanned plan file that holds the `amplan` metadata record and every topic read_mcap
+    needs (else ExportError), and the checks and reads both read paths share.
+
+    trace: filled with topic → 'bulk' or 'decoder' (how it was read).
+    """
+
+    def __init__(self, path: Path, fast: bool, trace: dict | None = None):
+        self.name = name = str(path)
+        s, self.info = _scan(path, fast)
+        self.s = s
+        md = s.metadata.get("amplan")
+        if md is None:
+            raise ExportError(name, "not an amplan plan file: no 'amplan' metadata record")
+        self.md = md
+        self.has_ff = has_ff = md.get("has_feedforward") == "true"
+        self.by_topic = by_topic = {ch.topic: cid for cid, ch in s.channels.items()}
+        needed = [*_PER_SAMPLE, ros.ROBOT_DESCRIPTION, ros.MARKERS,
+                  *(_FEEDFORWARD if has_ff else ())]
+        missing = [t for t in needed if t not in by_topic]
+        if missing:
+            raise ExportError(name, f"not a complete amplan plan file: missing topics {missing}")
+        self.trace = {} if trace is None else trace
+        self._factory = None
+
+    def decoded(self, topic: str) -> list:
+        """(log time, message) of every message on `topic`, in (log time, sequence) order,
+        decoded by mcap-ros2-support."""
+        from mcap_ros2.decoder import DecoderFactory
+
+        if self._factory is None:
+            self._factory = DecoderFactory()
+        self.trace[topic] = "decoder"
+        s = self.s
+        cid = self.by_topic[topic]
         ch = s.channels[cid]
-        msgs = sorted(s.messages.get(cid, []), key=lambda m: (m.log_time, m.sequence))
+        ms = s.messages.get(cid)
+        recs = sorted(ms.records(), key=lambda r: (r[0], r[1])) if ms is not None else []
         try:
-            dec = factory.decoder_for(ch.message_encoding, s.schemas.get(ch.schema_id))
+            dec = self._factory.decoder_for(ch.message_encoding, s.schemas.get(ch.schema_id))
             if dec is None:
                 raise ValueError(f"no ros2msg/cdr decoder for encoding '{ch.message_encoding}'")
-            return [(m.log_time, dec(m.data)) for m in msgs]
+            return [(lt, dec(data)) for lt, _, data in recs]
         except Exception as e:
-            raise ExportError(name, f"cannot decode {topic}: {type(e).__name__}: {e}") from None
+            raise ExportError(self.name,
+                              f"cannot decode {topic}: {type(e).__name__}: {e}") from None
 
-    pose = decoded(ros.BASE_POSE)
-    N = len(pose)
-    if N == 0:
-        raise ExportError(name, f"no messages on {ros.BASE_POSE}")
-    log_ns = np.array([lt for lt, _ in pose], dtype=np.int64)
+    def bulk(self, topic: str, fields, check=None):
+        """The topic as a _Table/_Strings if it decodes in bulk and passes `check`, else None."""
+        try:
+            t = _bulk(self.s, self.by_topic[topic]).require(fields)
+            if check is not None and not check(t):
+                return None
+        except Exception:  # noqa: BLE001 – the reference decoder reads it (and words any error)
+            return None
+        self.trace[topic] = "bulk"
+        return t
 
-    def per_sample(topic: str, frame: str | None) -> list:
-        out = decoded(topic)
+    def base_pose(self) -> tuple[np.ndarray, list]:
+        """Log times (int64 ns) and decoded messages of the base pose, the topic that sets the
+        samples: at least one, each stamped with its log time in the world frame."""
+        name = self.name
+        out = self.decoded(ros.BASE_POSE)
+        if len(out) == 0:
+            raise ExportError(name, f"no messages on {ros.BASE_POSE}")
+        log_ns = np.array([lt for lt, _ in out], dtype=np.int64)
+        msgs = [m for _, m in out]
+        for i, m in enumerate(msgs):
+            if m.header.frame_id != ros.WORLD_FRAME or _stamp(m.header) != log_ns[i]:
+                raise ExportError(name, f"inconsistent plan file: {ros.BASE_POSE} message {i} "
+                                        f"header ({m.header.frame_id!r}, {_stamp(m.header)} ns)")
+        return log_ns, msgs
+
+    def per_sample(self, topic: str, frame: str | None, log_ns: np.ndarray) -> list:
+        """The decoded messages of a per-sample topic: one logged at each of `log_ns`, each
+        stamped with its log time in `frame` (frame None: no header)."""
+        name = self.name
+        N = len(log_ns)
+        out = self.decoded(topic)
         if len(out) != N:
             raise ExportError(name, f"inconsistent plan file: {len(out)} messages on {topic}, "
                                     f"{N} on {ros.BASE_POSE}")
@@ -361,11 +391,149 @@ def read_mcap(path) -> PlanRecording:
                                             f"{log_ns[i]} ns)")
         return msgs
 
-    poses = [m for _, m in pose]
-    for i, m in enumerate(poses):
-        if m.header.frame_id != ros.WORLD_FRAME or _stamp(m.header) != log_ns[i]:
-            raise ExportError(name, f"inconsistent plan file: {ros.BASE_POSE} message {i} header "
-                                    f"({m.header.frame_id!r}, {_stamp(m.header)} ns)")
+    def segments(self, texts) -> tuple[list, tuple[SegmentRow, ...], int]:
+        """The JSON of each /amplan/segment message (texts), and the segment rows and start
+        time (ns) of the `amplan` metadata record."""
+        name, md = self.name, self.md
+        seg_json = []
+        for i, text in enumerate(texts):
+            try:
+                seg_json.append(json.loads(text))
+            except ValueError as e:
+                raise ExportError(name, f"{ros.SEGMENT} message {i} is not JSON: {e}") from None
+        try:
+            rows = tuple(SegmentRow(int(d["index"]), d["name"], float(d["t_start"]),
+                                    float(d["t_move_end"]), float(d["t_end"]), d.get("gripper"))
+                         for d in json.loads(md.get("segments", "[]")))
+            start = int(md.get("start_time_ns", "0"))
+        except (ValueError, KeyError, TypeError) as e:
+            msg = f"bad 'amplan' metadata record: {type(e).__name__}: {e}"
+            raise ExportError(name, msg) from None
+        return seg_json, rows, start
+
+    def attachment(self, what: str) -> bytes:
+        """The attachment the metadata names for `what` ('mission', 'vehicle'; default name
+        `what`.yaml), b"" when there is none."""
+        atts = {a.name: bytes(a.data) for a in self.s.attachments}
+        return atts.get(self.md.get(f"{what}_attachment") or f"{what}.yaml", b"")
+
+
+def _segment_columns(seg_json: list) -> dict:
+    """PlanRecording's per-sample segment fields, from the segment JSON of each sample."""
+    return dict(segment=np.array([d["index"] for d in seg_json], dtype=int),
+                segment_name=np.array([d["name"] for d in seg_json], dtype=object),
+                phase=np.array([d["phase"] for d in seg_json], dtype=object),
+                moving=np.array([d["phase"] == "move" for d in seg_json], dtype=bool),
+                gripper=np.array([d.get("gripper") for d in seg_json], dtype=object))
+
+
+def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
+    """read_mcap; trace (optional): filled with topic → 'bulk' or 'decoder' (how it was read)."""
+    plan = _PlanFile(path, True, trace)
+    pose = plan.bulk(ros.BASE_POSE, _POSE, lambda t: t.text_is("header.frame_id", ros.WORLD_FRAME)
+                     and np.array_equal(t.stamp_ns(), t.log_ns))
+    if pose is not None:
+        N, log_ns = pose.n, pose.log_ns
+    else:
+        log_ns, msgs = plan.base_pose()
+        N = len(log_ns)
+        pose = _Objects(msgs)
+
+    def rows(topic: str, frame: str | None, fields):
+        """plan.per_sample's checks, on the bulk table when there is one."""
+        def check(t) -> bool:
+            return (t.n == N and np.array_equal(t.log_ns, log_ns)
+                    and (frame is None or (t.text_is("header.frame_id", frame)
+                                           and np.array_equal(t.stamp_ns(), log_ns))))
+        t = plan.bulk(topic, fields, check)
+        return t if t is not None else _Objects(plan.per_sample(topic, frame, log_ns))
+
+    sp = rows(ros.TRAJECTORY_SETPOINT, None, _SETPOINT)
+    twist = rows(ros.BASE_TWIST, ros.WORLD_FRAME, _TWIST)
+    accel = rows(ros.BASE_ACCEL, ros.WORLD_FRAME, _ACCEL)
+    joints = rows(ros.JOINT_SETPOINT, ros.BODY_FRAME, _JOINTS)
+    tool = rows(ros.TOOL_POSE, ros.WORLD_FRAME, _POSE)
+    segs = rows(ros.SEGMENT, None, _TEXT)
+    rows(ros.OFFBOARD_CONTROL_MODE, None, ())
+
+    base_p = pose.vec("pose.position")
+    base_q = pose.quat("pose.orientation")
+    Rm = ros.quat_to_matrix(base_q)
+    w_world = twist.vec("twist.angular")
+    dw_world = accel.vec("accel.angular")
+    f32 = np.float32
+    px4_pos = sp.arr("position", f32)
+    px4_jerk = sp.arr("jerk", f32)
+    joint_names = joints.names0("name")
+    k = len(joint_names)
+    j_eff = None
+    if plan.has_ff:
+        j_eff = joints.seq("effort").reshape(N, k)
+        wrench = rows(ros.FEEDFORWARD, ros.BODY_FRAME, _WRENCH)
+        rotor = rows(ros.ROTOR_THRUST, None, _FLOATS)
+        thrust = wrench.scalar("wrench.force.z")
+        torque = wrench.vec("wrench.torque")
+        rotor_thrust = rotor.seq("data")
+    else:
+        thrust = torque = rotor_thrust = None
+    seg_json, seg_rows, start = plan.segments(segs.strings("data"))
+    urdf = plan.bulk(ros.ROBOT_DESCRIPTION, _TEXT)
+    if urdf is not None:
+        urdf = urdf.strings("data")[0]
+    else:
+        urdf_msgs = plan.decoded(ros.ROBOT_DESCRIPTION)
+        urdf = urdf_msgs[0][1].data if urdf_msgs else ""
+    markers = plan.bulk(ros.MARKERS, (),
+                        lambda t: isinstance(t, _Table) and "markers" in t.lay.seqlen)
+    if markers is not None:
+        marker_count = markers.lay.seqlen["markers"]
+    else:
+        marker_msgs = plan.decoded(ros.MARKERS)
+        marker_count = len(marker_msgs[0][1].markers) if marker_msgs else 0
+    return PlanRecording(
+        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
+        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
+        base_position=base_p, base_quat=base_q,
+        base_velocity=twist.vec("twist.linear"),
+        base_angular_velocity=w_world,
+        body_rates=np.einsum("nji,nj->ni", Rm, w_world),
+        base_acceleration=accel.vec("accel.linear"),
+        base_angular_acceleration=dw_world,
+        body_angular_acceleration=np.einsum("nji,nj->ni", Rm, dw_world),
+        base_jerk=ros.ned_to_enu(px4_jerk.astype(float)),
+        px4_timestamp_us=sp.arr("timestamp", np.int64),
+        px4_position=px4_pos,
+        px4_velocity=sp.arr("velocity", f32),
+        px4_acceleration=sp.arr("acceleration", f32),
+        px4_jerk=px4_jerk,
+        px4_yaw=sp.arr("yaw", f32),
+        px4_yawspeed=sp.arr("yawspeed", f32),
+        joint_names=joint_names,
+        joint_position=joints.seq("position").reshape(N, k),
+        joint_velocity=joints.seq("velocity").reshape(N, k),
+        joint_effort=j_eff, thrust=thrust, torque=torque, rotor_thrust=rotor_thrust,
+        tool_position=tool.vec("pose.position"),
+        tool_quat=tool.quat("pose.orientation"),
+        **_segment_columns(seg_json),
+        segments=seg_rows,
+        urdf=urdf,
+        marker_count=marker_count,
+        mission_yaml=plan.attachment("mission"),
+        vehicle_yaml=plan.attachment("vehicle"))
+
+
+# -------------------------------------------------------------- reference path (generic decoder)
+
+def _read_generic(path) -> PlanRecording:
+    """read_mcap through the mcap library's scan and mcap-ros2-support's decoder only, one
+    message at a time: the reference the bulk path must reproduce exactly (kept for tests)."""
+    plan = _PlanFile(Path(path), False)
+    log_ns, poses = plan.base_pose()
+    N = len(log_ns)
+
+    def per_sample(topic: str, frame: str | None) -> list:
+        return plan.per_sample(topic, frame, log_ns)
+
     sp = per_sample(ros.TRAJECTORY_SETPOINT, None)
     twist = per_sample(ros.BASE_TWIST, ros.WORLD_FRAME)
     accel = per_sample(ros.BASE_ACCEL, ros.WORLD_FRAME)
@@ -385,7 +553,7 @@ def read_mcap(path) -> PlanRecording:
     joint_names = tuple(joints[0].name) if joints else ()
     k = len(joint_names)
     j_eff = None
-    if has_ff:
+    if plan.has_ff:
         j_eff = np.array([list(m.effort) for m in joints], dtype=float).reshape(N, k)
         wrench = per_sample(ros.FEEDFORWARD, ros.BODY_FRAME)
         rotor = per_sample(ros.ROTOR_THRUST, None)
@@ -394,25 +562,12 @@ def read_mcap(path) -> PlanRecording:
         rotor_thrust = np.array([list(m.data) for m in rotor], dtype=float)
     else:
         thrust = torque = rotor_thrust = None
-    seg_json = []
-    for i, m in enumerate(segs):
-        try:
-            seg_json.append(json.loads(m.data))
-        except ValueError as e:
-            raise ExportError(name, f"{ros.SEGMENT} message {i} is not JSON: {e}") from None
-    try:
-        rows = tuple(SegmentRow(int(d["index"]), d["name"], float(d["t_start"]),
-                                float(d["t_move_end"]), float(d["t_end"]), d.get("gripper"))
-                     for d in json.loads(md.get("segments", "[]")))
-        start = int(md.get("start_time_ns", "0"))
-    except (ValueError, KeyError, TypeError) as e:
-        raise ExportError(name, f"bad 'amplan' metadata record: {type(e).__name__}: {e}") from None
-    urdf_msgs = decoded(ros.ROBOT_DESCRIPTION)
-    markers = decoded(ros.MARKERS)
-    atts = {a.name: bytes(a.data) for a in s.attachments}
+    seg_json, seg_rows, start = plan.segments(m.data for m in segs)
+    urdf_msgs = plan.decoded(ros.ROBOT_DESCRIPTION)
+    markers = plan.decoded(ros.MARKERS)
     return PlanRecording(
-        path=name, info=info, metadata=dict(md), start_time_ns=start, stamp_ns=log_ns,
-        t=(log_ns - start) / 1e9,
+        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
+        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
         base_position=base_p, base_quat=base_q,
         base_velocity=np.array([_xyz(m.twist.linear) for m in twist]),
         base_angular_velocity=w_world,
@@ -434,13 +589,9 @@ def read_mcap(path) -> PlanRecording:
         joint_effort=j_eff, thrust=thrust, torque=torque, rotor_thrust=rotor_thrust,
         tool_position=np.array([_xyz(m.pose.position) for m in tool]),
         tool_quat=np.array([_xyz(m.pose.orientation) + [m.pose.orientation.w] for m in tool]),
-        segment=np.array([d["index"] for d in seg_json], dtype=int),
-        segment_name=np.array([d["name"] for d in seg_json], dtype=object),
-        phase=np.array([d["phase"] for d in seg_json], dtype=object),
-        moving=np.array([d["phase"] == "move" for d in seg_json], dtype=bool),
-        gripper=np.array([d.get("gripper") for d in seg_json], dtype=object),
-        segments=rows,
+        **_segment_columns(seg_json),
+        segments=seg_rows,
         urdf=urdf_msgs[0][1].data if urdf_msgs else "",
         marker_count=len(markers[0][1].markers) if markers else 0,
-        mission_yaml=atts.get(md.get("mission_attachment") or "mission.yaml", b""),
-        vehicle_yaml=atts.get(md.get("vehicle_attachment") or "vehicle.yaml", b""))
+        mission_yaml=plan.attachment("mission"),
+        vehicle_yaml=plan.attachment("vehicle"))
