@@ -139,7 +139,7 @@ def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
     period's second differences (the largest of the neighbouring ones, ≈ |μ''|Δ²) bound that
     dip 8× over. A period is looked inside when μ could reach, between its ends, below its
     lowest sampled value (so each constraint's dense minimum is found) or within REFINE_ABS of
-    0 (feasibility); a flat margin (hover ends) cannot. Kinks of the margins (|·|, the minimum
+    0 (feasibility); a flat margin cannot (hover ends, a gripper held at its joint limit). Kinks of the margins (|·|, the minimum
     over components) are concave and cannot dip below the chord."""
     if not profile or n < 3:
         return np.ones(max(n - 1, 0), dtype=bool)
@@ -153,7 +153,7 @@ def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
                                  np.concatenate([w[:, 1:], w[:, -1:]], axis=1)))
     low = np.minimum(mu[:, :-1], mu[:, 1:]) - w
     lowest = mu.min(axis=1, keepdims=True)
-    return np.any((low < lowest - 1e-12) | (low <= REFINE_ABS), axis=0)
+    return np.any((low < lowest - 1e-12) | ((low <= REFINE_ABS) & (w > 1e-12)), axis=0)
 
 
 def _inside(s_all: np.ndarray, s_c: np.ndarray, flags: np.ndarray) -> np.ndarray:

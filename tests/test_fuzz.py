@@ -28,10 +28,12 @@ import yaml
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from amplan.constraints import NAMES, TOL
+from amplan.constraints import NAMES, TOL, SegmentConstraints, control_samples
 from amplan.errors import InfeasibleError, MissionError
 from amplan.mission import parse_missions, quat_from_rpy
 from amplan.planner import plan_mission
+from amplan.temporal import DENSE, MIN_DENSE_SAMPLES
+from amplan.vehicle import VehicleModel
 from amplan.yamlio import parse_yaml
 from conftest import FUZZ_PROFILE, ROOT
 
@@ -193,6 +195,14 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, draw
             if s.evaluation is not None:
                 bad = {n: g for n, g in s.evaluation.margins.items() if not g.value >= -TOL}
                 assert not bad, f"{s.name}: violated margins {bad}"
+        vm = VehicleModel(m.vehicle)
+        for s in res.segments:  # independently: every dense sample, not only the refined ones
+            if s.path is not None:
+                sc = SegmentConstraints(vm, m.limits, s.boxes or None)
+                dense = np.union1d(control_samples(s.T, m.rate_hz, DENSE),
+                                   np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
+                full = sc.evaluate(s.path, s.T, dense)
+                assert full.feasible, f"{s.name}: dense samples violate {full.violations()}"
         plan = res.plan
         assert np.all(np.isfinite(plan.t)) and np.all(np.diff(plan.t) > 0)
         _finite(plan.kin, "kin")

@@ -706,7 +706,7 @@ def test_dense_check_equals_evaluating_every_dense_sample():
         res = plan_mission(m, toppra=False)
         vm = VehicleModel(m.vehicle)
         for seg in _moving(res):
-            sc = SegmentConstraints(vm, m.limits, seg.boxes)
+            sc = SegmentConstraints(vm, m.limits, seg.boxes or None)
             for T in (seg.T, seg.T - MS):
                 got = _Search(sc, seg.path, m.rate_hz).eval(T, DENSE)
                 s = np.union1d(control_samples(T, m.rate_hz, DENSE),
@@ -735,3 +735,5 @@ def test_refine_intervals_finds_a_dip_between_samples():
     nu = 1.0 - 0.7 * np.exp(-((s - 0.2625) / 0.02) ** 2) / np.exp(-(0.0125 / 0.02) ** 2)
     assert refine_intervals({"b": nu}, len(s))[10]
     assert not refine_intervals({"flat": np.full(41, 0.3)}, 41).any()
+    # a joint held at its limit (the gripper): margin 0 throughout, nothing between samples
+    assert not refine_intervals({"held": np.full(41, 0.0)}, 41).any()
