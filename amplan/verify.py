@@ -69,26 +69,6 @@ def _quat_to_R(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-def _vee(S: np.ndarray) -> np.ndarray:
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
-
-
-def _cross3(a, b) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross costs ~20 µs a call on tiny arrays)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _R_from_z_yaw(z: np.ndarray, psi: float) -> np.ndarray:
-    """R with third column z and ZYX yaw psi: x_b ∝ y_c × z (as in the flatness map)."""
-    c, s_ = math.cos(psi), math.sin(psi)
-    z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
-    x0, x1, x2 = c * z2, s_ * z2, -s_ * z1 - c * z0   # y_c × z with y_c = (−s, c, 0)
-    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    x0, x1, x2 = x0 / n, x1 / n, x2 / n
-    y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
-    return np.array([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
-
-
 def _load_vehicle(rec):
     from .vehicle.description import load_vehicle, parse_vehicle
     from .yamlio import parse_yaml
@@ -225,9 +205,6 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     tool_err = np.zeros((N, 3))
     sat = np.zeros(N, dtype=bool)
     sat_time = 0.0
-    ip = np.zeros(3)
-    iR = np.zeros(3)
-    ij = np.zeros(k)
     e3 = np.array([0.0, 0.0, 1.0])
     wall0 = time.perf_counter()
     try:
@@ -235,81 +212,154 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     except AmplanError:
         raise
     n_settle = int(round(gains.settle_s / dt))
-    # setpoints per MCAP sample for this feedforward mode (the loop only indexes them)
+    # The loop works on Python floats, not on small numpy arrays: a numpy call on a 3-vector costs
+    # ~1 µs, a float operation ~20 ns. It evaluates the expressions of the vector form (kept in
+    # the comments) element by element, in the same order; only the 3-term sums of products may
+    # round differently from numpy's BLAS kernels (which use FMA, and differ between CPUs),
+    # which changes tracking errors by ~1e-14 relative (tests/test_verify_speed.py keeps the
+    # vector form as the oracle). Setpoints per MCAP sample for this feedforward mode, as lists
+    # (the loop only indexes them):
     full, none = ff == "full", ff == "none"
-    p_d = rec.base_position
-    v_d = np.zeros_like(rec.base_velocity) if none else rec.base_velocity
-    F_ff = rec.thrust[:, None] * Rd_all[:, :, 2] if full else np.tile(m_t * G * e3, (N, 1))
-    w_d = rec.body_rates if full else np.zeros((N, 3))
-    tau_ff = rec.torque if full else None
-    eta_d = rec.joint_position
-    deta_d = np.zeros_like(rec.joint_velocity) if none else rec.joint_velocity
-    eff_ff = rec.joint_effort if full else np.zeros((N, k))
-    eff_max = vm.eta_effort
+    P_d = rec.base_position.tolist()
+    V_d = (np.zeros_like(rec.base_velocity) if none else rec.base_velocity).tolist()
+    F_ff = (rec.thrust[:, None] * Rd_all[:, :, 2] if full else np.tile(m_t * G * e3, (N, 1))).tolist()
+    W_d = rec.body_rates.tolist() if full else None       # None: w_d = 0
+    Tau_ff = rec.torque.tolist() if full else None        # None: τ_ff = ω × Jω
+    Eta_d = rec.joint_position.tolist()
+    Deta_d = (np.zeros_like(rec.joint_velocity) if none else rec.joint_velocity).tolist()
+    Eff_ff = (rec.joint_effort if full else np.zeros((N, k))).tolist()
+    yaws = yaw_all.tolist()
+    cos_yaw, sin_yaw = [math.cos(y) for y in yaws], [math.sin(y) for y in yaws]
+    t_s = rec.t.tolist()
+    P_s, Tool_s = rec.base_position.tolist(), rec.tool_position.tolist()
+    # gains as floats: 3×3 matrices row by row, per-rotor and per-joint constants zipped
+    (kr00, kr01, kr02), (kr10, kr11, kr12), (kr20, kr21, kr22) = (-KR).tolist()
+    (kw00, kw01, kw02), (kw10, kw11, kw12), (kw20, kw21, kw22) = Kw.tolist()
+    (ki00, ki01, ki02), (ki10, ki11, ki12), (ki20, ki21, ki22) = KRi.tolist()
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = J.tolist()
+    irm0, irm1, irm2 = iR_max.tolist()
+    Kp, Kv, Ki, ip_max, m_t = float(Kp), float(Kv), float(Ki), float(ip_max), float(m_t)
+    F_min = 0.1 * m_t * G
+    rotors = [(tuple(row), f_max) for row, f_max in zip(Dp.tolist(), fmax.tolist())]
+    joints = list(zip(Kjp.tolist(), Kjd.tolist(), Kji.tolist(), np.asarray(ij_max).tolist(),
+                      np.asarray(vm.eta_effort).tolist()))
+    ip0 = ip1 = ip2 = 0.0      # integral states
+    iR0 = iR1 = iR2 = 0.0
+    ij = [0.0] * k
     with sim:
-        sl = sim.output_slices
-        sl_p, sl_q, sl_v, sl_w = sl["p"], sl["quat"], sl["v"], sl["omega"]
-        sl_eta, sl_deta, sl_tool = sl["eta"], sl["deta"], sl["tool_position"]
-
-        class _S:  # the outputs the loop needs, read from the FMU's buffer (no PlantState)
-            __slots__ = ("p", "R", "v", "omega", "eta", "deta", "tool_position")
-
-            def __init__(self, o):
-                self.p, self.v, self.omega = o[sl_p].copy(), o[sl_v].copy(), o[sl_w].copy()
-                self.eta, self.deta = o[sl_eta].copy(), o[sl_deta].copy()
-                self.tool_position = o[sl_tool].copy()
-                self.R = _quat_to_R(o[sl_q])
-
-        s = _S(sim.read_outputs())
+        # one FMI call each to set the inputs, step and read the outputs the loop needs
+        io = sim.fast_io(("p", "quat", "v", "omega", "eta", "deta", "tool_position"))
+        o_eta, o_deta = io.slices["eta"].start, io.slices["deta"].start
+        o_tool = io.slices["tool_position"].start
+        assert io.slices["omega"] == slice(10, 13) and o_eta == 13   # the unpacking below
+        o = io.read()
         next_i = 0
         tnow = -n_settle * dt
-        prev = (tnow, s.p, s.tool_position)
+        prev = (tnow, o[0:3], o[o_tool:o_tool + 3])
         for n in range(-n_settle, n_steps):
             i = max(0, min(int(math.floor(tnow * rate + 1e-9)), N - 1))   # zero-order hold
-            R = s.R
-            w = s.omega
-            ep = s.p - p_d[i]
-            ev = s.v - v_d[i]
-            ip = np.minimum(np.maximum(ip + ep * dt, -ip_max), ip_max)
-            F = m_t * (-Kp * ep - Kv * ev - Ki * ip) + F_ff[i]
-            if F[2] <= 0.1 * m_t * G:
-                F[2] = 0.1 * m_t * G
-            Rdes = _R_from_z_yaw(F / math.sqrt(float(F @ F)), yaw_all[i])
-            f_t = float(F @ R[:, 2])
-            eR = 0.5 * _vee(Rdes.T @ R - R.T @ Rdes)
-            ew = w - R.T @ (Rdes @ w_d[i])
-            iR = np.minimum(np.maximum(iR + eR * dt, -iR_max), iR_max)
-            tau = -KR @ eR - Kw @ ew - KRi @ iR
-            tau = tau + (tau_ff[i] if tau_ff is not None else _cross3(w, J @ w))
-            cmd = Dp @ np.concatenate([[f_t], tau])
-            clipped = np.minimum(np.maximum(cmd, 0.0), fmax)
-            saturated = bool(np.any(np.abs(clipped - cmd) > 1e-9))
-            if k:
-                ejp = eta_d[i] - s.eta
-                ejv = deta_d[i] - s.deta
-                ij = np.minimum(np.maximum(ij + ejp * dt, -ij_max), ij_max)
-                eff = Kjp * ejp + Kjd * ejv + Kji * ij + eff_ff[i]
-                eff = np.minimum(np.maximum(eff, -eff_max), eff_max)
+            px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = o[:13]
+            # R = R(q) (x, y, z, w), columns c0, c1, c2
+            r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
+            r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
+            r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+            # position: ip = clip(ip + ep dt, ±ip_max), F = m_t (−Kp ep − Kv ev − Ki ip) + F_ff
+            pd, vd, ff_ = P_d[i], V_d[i], F_ff[i]
+            ep0, ep1, ep2 = px - pd[0], py - pd[1], pz - pd[2]
+            ev0, ev1, ev2 = vx - vd[0], vy - vd[1], vz - vd[2]
+            ip0, ip1, ip2 = ip0 + ep0 * dt, ip1 + ep1 * dt, ip2 + ep2 * dt
+            ip0 = -ip_max if ip0 < -ip_max else (ip_max if ip0 > ip_max else ip0)
+            ip1 = -ip_max if ip1 < -ip_max else (ip_max if ip1 > ip_max else ip1)
+            ip2 = -ip_max if ip2 < -ip_max else (ip_max if ip2 > ip_max else ip2)
+            F0 = m_t * (-Kp * ep0 - Kv * ev0 - Ki * ip0) + ff_[0]
+            F1 = m_t * (-Kp * ep1 - Kv * ev1 - Ki * ip1) + ff_[1]
+            F2 = m_t * (-Kp * ep2 - Kv * ev2 - Ki * ip2) + ff_[2]
+            if F2 <= F_min:
+                F2 = F_min
+            # R_des = [x y z] with z = F/|F| and ZYX yaw ψ: x ∝ y_c × z, y_c = (−sin ψ, cos ψ, 0)
+            # (as in the flatness map), y = z × x
+            nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
+            z0, z1, z2 = F0 / nF, F1 / nF, F2 / nF
+            c, s_ = cos_yaw[i], sin_yaw[i]
+            x0, x1, x2 = c * z2, s_ * z2, -s_ * z1 - c * z0
+            nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+            x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+            y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+            f_t = F0 * r02 + F1 * r12 + F2 * r22                     # F · R e3
+            # e_R = ½ vee(R_desᵀ R − Rᵀ R_des): (R_desᵀ R)_ij = col_i(R_des) · c_j
+            eR0 = 0.5 * ((z0 * r01 + z1 * r11 + z2 * r21) - (y0 * r02 + y1 * r12 + y2 * r22))
+            eR1 = 0.5 * ((x0 * r02 + x1 * r12 + x2 * r22) - (z0 * r00 + z1 * r10 + z2 * r20))
+            eR2 = 0.5 * ((y0 * r00 + y1 * r10 + y2 * r20) - (x0 * r01 + x1 * r11 + x2 * r21))
+            # e_ω = ω − Rᵀ R_des ω_d
+            if W_d is not None:
+                wd0, wd1, wd2 = W_d[i]
+                u0 = x0 * wd0 + y0 * wd1 + z0 * wd2
+                u1 = x1 * wd0 + y1 * wd1 + z1 * wd2
+                u2 = x2 * wd0 + y2 * wd1 + z2 * wd2
+                ew0 = wx - (r00 * u0 + r10 * u1 + r20 * u2)
+                ew1 = wy - (r01 * u0 + r11 * u1 + r21 * u2)
+                ew2 = wz - (r02 * u0 + r12 * u1 + r22 * u2)
             else:
-                eff = np.zeros(0)
-            sim.step(dt, clipped, eff)
+                ew0, ew1, ew2 = wx, wy, wz
+            iR0, iR1, iR2 = iR0 + eR0 * dt, iR1 + eR1 * dt, iR2 + eR2 * dt
+            iR0 = -irm0 if iR0 < -irm0 else (irm0 if iR0 > irm0 else iR0)
+            iR1 = -irm1 if iR1 < -irm1 else (irm1 if iR1 > irm1 else iR1)
+            iR2 = -irm2 if iR2 < -irm2 else (irm2 if iR2 > irm2 else iR2)
+            # τ = −K_R e_R − K_ω e_ω − K_Ri i_R + (τ_ff or ω × Jω)
+            t0 = ((kr00 * eR0 + kr01 * eR1 + kr02 * eR2) - (kw00 * ew0 + kw01 * ew1 + kw02 * ew2)
+                  - (ki00 * iR0 + ki01 * iR1 + ki02 * iR2))
+            t1 = ((kr10 * eR0 + kr11 * eR1 + kr12 * eR2) - (kw10 * ew0 + kw11 * ew1 + kw12 * ew2)
+                  - (ki10 * iR0 + ki11 * iR1 + ki12 * iR2))
+            t2 = ((kr20 * eR0 + kr21 * eR1 + kr22 * eR2) - (kw20 * ew0 + kw21 * ew1 + kw22 * ew2)
+                  - (ki20 * iR0 + ki21 * iR1 + ki22 * iR2))
+            if Tau_ff is not None:
+                tf = Tau_ff[i]
+                t0, t1, t2 = t0 + tf[0], t1 + tf[1], t2 + tf[2]
+            else:
+                b0 = j00 * wx + j01 * wy + j02 * wz
+                b1 = j10 * wx + j11 * wy + j12 * wz
+                b2 = j20 * wx + j21 * wy + j22 * wz
+                t0, t1, t2 = t0 + (wy * b2 - wz * b1), t1 + (wz * b0 - wx * b2), t2 + (wx * b1 - wy * b0)
+            # rotors: f = clip(D⁺ [f_t, τ], 0, f_max)
+            inputs = []
+            saturated = False
+            for (d0, d1, d2, d3), f_max in rotors:
+                f = d0 * f_t + d1 * t0 + d2 * t1 + d3 * t2
+                fc = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+                if abs(fc - f) > 1e-9:
+                    saturated = True
+                inputs.append(fc)
+            # joint servos: i = clip(i + e dt, ±i_max), τ_η = clip(Kp e + Kd ė + Ki i + τ_ff, ±τ_max)
+            if k:
+                ed, edd, eff_ff = Eta_d[i], Deta_d[i], Eff_ff[i]
+                for j, (kjp, kjd, kji, ijm, em) in enumerate(joints):
+                    ejp = ed[j] - o[o_eta + j]
+                    ejv = edd[j] - o[o_deta + j]
+                    ij_j = ij[j] + ejp * dt
+                    ij_j = -ijm if ij_j < -ijm else (ijm if ij_j > ijm else ij_j)
+                    ij[j] = ij_j
+                    e = kjp * ejp + kjd * ejv + kji * ij_j + eff_ff[j]
+                    inputs.append(-em if e < -em else (em if e > em else e))
+            o = io.step(dt, inputs)
             tnow = (n + 1) * dt
-            s = _S(sim.read_outputs())
             if saturated and tnow > 0:
                 sat_time += dt
-            while next_i < N and rec.t[next_i] <= tnow + 1e-12:
+            p_now, tool_now = o[0:3], o[o_tool:o_tool + 3]
+            while next_i < N and t_s[next_i] <= tnow + 1e-12:
+                # actual state interpolated linearly between the steps around the sample time
                 t0p, p0, tool0 = prev
-                a = (rec.t[next_i] - t0p) / (tnow - t0p)
-                base_err[next_i] = p0 + a * (s.p - p0) - rec.base_position[next_i]
-                tool_err[next_i] = tool0 + a * (s.tool_position - tool0) - rec.tool_position[next_i]
+                a = (t_s[next_i] - t0p) / (tnow - t0p)
+                ps, ts = P_s[next_i], Tool_s[next_i]
+                base_err[next_i] = [p0[d] + a * (p_now[d] - p0[d]) - ps[d] for d in range(3)]
+                tool_err[next_i] = [tool0[d] + a * (tool_now[d] - tool0[d]) - ts[d] for d in range(3)]
                 sat[next_i] = saturated
                 next_i += 1
-            prev = (tnow, s.p, s.tool_position)
+            prev = (tnow, p_now, tool_now)
             if progress is not None and n % 250 == 0 and n >= 0:
                 progress(tnow / max(t_end, 1e-9))
-            if not (abs(ep[0]) + abs(ep[1]) + abs(ep[2]) < 50.0):   # also catches NaN
+            if not (abs(ep0) + abs(ep1) + abs(ep2) < 50.0):   # also catches NaN
                 raise VerifyError(f"{mcap_path}: the co-simulation diverged at t = {tnow:.2f} s "
-                                  f"(base error {np.linalg.norm(ep):.1f} m)")
+                                  f"(base error {math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2):.1f} m)")
     wall = time.perf_counter() - wall0
     tool_rms, tool_max = _stats(tool_err)
     base_rms, base_max = _stats(base_err)

@@ -7,7 +7,9 @@
         s = sim.state()                                 # PlantState
 
 `step` costs two FMI calls (fmi2SetReal of all inputs, fmi2DoStep) through preallocated ctypes
-buffers, `state` one fmi2GetReal of every output. Variable names: see `amplan.plant.variables`.
+buffers, `state` one fmi2GetReal of every output. Hot loops on Python floats (amplan verify) use
+`sim.fast_io(fields)` instead: step and read back chosen outputs as a list in one Python call.
+Variable names: see `amplan.plant.variables`.
 """
 from __future__ import annotations
 
@@ -325,6 +327,12 @@ class PlantSim:
         """PlantState field name → slice of `read_outputs()`."""
         return dict(self._out_slices)
 
+    def fast_io(self, fields: Sequence[str]) -> FastIO:
+        """Hot-loop access to this instance: a `FastIO` whose `step(dt, inputs)` sets every input,
+        advances and reads back only the named PlantState `fields` (e.g. "p", "quat", "tool_position";
+        not the energies) as one list of Python floats. See `FastIO`."""
+        return FastIO(self, fields)
+
     def get(self, *names: str) -> np.ndarray:
         """Values of the named variables (any causality), shape (len(names),)."""
         try:
@@ -388,3 +396,83 @@ class PlantSim:
             self.close()
         except Exception:
             pass
+
+
+class FastIO:
+    """step + read of a running PlantSim for loops that work on Python floats (amplan verify).
+
+    `step(dt, inputs)`: fmi2SetReal of all inputs (a sequence of n_rotors + k floats: the rotor
+    thrust commands, then the joint efforts), fmi2DoStep over dt, fmi2GetReal of the chosen
+    outputs; returns them as a new list of floats, `slices[field]` indexes it. `read()`: the same
+    outputs without stepping. The same FMI calls as PlantSim.step + read_outputs, made on the
+    shared library's functions directly (ctypes, argument types set once, preallocated buffers)
+    rather than through FMPy's per-call wrappers, and reading back only the outputs asked for:
+    ~10 µs less per step, the FMU computes the same numbers. Failures raise PlantError with the
+    FMU's log, as PlantSim's methods do.
+    """
+
+    def __init__(self, sim: PlantSim, fields: Sequence[str]):
+        from fmpy.fmi1 import FMICallException
+
+        self._sim = sim
+        self._exc = FMICallException
+        names: list[str] = []
+        self.slices: dict[str, slice] = {}
+        for fld in fields:
+            if fld not in _ARRAYS:
+                raise PlantError(f"FastIO: unknown output field {fld!r} (expected some of "
+                                 f"{', '.join(_ARRAYS)})")
+            n = sim._count(_ARRAYS[fld])
+            self.slices[fld] = slice(len(names), len(names) + n)
+            names += sim._names(_ARRAYS[fld], n)
+        self._nin = len(sim._in)
+        self._vr_out = (ctypes.c_uint * len(names))(*[sim.vr[n] for n in names])
+        self._nout = len(names)
+        self._out = (ctypes.c_double * len(names))()
+        # fresh function objects from the library (dll[name], not FMPy's cached dll.name, whose
+        # argtypes FMPy owns); fmi2Component is a void pointer, value buffers are passed as is
+        dll = sim.fmu.dll
+        vp, sz, st = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int
+        self._set = dll["fmi2SetReal"]
+        self._set.argtypes, self._set.restype = [vp, vp, sz, vp], st
+        self._get = dll["fmi2GetReal"]
+        self._get.argtypes, self._get.restype = [vp, vp, sz, vp], st
+        self._do = dll["fmi2DoStep"]
+        self._do.argtypes, self._do.restype = [vp, ctypes.c_double, ctypes.c_double, st], st
+
+    def _component(self):
+        fmu = self._sim._fmu
+        if fmu is None:
+            raise PlantError(f"{self._sim.path.name}: the FMU instance is closed")
+        return fmu.component
+
+    def _check(self, what: str, status: int) -> None:
+        if status > 1:  # worse than fmi2Warning, as FMPy's wrappers check
+            raise self._sim._fail(what, self._exc(function=what, status=status))
+
+    def read(self) -> list[float]:
+        """The chosen outputs now (one fmi2GetReal)."""
+        sim = self._sim
+        if sim._messages:
+            sim._messages.clear()
+        self._check("fmi2GetReal", self._get(self._component(), self._vr_out, self._nout, self._out))
+        return self._out[:]
+
+    def step(self, dt: float, inputs: Sequence[float]) -> list[float]:
+        """Set all inputs, advance dt seconds, return the chosen outputs (see the class doc)."""
+        sim = self._sim
+        c = self._component()
+        buf = sim._in
+        try:
+            buf[:] = inputs
+        except (ValueError, TypeError):
+            raise PlantError(f"{sim.path.name}: inputs need {sim.n_rotors} rotor thrusts and "
+                             f"{sim.k} joint efforts ({self._nin} values), got "
+                             f"{len(inputs)}") from None
+        if sim._messages:
+            sim._messages.clear()
+        self._check("fmi2SetReal", self._set(c, sim._vr_in, self._nin, buf))
+        self._check("fmi2DoStep", self._do(c, sim.t, dt, 1))
+        sim.t += dt
+        self._check("fmi2GetReal", self._get(c, self._vr_out, self._nout, self._out))
+        return self._out[:]
