@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import TOL, Evaluation, Margin, SegmentConstraints, control_samples, path_jets
+from .constraints import (KINEMATIC, TOL, Evaluation, Margin, SegmentConstraints, control_samples,
+                          path_jets)
 from .errors import InfeasibleError
 from .poly import PiecewisePath
 from .vehicle.description import G
@@ -260,18 +261,21 @@ class _Search:
                 self.cache[(round(T, 9), 1, True)] = base
             elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
                 self.partial[(round(T, 9), 1, False)] = ("split", ev, base, pk)
-            if not (base.feasible and ev.feasible) or short:
-                return base if not base.feasible else ev
+            if not base.feasible:
+                return self._kin_known(T, density, base, False)
+            if not ev.feasible or short:
+                return self._kin_known(T, density, ev, short)
             flags = refine_intervals(base.profile, n)
             self.periods[round(T, 9)] = flags
             more = flags & ~pred
             if not more.any():
-                return ev
+                return self._kin_known(T, density, ev, True)
             s = _inside(s_all, s_c, more)
         else:
             base = self.eval(T, 1, with_inputs)
             if not base.feasible:
-                return base  # a control-rate sample already violates: so does the dense check
+                # a control-rate sample already violates: so does the dense check
+                return self._kin_known(T, density, base, False)
             if base.profile is None or short:
                 s, base = s_all, None
             else:
@@ -279,12 +283,25 @@ class _Search:
                 self.periods[round(T, 9)] = flags
                 s = _inside(s_all, s_c, flags)
                 if s.size == 0:
-                    return base
+                    return self._kin_known(T, density, base, True)
             ev = base
         extra, pk = self.sc.screen(self.path, T, s)
         if with_inputs and extra.feasible:
             extra = self.sc.finish(extra, pk, with_inputs=True)
-        return extra if ev is None else _merge(ev, extra)
+        return self._kin_known(T, density, extra if ev is None else _merge(ev, extra), True)
+
+    def _kin_known(self, T: float, density: int, ev: Evaluation, complete: bool) -> Evaluation:
+        """Returns ev, a dense check at T; what it says about the kinematic constraints alone
+        is cached too when it settles them: a kinematic violation at any sample, or a check
+        that looked at every sample the kinematic one would (`complete`: the periods the full
+        margins call for include those the kinematic ones do). The searches then know that
+        an input limit, not a kinematic one, fails there."""
+        key = (round(T, 9), density, False)
+        if key not in self.cache:
+            kin = {n: m for n, m in ev.margins.items() if n in KINEMATIC}
+            if complete or any(m.value < -TOL for m in kin.values()):
+                self.cache[key] = Evaluation(ev.T, ev.t, kin, None)
+        return ev
 
     def _predicted_periods(self, T: float, n: int) -> np.ndarray | None:
         """The control periods (n − 1,) a dense check at T will likely look inside: those of
@@ -420,19 +437,30 @@ class _Search:
         return hi
 
     def grow_until(self, T: float, density: int, with_inputs: bool = True,
-                   fine: bool = False, first: float | None = None) -> float | None:
+                   fine: bool = False, first: float | None = None,
+                   inputs_first: bool = False) -> float | None:
         """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The first three
         steps go to the root estimate (the secant through the last two trials, else the scaling
         guess, see `guess`); then the growth is ×1.5 per step, or with `fine` +1, +2, +4 … ms
-        (a violation between samples needs only a little)."""
+        (a violation between samples needs only a little).
+
+        inputs_first (a kinematic search, with_inputs False): at the first kinematically
+        feasible trial the inputs are checked too; when an input limit fails there, that trial
+        is returned without the kinematic boundary below it (the full boundary lies above)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
         start = ms
+
+        def found(lo: int, hi: int) -> float:
+            if inputs_first and not self.ok(hi * MS, density, True):
+                return hi * MS
+            return self.smallest_ms(lo, hi, density, with_inputs) * MS
+
         if first is not None and math.isfinite(first) and math.floor(first / MS) > ms:
             # a first trial above T (an estimate of where the limits bind): feasible there, the
             # boundary is searched in (T − 1 ms, first]; infeasible, the growth goes on from it
             start = min(int(math.floor(first / MS)), int(T_MAX / MS))
             if self.ok(start * MS, density, with_inputs):
-                return self.smallest_ms(ms - 1, start, density, with_inputs) * MS
+                return found(ms - 1, start)
         elif self.ok(ms * MS, density, with_inputs):
             return ms * MS
         lo, step, top, n = start, 1, int(T_MAX / MS), 0
@@ -452,7 +480,7 @@ class _Search:
             hi = min(hi, top)
             n += 1
             if self.ok(hi * MS, density, with_inputs):
-                return self.smallest_ms(lo, hi, density, with_inputs) * MS
+                return found(lo, hi)
             pts.append(self._point(hi, density, with_inputs))
             lo, step = hi, step * 2
         return None
@@ -548,7 +576,8 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     # then holds by construction.
     d = DENSE if max(T_ps, T_rate) * rate_hz < REFINE_MIN_PERIODS else 1
     # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
-    T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate)
+    T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate,
+                              inputs_first=True)
     if T_kin is None:
         raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
     # ... then grown until every constraint holds (dense sampling)
