@@ -575,9 +575,11 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     # much as the control-rate ones (call overhead), they include them, and the dense re-check
     # then holds by construction.
     d = DENSE if max(T_ps, T_rate) * rate_hz < REFINE_MIN_PERIODS else 1
-    # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ...
+    # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ... (on a
+    # short segment the inputs are looked at from the first kinematically feasible trial: short,
+    # aggressive moves are often bound by body torque, and there a check costs about the same)
     T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate,
-                              inputs_first=True)
+                              inputs_first=d == DENSE)
     if T_kin is None:
         raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
     # ... then grown until every constraint holds (dense sampling)
@@ -619,15 +621,15 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
 
 
 def _binding(search: _Search, T: float, ev: Evaluation) -> str:
-    """The constraint violated just below T (control rate, else dense); else the smallest margin.
-
-    Only when the search looked at T − 1 ms (T is a boundary it found): a presolve duration
-    taken from the closed-form bound, feasible at once, has no violation just below it."""
+    """The constraint that T − 1 ms violates (what limits T): the most violated one of an
+    evaluation there that the search already made (control rate first, then dense; each is
+    a violation at a dense sample, as the dense samples include the control-rate ones); else
+    (a presolve duration from the closed-form bound, feasible at once) the smallest margin."""
     below_key = round(T - MS, 9)
-    if T > MS and any(k[0] == below_key for k in search.cache):
+    if T > MS:
         for density in (1, DENSE):
-            below = search.eval(T - MS, density)
-            bad = below.violations()
-            if bad:
-                return min(bad, key=lambda n: below.margins[n].value)
+            for with_inputs in (True, False):
+                below = search.cache.get((below_key, density, with_inputs))
+                if below is not None and not below.feasible:
+                    return min(below.violations(), key=lambda n: below.margins[n].value)
     return ev.binding

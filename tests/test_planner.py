@@ -401,11 +401,11 @@ def test_optimal_duration_is_binding_at_one_millisecond(planned):
         assert at.feasible, (seg.name, at.violations())
         dense = sc.evaluate(seg.path, T, control_samples(T, m.rate_hz, 10))
         assert dense.feasible, (seg.name, dense.violations())
-        below = sc.evaluate(seg.path, T - MS, control_samples(T - MS, m.rate_hz))
+        # T − 1 ms violates something on the dense samples (which include the control-rate
+        # ones), and the reported binding constraint is one of those violations
+        below = sc.evaluate(seg.path, T - MS, np.union1d(control_samples(T - MS, m.rate_hz, 10),
+                                                         np.linspace(0.0, 1.0, 41)))
         bad = below.violations()
-        if not bad:  # T was grown by the planner's 10× dense re-check: then that one fails
-            below = sc.evaluate(seg.path, T - MS, control_samples(T - MS, m.rate_hz, 10))
-            bad = below.violations()
         assert bad, f"{seg.name}: T − 1 ms = {T - MS:.3f} s violates nothing"
         assert seg.binding in bad
 
