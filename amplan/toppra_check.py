@@ -53,11 +53,17 @@ def _path_class():
     return FlatPath
 
 
-# Caps on ṡ and |s̈| keep TOPPRA's LPs bounded where the path derivatives vanish (hover ends).
-# They can cost at most 1/SD_MAX + 2·SD_MAX/SDD_MAX seconds, subtracted from the bound.
-SD_MAX = 1.0e3   # 1/s
-SDD_MAX = 1.0e6  # 1/s²
-CAP_COST = 1.0 / SD_MAX + 2.0 * SD_MAX / SDD_MAX
+# Caps (ṡ_max 1/s, |s̈|_max 1/s²) keep TOPPRA's LPs bounded where the path derivatives vanish
+# (hover ends). They can cost at most 1/ṡ_max + 2·ṡ_max/|s̈|_max seconds, subtracted from the
+# bound. The later pairs are tried when TOPPRA fails with the first: on a path whose CoM
+# barely moves (a gripper-only segment, |p'_ec| ~ 1e-3 m) the thrust and tilt rows
+# p'·s̈ + p''·ṡ² with s̈ up to 1e6 are too badly scaled for its LP ("controllable set can't be
+# computed"), and a smaller s̈ cap (still far above any flyable s̈ ~ 1/T²) is not.
+CAPS = ((1.0e3, 1.0e6), (1.0e3, 1.0e5), (1.0e2, 1.0e4))
+
+
+def cap_cost(sd_max: float, sdd_max: float) -> float:
+    return 1.0 / sd_max + 2.0 * sd_max / sdd_max
 
 
 def _directions(n: int = 64) -> np.ndarray:
@@ -87,7 +93,8 @@ def _linear_constraint(params):
     return _Linear()
 
 
-def _cone_constraint(thrust_max_acc: float, kappa: float, n_dirs: int = 64, n_circle: int = 32):
+def _cone_constraint(thrust_max_acc: float, kappa: float, n_dirs: int = 64, n_circle: int = 32,
+                     caps: tuple[float, float] = CAPS[0]):
     """Outer polyhedral relaxation of the thrust ball ‖p̈_ec + g e3‖ ≤ F/m and of the tilt cone
     ‖A_xy‖ ≤ κ A_z (A = p̈_ec + g e3) as a TOPPRA canonical linear constraint:
     rows n·(p' u + p'' x + g e3) ≤ h, u = s̈, x = ṡ². Every row is implied by the exact cone, so
@@ -102,14 +109,15 @@ def _cone_constraint(thrust_max_acc: float, kappa: float, n_dirs: int = 64, n_ci
         d1 = path(gridpoints, 1)[:, :3]
         d2 = path(gridpoints, 2)[:, :3]
         c = np.tile([0.0, 0.0, G], (len(gridpoints), 1))
-        xbound = np.tile([0.0, SD_MAX ** 2], (len(gridpoints), 1))
-        ubound = np.tile([-SDD_MAX, SDD_MAX], (len(gridpoints), 1))
+        xbound = np.tile([0.0, caps[0] ** 2], (len(gridpoints), 1))
+        ubound = np.tile([-caps[1], caps[1]], (len(gridpoints), 1))
         return d1, d2, c, F, h, ubound, xbound
 
     return _linear_constraint(params)
 
 
-def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float):
+def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float,
+                              sd_max: float = CAPS[0][0]):
     """The base-velocity relaxation (module docstring) as a TOPPRA bound on x = ṡ² per grid point."""
     def params(path, gridpoints):
         d1 = path(gridpoints, 1)
@@ -126,7 +134,7 @@ def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float
         num = v_max[None, :] + w_norm * cn[:, None]
         with np.errstate(divide="ignore"):
             sd = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), np.inf)
-        x_max = np.minimum(np.min(sd, axis=1) ** 2, SD_MAX ** 2)
+        x_max = np.minimum(np.min(sd, axis=1) ** 2, sd_max ** 2)
         xbound = np.column_stack([np.zeros(len(gridpoints)), x_max])
         return None, None, None, None, None, None, xbound
 
@@ -139,7 +147,6 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
 
     limits: the mission's Limits; with them the yaw-rate and base-velocity relaxations are added
     (module docstring), without them only thrust, tilt and joint velocities (as before)."""
-    import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
@@ -155,12 +162,23 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
         t = float(limits.tilt)
         yaw_rate = (w[1] * math.sin(t) + w[2]) / math.cos(t)
         vlim[3] = (-yaw_rate, yaw_rate)
-    cons = [constraint.JointVelocityConstraint(vlim),
-            _cone_constraint(float(vm.f_max.sum()) / vm.m_t, math.tan(math.acos(math.cos(tilt) ** 2)))]
-    if limits is not None:
-        cons.append(_base_velocity_constraint(vm, np.asarray(limits.base_velocity, dtype=float),
-                                              float(np.linalg.norm(limits.body_rate))))
     grid = np.unique(np.concatenate([np.linspace(0, 1, gridpoints), path.breaks]))
+    for caps in CAPS:
+        cons = [constraint.JointVelocityConstraint(vlim),
+                _cone_constraint(float(vm.f_max.sum()) / vm.m_t,
+                                 math.tan(math.acos(math.cos(tilt) ** 2)), caps=caps)]
+        if limits is not None:
+            cons.append(_base_velocity_constraint(vm, np.asarray(limits.base_velocity, dtype=float),
+                                                  float(np.linalg.norm(limits.body_rate)), caps[0]))
+        T = _solve(algo, cons, fp, grid)
+        if T is not None:
+            return max(0.0, T - cap_cost(*caps))
+        log.debug("TOPPRA failed with caps %s", caps)
+    return None
+
+
+def _solve(algo, cons, fp, grid) -> float | None:
+    """TOPPRA's duration (s) on the grid, None when it fails."""
     try:
         inst = algo.TOPPRA(cons, fp, gridpoints=grid, solver_wrapper="seidel")
         _, sd, _ = inst.compute_parameterization(0.0, 0.0)
@@ -175,4 +193,4 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
     den = sd[:-1] + sd[1:]
     if np.any(den <= 0):
         return None
-    return max(0.0, float(np.sum(2.0 * np.diff(grid) / den)) - CAP_COST)
+    return float(np.sum(2.0 * np.diff(grid) / den))

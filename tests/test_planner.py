@@ -737,3 +737,21 @@ def test_refine_intervals_finds_a_dip_between_samples():
     assert not refine_intervals({"flat": np.full(41, 0.3)}, 41).any()
     # a joint held at its limit (the gripper): margin 0 throughout, nothing between samples
     assert not refine_intervals({"held": np.full(41, 0.0)}, 41).any()
+
+
+def test_toppra_bound_on_gripper_only_segments():
+    """TOPPRA's LP fails on a path whose CoM barely moves (only the finger) with the default
+    s̈ cap; the retry with a smaller cap gives a bound between the finger's travel at its
+    velocity limit (minus the caps' cost) and the planner's duration."""
+    from amplan.toppra_check import CAPS, cap_cost, toppra_duration
+
+    m = load_missions(ROOT / "tasks" / "pick_place_3dof.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    vm = VehicleModel(m.vehicle)
+    segs = [s for s in res.segments if "/gripper_" in s.name]
+    assert len(segs) == 2
+    for s in segs:
+        T_tp = toppra_duration(vm, s.path, m.limits.tilt, limits=m.limits)
+        travel = float(np.max(np.abs(s.end.eta - s.start.eta) / vm.eta_vel))
+        assert T_tp is not None
+        assert travel - max(cap_cost(*c) for c in CAPS) <= T_tp <= travel <= s.T
