@@ -188,7 +188,11 @@ class _Search:
     def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float):
         self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
         self.cache: dict[tuple, Evaluation] = {}
-        self.partial: dict[tuple, object] = {}  # stage-1 states awaiting completion
+        self.partial: dict[tuple, object] = {}  # control-rate stage-1 states awaiting completion
+        # control samples screened together with dense ones (`_dense`): T → (ev, base, pk)
+        self.joint: dict[float, tuple] = {}
+        # kinematic-only dense checks awaiting completion: T → (periods, ev, base, pk)
+        self.dense_kin: dict[float, tuple] = {}
         self.periods: dict[float, np.ndarray] = {}  # T → periods its dense check looked inside
 
     def eval(self, T: float, density: int = 1, with_inputs: bool = True) -> Evaluation:
@@ -208,9 +212,9 @@ class _Search:
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
                 pk = self.partial.pop(kin_key, None)
-                if isinstance(pk, tuple):  # screened together with dense samples (`_dense`)
-                    _, e_all, e_head, p_all = pk
-                    ev = self.sc.finish_split(e_all, e_head, p_all, with_inputs=True)[1]
+                joint = self.joint.pop(round(T, 9), None)
+                if joint is not None:  # screened together with dense samples (`_dense`)
+                    ev = self.sc.finish_split(*joint, with_inputs=True)[1]
                 else:
                     if pk is None:  # not kept: once more
                         ev, pk = self.sc.screen(self.path, T,
@@ -246,8 +250,8 @@ class _Search:
             pred = np.ones(n - 1, dtype=bool) if short else self._predicted_periods(T, n)
         self.count += 1
         if pred is not None:
-            got = self.partial.pop((round(T, 9), density, False), None)
-            if with_inputs and got is not None and got[0] == pred.tobytes():
+            got = self.dense_kin.pop(round(T, 9), None)
+            if with_inputs and got is not None and np.array_equal(got[0], pred):
                 _, ev, base, pk = got  # the kinematic-only dense check at T, to be completed
             else:
                 s_pred = _inside(s_all, s_c, pred)
@@ -255,12 +259,12 @@ class _Search:
                                                     np.concatenate([s_c, s_pred]), n)
                 self.cache.setdefault((round(T, 9), 1, False), base)
                 if not with_inputs:
-                    self.partial[(round(T, 9), density, False)] = (pred.tobytes(), ev, base, pk)
+                    self.dense_kin[round(T, 9)] = (pred, ev, base, pk)
             if with_inputs and base.feasible and ev.feasible:
                 ev, base = self.sc.finish_split(ev, base, pk, with_inputs=True)
                 self.cache[(round(T, 9), 1, True)] = base
             elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
-                self.partial[(round(T, 9), 1, False)] = ("split", ev, base, pk)
+                self.joint[round(T, 9)] = (ev, base, pk)
             if not base.feasible:
                 return self._kin_known(T, density, base, False)
             if not ev.feasible or short:
