@@ -15,10 +15,12 @@ import numpy as np
 from scipy.special import comb
 
 from .errors import SingularityError
+from .native import flatmap
 from .flatness import (FlatJets, FlatKinematics, PartialKinematics, complete, inputs,
                        partial_kinematics)
 from .mission.types import Box, Limits
 from .poly import PiecewisePath, diff_matrix
+from .vehicle.description import G
 from .vehicle.model import VehicleModel
 
 NAMES = ("corridor", "joint_position", "tilt", "base_velocity", "body_rate", "joint_velocity",
@@ -164,7 +166,11 @@ class SegmentConstraints:
     """Constraint set of one segment: vehicle limits, mission limits and the corridor boxes
     (untightened, in E; one per path piece) that the base's d_am ellipsoid must stay inside."""
 
-    def __init__(self, vm: VehicleModel, limits: Limits, boxes: tuple[Box, ...] | None):
+    def __init__(self, vm: VehicleModel, limits: Limits, boxes: tuple[Box, ...] | None,
+                 backend: str | None = None):
+        """backend: "native" (the compiled map, amplan.native.flatmap), "numpy" (the
+        reference; the only one whose evaluations carry `kin`), or None: native when it is
+        available."""
         self.vm, self.limits, self.boxes = vm, limits, boxes
         d = vm.desc
         self.f_max = vm.f_max
@@ -175,6 +181,31 @@ class SegmentConstraints:
             self._box_lo = np.array([b.lo for b in boxes]) + d.d_am
             self._box_hi = np.array([b.hi for b in boxes]) - d.d_am
             self._box_half = np.maximum(np.array([b.hi - b.lo for b in boxes]) / 2, 1e-9)
+        if backend not in (None, "native", "numpy"):
+            raise ValueError(f"unknown flatness-map backend {backend!r}: native or numpy")
+        lib = None if backend == "numpy" else flatmap.library()
+        if backend == "native" and lib is None:
+            raise RuntimeError(f"the compiled flatness map is unavailable: {flatmap._WHY}")
+        self.backend = "native" if lib is not None else "numpy"
+        self._native = None
+        if lib is not None:
+            self._native = flatmap.FlatMap(
+                lib, vm, limits, *((self._box_lo, self._box_hi, self._box_half)
+                                   if boxes is not None else (None, None, None)))
+            k = vm.k
+            rot = [f"rotor {i + 1} min" for i in range(len(self.f_max))] + \
+                  [f"rotor {i + 1} max" for i in range(len(self.f_max))]
+            self._kin_cols = _Columns([
+                ("corridor", _CORRIDOR if boxes is not None else None),
+                ("joint_position", ([f"{n} lower" for n in self.names] +
+                                    [f"{n} upper" for n in self.names]) if k else None),
+                ("joint_velocity", list(self.names) if k else None),
+                ("tilt", ["roll", "pitch"]), ("base_velocity", ["x", "y", "z"]),
+                ("body_rate", ["x", "y", "z"])])
+            self._inp_cols = _Columns([
+                ("rotor_thrust", rot), ("total_thrust", ["min", "max"]),
+                ("body_torque", ["x", "y", "z"]),
+                ("joint_torque", list(self.names) if k else None)])
 
     def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
                  with_inputs: bool = True) -> Evaluation:
@@ -190,23 +221,40 @@ class SegmentConstraints:
     def screen_split(self, path: PiecewisePath, T: float, s: np.ndarray, head: int | None):
         """`screen` over s, and (head not None) also the Evaluation of its first `head`
         samples alone, from the same flatness-map call: (ev, ev_head | None, partial)."""
-        jets = FlatJets(s * T, *path_jets(path, s, T))
+        s = np.ascontiguousarray(s, dtype=float)
+        t = s * T
         try:
-            pk = partial_kinematics(self.vm, jets)
+            if self._native is not None:
+                values, pk = self._native_stage1(path, T, s, t)
+            else:
+                pk = partial_kinematics(self.vm, FlatJets(t, *path_jets(path, s, T)))
+                values = self._kinematic_values(path, s, pk)
         except SingularityError as e:
-            i = int(np.argmin(np.abs(jets.t - (e.t or 0.0))))
+            i = int(np.argmin(np.abs(t - (e.t or 0.0))))
             bad = {"tilt": Margin(-np.inf, i, e.detail), "total_thrust": Margin(-np.inf, i, e.detail)}
-            ev = Evaluation(T, jets.t, bad, None)
+            ev = Evaluation(T, t, bad, None)
             if head is None:
                 return ev, None, None
-            t_head = jets.t[:head]
+            t_head = t[:head]
             bad_h = ({n: Margin(-np.inf, i, e.detail) for n in bad} if i < head else
                      self.screen_split(path, T, s[:head], None)[0].margins)
             return ev, Evaluation(T, t_head, bad_h, None), None
-        values = self._kinematic_values(path, s, pk)
-        ev = _evaluation(T, jets.t, values, None, None)
-        ev_h = None if head is None else _evaluation(T, jets.t, values, None, head)
+        ev = _evaluation(T, t, values, None, None)
+        ev_h = None if head is None else _evaluation(T, t, values, None, head)
         return ev, ev_h, pk
+
+    def _native_stage1(self, path: PiecewisePath, T: float, s: np.ndarray, t: np.ndarray):
+        """The kinematic value table from the compiled map, and what `finish` needs."""
+        X = _stacked_ctrl(path, 5)
+        breaks = _breaks(path)
+        code, bad, jets, kin, _ = self._native.run(X, breaks, s, T, 1)
+        if code == flatmap.NON_FINITE:
+            raise SingularityError("non-finite flat outputs", float(t[bad]), "NaN or inf in σ-jets")
+        if code == flatmap.FREE_FALL:
+            a = jets[bad, 2 * self._native.n_out + 2] + G
+            raise SingularityError("free fall / tilt ≥ π/2", float(t[bad]),
+                                   f"p̈_z + g = {a:.4g} m/s² ≤ 0: the thrust cannot point up")
+        return _Table(kin, self._kin_cols), _NativePartial(X, breaks, s, T, jets)
 
     def finish(self, ev: Evaluation, pk: PartialKinematics | None,
                with_inputs: bool = True) -> Evaluation:
@@ -218,8 +266,15 @@ class SegmentConstraints:
         """`finish` of a `screen_split` result: (ev, ev_head | None), both completed."""
         if pk is None:
             return ev, ev_head
-        kin = complete(pk)
-        values = self._input_values(kin) if with_inputs else {}
+        if isinstance(pk, _NativePartial):
+            kin = None
+            values = {}
+            if with_inputs:
+                inp = self._native.run(pk.X, pk.breaks, pk.s, pk.T, 2 | 4, pk.jets)[4]
+                values = _Table(inp, self._inp_cols)
+        else:
+            kin = complete(pk)
+            values = self._input_values(kin) if with_inputs else {}
         out = _extend(ev, values, kin, None)
         return out, (None if ev_head is None else _extend(ev_head, values, None, len(ev_head.t)))
 
@@ -271,9 +326,91 @@ class SegmentConstraints:
         return v
 
 
-def _margins(values: dict, head: int | None, prof: dict | None) -> dict[str, Margin]:
-    """Margins (and per-sample profiles into prof) of a value table, over its first `head`
-    rows (None: all)."""
+_CORRIDOR = ["x lower", "y lower", "z lower", "x upper", "y upper", "z upper"]
+
+
+@dataclass(frozen=True, eq=False)
+class _NativePartial:
+    """What `finish` needs of a compiled stage-1 call: the path's arrays, s, T and the jets."""
+
+    X: np.ndarray
+    breaks: np.ndarray
+    s: np.ndarray
+    T: float
+    jets: np.ndarray
+
+
+class _Columns:
+    """The constraint groups of a compiled table (flatmap.c): per constraint its columns and
+    component labels, in table order; a constraint that does not apply has no columns."""
+
+    def __init__(self, spec: list[tuple[str, list[str] | None]]):
+        self.names = [n for n, _ in spec]
+        self.present = [(n, labels) for n, labels in spec if labels is not None]
+        sizes = [len(labels) for _, labels in self.present]
+        self.starts = np.cumsum([0] + sizes[:-1]).astype(np.intp)
+        width = int(sum(sizes))
+        self.outside = np.ones((len(sizes), width), dtype=bool)  # True off the group's columns
+        for g, (a, n) in enumerate(zip(self.starts, sizes)):
+            self.outside[g, a:a + n] = False
+
+
+class _Table:
+    """A compiled value table with its column groups: what `_margins` reads instead of a
+    value dict, in a few array operations for all constraints at once."""
+
+    __slots__ = ("table", "cols")
+
+    def __init__(self, table: np.ndarray, cols: _Columns):
+        self.table, self.cols = table, cols
+
+    def split(self) -> dict:
+        """As a value dict (`_kinematic_values`' format)."""
+        out, c = {}, 0
+        present = dict(self.cols.present)
+        for name in self.cols.names:
+            labels = present.get(name)
+            if labels is None:
+                out[name] = None
+            else:
+                out[name] = (self.table[:, c:c + len(labels)], labels)
+                c += len(labels)
+        return out
+
+    def margins(self, head: int | None, prof: dict | None) -> dict[str, Margin]:
+        """`_margins` of the table (the same values, samples and labels as of `split()`)."""
+        cols = self.cols
+        tab = self.table if head is None else self.table[:head]
+        out = {n: Margin(np.inf, 0, "") for n in cols.names}
+        if not cols.present or tab.shape[0] == 0:
+            return out
+        rows = np.minimum.reduceat(tab, cols.starts, axis=1)      # (N, G) per-sample minima
+        worst = np.argmin(rows, axis=0)                            # (G,) worst sample per group
+        at = np.where(cols.outside, np.inf, tab[worst])            # (G, width): its row
+        comp = np.argmin(at, axis=1)
+        vals = at[np.arange(len(comp)), comp]
+        for g, (name, labels) in enumerate(cols.present):
+            if prof is not None:
+                prof[name] = rows[:, g]
+            out[name] = Margin(float(vals[g]), int(worst[g]), labels[comp[g] - cols.starts[g]])
+        return out
+
+
+_BREAKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _breaks(path: PiecewisePath) -> np.ndarray:
+    got = _BREAKS.get(path)
+    if got is None:
+        got = _BREAKS[path] = np.ascontiguousarray(path.breaks, dtype=float)
+    return got
+
+
+def _margins(values, head: int | None, prof: dict | None) -> dict[str, Margin]:
+    """Margins (and per-sample profiles into prof) of a value dict or compiled `_Table`, over
+    its first `head` rows (None: all)."""
+    if isinstance(values, _Table):
+        return values.margins(head, prof)
     out = {}
     for name, got in values.items():
         if got is None:

@@ -198,7 +198,8 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, draw
         vm = VehicleModel(m.vehicle)
         for s in res.segments:  # independently: every dense sample, not only the refined ones
             if s.path is not None:
-                sc = SegmentConstraints(vm, m.limits, s.boxes or None)
+                # the numpy reference: independent of the compiled map the search used
+                sc = SegmentConstraints(vm, m.limits, s.boxes or None, backend="numpy")
                 dense = np.union1d(control_samples(s.T, m.rate_hz, DENSE),
                                    np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
                 full = sc.evaluate(s.path, s.T, dense)

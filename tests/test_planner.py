@@ -396,7 +396,7 @@ def test_optimal_duration_is_binding_at_one_millisecond(planned):
     for seg in _moving(res):
         T = seg.T
         assert abs(T / MS - round(T / MS)) < 1e-6  # 1 ms resolution
-        sc = SegmentConstraints(vm, m.limits, seg.boxes)
+        sc = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy")  # the reference
         at = sc.evaluate(seg.path, T, control_samples(T, m.rate_hz))
         assert at.feasible, (seg.name, at.violations())
         dense = sc.evaluate(seg.path, T, control_samples(T, m.rate_hz, 10))
@@ -460,7 +460,8 @@ def test_corridor_box_sequence_is_respected_at_dense_samples(planned):
     assert not np.all(inside(line, 0) | inside(line, 1))
     # 100× control rate: the base stays in its piece's box (shrunk by d_am) ...
     s = control_samples(seg.T, m.rate_hz, 100)
-    kin = SegmentConstraints(vm, m.limits, seg.boxes).evaluate(seg.path, seg.T, s, False).kin
+    kin = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy").evaluate(
+        seg.path, seg.T, s, False).kin
     piece = seg.path.piece_of(s)
     assert np.all(inside(kin.p[piece == 0], 0)) and np.all(inside(kin.p[piece == 1], 1))
     # ... and passes through the boxes in order: A only → A ∩ B → B only, never back
@@ -498,7 +499,8 @@ waypoints:
     vm = VehicleModel(m.vehicle)
     seg = res.segments[0]
     s = control_samples(seg.T, m.rate_hz, 100)
-    ev = SegmentConstraints(vm, m.limits, seg.boxes).evaluate(seg.path, seg.T, s, False)
+    ev = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy").evaluate(seg.path, seg.T, s,
+                                                                          False)
     assert ev.margins["corridor"].value >= 0, ev.margins["corridor"]
     # the corridor is a position constraint: the base at hover (T → ∞) is inside too, so a
     # conservative tightening never makes it what limits T
