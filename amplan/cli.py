@@ -42,8 +42,10 @@ def main(verbose: int, quiet: bool) -> None:
     """
     level = logging.ERROR if quiet else [logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    for noisy in ("cvxpy", "toppra", "matplotlib"):
+    for noisy in ("cvxpy", "matplotlib"):
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
+    # TOPPRA's own warnings are its numerical retries (amplan reports a failed cross-check)
+    logging.getLogger("toppra").setLevel(logging.DEBUG if verbose >= 2 else logging.ERROR)
 
 
 def _load_all(paths: tuple[str, ...]):

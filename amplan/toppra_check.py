@@ -27,7 +27,9 @@ from .vehicle.description import G
 from .vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
-logging.getLogger("toppra").setLevel(logging.WARNING)
+# TOPPRA logs its own numerical retries as warnings ("x[198] reduced from …"): noise to a user,
+# since a failed cross-check is retried with smaller caps and reported once (toppra_duration)
+logging.getLogger("toppra").setLevel(logging.ERROR)
 
 
 def _path_class():
@@ -174,6 +176,7 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
         if T is not None:
             return max(0.0, T - cap_cost(*caps))
         log.debug("TOPPRA failed with caps %s", caps)
+    log.warning("TOPPRA found no parametrization of this path (the cross-check is skipped)")
     return None
 
 
@@ -183,7 +186,7 @@ def _solve(algo, cons, fp, grid) -> float | None:
         inst = algo.TOPPRA(cons, fp, gridpoints=grid, solver_wrapper="seidel")
         _, sd, _ = inst.compute_parameterization(0.0, 0.0)
     except Exception as e:  # toppra raises assorted errors on degenerate paths
-        log.warning("TOPPRA failed: %s", e)
+        log.debug("TOPPRA failed: %s", e)
         return None
     if sd is None or not np.all(np.isfinite(sd)):
         return None

@@ -9,6 +9,9 @@ in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial 
 temporal (the temporal stage includes the 10× dense re-check).
 
     .venv/bin/python benchmarks/bench_planning.py [--repeats N]
+
+`numpy_reference` runs the same in a subprocess with the numpy flatness map (the reference the
+compiled one is tested against) for the speed-up and a check that T and bindings are equal.
 """
 from __future__ import annotations
 
@@ -79,7 +82,31 @@ def run(repeats: int = 5) -> dict:
                       "T_presolve": r["presolve_T"], "T_toppra": r.get("T_toppra"),
                       "binding": r["optimal_binding"]} for r in segs],
         "repeats": repeats,
+        "flatness_backend": flatmap_backend(),
     }
+
+
+def flatmap_backend() -> str:
+    from amplan.native import flatmap
+
+    return "native" if flatmap.available() else "numpy"
+
+
+def numpy_reference(repeats: int = 3) -> dict:
+    """plan_ms_per_segment with the numpy flatness map (AMPLAN_FLATMAP=numpy, a subprocess):
+    what the compiled map saves, on the same machine a moment later."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(os.environ, AMPLAN_FLATMAP="numpy")
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--repeats",
+                           str(repeats)], env=env, capture_output=True, text=True, check=True)
+    got = json.loads(proc.stdout)
+    assert got["flatness_backend"] == "numpy"
+    return {"plan_ms_per_segment": got["plan_ms_per_segment"],
+            "durations_equal": None, "_segments": got["segments"]}
 
 
 if __name__ == "__main__":

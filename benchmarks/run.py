@@ -42,6 +42,9 @@ def table(b: dict) -> str:
         ("plan_ms_per_segment (presolve)", _f(p["presolve"]), ""),
         ("  stages, optimal: ik / spatial / temporal",
          " / ".join(_f(p["stages_optimal"][s]) for s in ("ik", "spatial", "temporal")), ""),
+        ("  with the numpy flatness map (reference)",
+         _f(b["numpy_reference"]["plan_ms_per_segment"]["optimal"]) +
+         f" (same T and bindings: {b['numpy_reference']['durations_equal']})", ""),
         ("toppra_ms_per_segment", _f(b["toppra_ms_per_segment"]), ""),
         ("plan_over_toppra_time", _f(b["plan_over_toppra_time"]), "≤ 1.0"),
         ("duration_over_toppra median / max", f"{_f(d['median'])} / {_f(d['max'])}", "≤ 1.25"),
@@ -79,6 +82,15 @@ def main(argv=None) -> int:
                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0))}
     print("planning vs TOPPRA …", file=sys.stderr)
     b.update(bench_planning.run(repeats=rep))
+    print("planning with the numpy flatness map (reference) …", file=sys.stderr)
+    ref = bench_planning.numpy_reference(repeats=max(1, rep // 2 + 1))
+    key = lambda s: (s["mission"], s["segment"])  # noqa: E731
+    mine = {key(s): (s["T_optimal"], s["T_presolve"], s["binding"]) for s in b["segments"]}
+    theirs = {key(s): (s["T_optimal"], s["T_presolve"], s["binding"]) for s in ref.pop("_segments")}
+    ref["durations_equal"] = mine == theirs
+    ref["native_speedup"] = (ref["plan_ms_per_segment"]["optimal"]
+                             / b["plan_ms_per_segment"]["optimal"])
+    b["numpy_reference"] = ref
     print("scaling …", file=sys.stderr)
     b.update(bench_scaling.run(repeats=max(1, rep // 2 + 1)))
     print("--jobs …", file=sys.stderr)

@@ -97,6 +97,18 @@ def test_plan_writes_summary_and_exits_0(tmp_path):
     assert without_timing(d2) == without_timing(d)
 
 
+def test_plan_console_is_free_of_third_party_warnings(tmp_path):
+    """pick_place's gripper-only segments make TOPPRA retry numerically (it logs each retry as a
+    warning): a plain run shows amplan's lines only; -vv shows TOPPRA's too."""
+    mission = ROOT / "tasks" / "pick_place_3dof.yaml"
+    r = amplan("plan", mission, "-o", tmp_path / "out", "--no-verify", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert "toppra" not in r.stderr.lower() and "reduced from" not in r.stderr, r.stderr
+    r = amplan("-vv", "plan", mission, "-o", tmp_path / "out2", "--no-verify", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert "toppra" in r.stderr
+
+
 def test_plan_mode_and_no_toppra_options(tmp_path):
     mission = write(tmp_path, "tilt.yaml", TILT)
     r = amplan("plan", mission, "-o", tmp_path / "out", "--mode", "presolve", "--no-toppra", "--no-verify", "--no-plots")
