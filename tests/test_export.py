@@ -544,6 +544,59 @@ def test_same_plan_gives_byte_identical_files(camera, tmp_path):
     assert shifted.read_bytes() != camera.path.read_bytes()
 
 
+@pytest.mark.parametrize("vehicle,ff", [(CAMERA, True), (GRIPPER, True), (CAMERA, False),
+                                         ("plants/quad_boom.yaml", True)])
+def test_bulk_serialization_writes_the_reference_bytes(vehicle, ff):
+    """The writer's bulk CDR path (cdr_encode) gives the same file as serializing every message
+    with rosbags, and it is the path taken for every topic without per-sample strings."""
+    import io
+
+    from amplan.export import ros
+    from amplan.export.cdr_encode import encode_rows
+    from amplan.export.writer import _per_sample, _write_stream
+
+    plan, vm = synthetic_plan(vehicle, feedforward=ff), vehicle_model(vehicle)
+    files = []
+    for bulk in (True, False):
+        f = io.BytesIO()
+        _write_stream(f, plan, vm, START_NS, None, bulk=bulk)
+        files.append(f.getvalue())
+    assert files[0] == files[1]
+    ns, per = _per_sample(plan, vm, START_NS)
+    store = ros.typestore()
+    bulk = {t: encode_rows(store, ros.TOPIC_BY_NAME[t].msgtype,
+                           ros.message_definition(ros.TOPIC_BY_NAME[t].msgtype), obj, len(ns))
+            is not None for t, obj in per}
+    assert [t for t, ok in bulk.items() if not ok] == [ros.SEGMENT], bulk
+
+
+def test_bulk_serialization_refuses_what_it_cannot_write_exactly():
+    """Per-sample strings, or a sequence whose length changes between samples: None (the writer
+    then serializes message by message)."""
+    from amplan.export import ros
+    from amplan.export.cdr_encode import PerSample, encode_rows
+    from amplan.export.writer import _types
+
+    M, store = _types(), ros.typestore()
+    js = "sensor_msgs/msg/JointState"
+    hdr = M.Header(stamp=M.Time(sec=PerSample(np.arange(4)), nanosec=0), frame_id="base_link")
+    good = M.JointState(header=hdr, name=["a", "b"], position=PerSample(np.ones((4, 2))),
+                        velocity=np.zeros(2), effort=np.zeros(0))
+    rows = encode_rows(store, js, ros.message_definition(js), good, 4)
+    assert rows is not None and rows.shape[0] == 4
+    assert rows[3].tobytes() == bytes(store.serialize_cdr(
+        M.JointState(header=M.Header(stamp=M.Time(sec=3, nanosec=0), frame_id="base_link"),
+                     name=["a", "b"], position=np.ones(2), velocity=np.zeros(2),
+                     effort=np.zeros(0)), js))
+    ragged = M.JointState(header=hdr, name=["a", "b"], position=PerSample([np.ones(2)] * 4),
+                          velocity=np.zeros(2), effort=np.zeros(0))
+    assert encode_rows(store, js, ros.message_definition(js), ragged, 4) is None
+    text = M.String(data=PerSample(["x", "yy", "z", "w"]))
+    assert encode_rows(store, "std_msgs/msg/String",
+                       ros.message_definition("std_msgs/msg/String"), text, 4) is None
+    assert encode_rows(store, js, ros.message_definition(js), good, 5) is None  # 4 rows, not 5
+
+
 # ---------------------------------------------------------------------------------- atomic write
 
 def _no_leftovers(folder: Path, keep: set[str]) -> None:
@@ -602,7 +655,7 @@ def test_failure_while_writing_leaves_nothing(camera, tmp_path, monkeypatch):
 
     def flaky(msg, typename, *a, **kw):
         calls["n"] += 1
-        if calls["n"] > 500:  # well into the data section
+        if calls["n"] > 60:  # well into the data section (per-sample strings, after the bulk)
             raise RuntimeError("serializer exploded")
         return real(msg, typename, *a, **kw)
 
@@ -612,7 +665,7 @@ def test_failure_while_writing_leaves_nothing(camera, tmp_path, monkeypatch):
     with pytest.raises(ExportError, match=r"writing failed, nothing written: RuntimeError: "
                                           r"serializer exploded"):
         write_mcap(camera.plan, camera.vm, target)
-    assert calls["n"] == 501
+    assert calls["n"] == 61
     assert target.read_bytes() == b"previous plan"
     _no_leftovers(tmp_path, {"plan.mcap"})
     monkeypatch.undo()

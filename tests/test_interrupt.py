@@ -217,14 +217,14 @@ def test_sigterm_while_writing_an_mcap_in_process(tmp_path, monkeypatch):
 
     def kill_midway(msg, typename, *a, **kw):
         calls["n"] += 1
-        if calls["n"] == 300:
+        if calls["n"] == 60:  # in the data section (per-sample strings, after the bulk)
             os.kill(os.getpid(), signal.SIGTERM)
         return real(msg, typename, *a, **kw)
 
     monkeypatch.setattr(store, "serialize_cdr", kill_midway)
     with pytest.raises(Terminated):
         write_mcap(plan, vm, target, start_time_ns=7)
-    assert calls["n"] == 300  # stopped at the next message
+    assert calls["n"] == 60  # stopped at the next sample
     assert target.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.mcap"]
     with pytest.raises(ExportError):  # and a truncated file is what read_mcap would refuse

@@ -20,6 +20,7 @@ from ..errors import AmplanError, ExportError
 from ..flatness import rotation_to_quat
 from ..plan_types import SampledPlan
 from . import ros
+from .cdr_encode import PerSample, encode_rows, take
 
 log = logging.getLogger(__name__)
 
@@ -331,8 +332,28 @@ def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0,
                   mission=None) -> Iterator[tuple[str, int, object]]:
     """(topic, time ns, rosbags message object) in log-time order: the latched topics at the
     start time, then every per-sample topic for each sample."""
+    yield from _latched(plan, vm, start_time_ns, mission)
+    ns, topics = _per_sample(plan, vm, start_time_ns)
+    for i in range(ns.shape[0]):
+        n = int(ns[i])
+        for topic, obj in topics:
+            yield topic, n, take(obj, i)
+
+
+def _latched(plan: SampledPlan, vm, start_time_ns: int, mission):
     from ..vehicle.urdf import vehicle_urdf
 
+    M = _types()
+    t0 = int(start_time_ns)  # the latched topics, once, at the mission start
+    stamp = M.Time(sec=t0 // 1_000_000_000, nanosec=t0 % 1_000_000_000)
+    return [(ros.ROBOT_DESCRIPTION, t0, M.String(data=vehicle_urdf(vm.desc))),
+            (ros.MARKERS, t0, _markers(M, plan, mission, stamp))]
+
+
+def _per_sample(plan: SampledPlan, vm, start_time_ns: int):
+    """The sample times (ns, (N,) int64) and, in the order each sample writes them, every
+    per-sample topic as one message whose per-sample fields are PerSample columns
+    (cdr_encode.take(message, i) is sample i's message)."""
     M = _types()
     t = np.asarray(plan.t, float)
     N = t.shape[0]
@@ -345,92 +366,87 @@ def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0,
     dw_world = np.einsum("nij,nj->ni", R, np.asarray(kin.alpha, float))
     psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
     f32 = np.float32
-    pos_ned = ros.enu_to_ned(p).astype(f32)
-    vel_ned = ros.enu_to_ned(v).astype(f32)
-    acc_ned = ros.enu_to_ned(a).astype(f32)
-    jerk_ned = ros.enu_to_ned(np.asarray(plan.base_jerk, float)).astype(f32)
-    yaw_ned = ros.yaw_enu_to_ned(psi).astype(f32)
-    yawspeed_ned = (-w_world[:, 2]).astype(f32)
+    S = PerSample
     eta = np.asarray(kin.eta, float).reshape(N, vm.k)
     deta = np.asarray(kin.deta, float).reshape(N, vm.k)
     tool_p, tool_q = np.asarray(plan.tool_position, float), np.asarray(plan.tool_quat, float)
     ff = plan.has_feedforward
-    if ff:
-        f_t = np.asarray(plan.inp.f_t, float)
-        tau_b = np.asarray(plan.inp.tau_b, float)
-        tau_eta = np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k)
-        rotor = np.asarray(plan.inp.rotor_thrust, float)
-    joint_names = list(vm.desc.joint_names)
     edges = _relative_frames(vm, eta)
     edge_quats = [rotation_to_quat(Rr) for (_, _, Rr, _) in edges]
-    segs = {s.index: s for s in plan.segments}
-    empty = np.zeros(0, dtype=np.float64)
 
-    def stamp(n: int):
-        return M.Time(sec=int(n // 1_000_000_000), nanosec=int(n % 1_000_000_000))
+    st = M.Time(sec=S(ns // 1_000_000_000), nanosec=S(ns % 1_000_000_000))
+    us = S(ns // 1000)
+    hw = M.Header(stamp=st, frame_id=ros.WORLD_FRAME)
+    hb = M.Header(stamp=st, frame_id=ros.BODY_FRAME)
 
     def vec(x):
-        return M.Vector3(x=float(x[0]), y=float(x[1]), z=float(x[2]))
+        return M.Vector3(x=S(x[:, 0]), y=S(x[:, 1]), z=S(x[:, 2]))
+
+    def rot(q):
+        return M.Quaternion(x=S(q[:, 0]), y=S(q[:, 1]), z=S(q[:, 2]), w=S(q[:, 3]))
 
     def pose(pos, q):
-        return M.Pose(position=M.Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                      orientation=M.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
-                                               w=float(q[3])))
+        return M.Pose(position=M.Point(x=S(pos[:, 0]), y=S(pos[:, 1]), z=S(pos[:, 2])),
+                      orientation=rot(q))
 
-    t0 = int(start_time_ns)  # the latched topics, once, at the mission start
-    yield ros.ROBOT_DESCRIPTION, t0, M.String(data=vehicle_urdf(vm.desc))
-    yield ros.MARKERS, t0, _markers(M, plan, mission, stamp(t0))
-
-    for i in range(N):
-        n = int(ns[i])
-        st = stamp(n)
-        us = n // 1000
-        hw = M.Header(stamp=st, frame_id=ros.WORLD_FRAME)
-        hb = M.Header(stamp=st, frame_id=ros.BODY_FRAME)
-        yield ros.TRAJECTORY_SETPOINT, n, M.TrajectorySetpoint(
-            timestamp=us, position=pos_ned[i], velocity=vel_ned[i], acceleration=acc_ned[i],
-            jerk=jerk_ned[i], yaw=float(yaw_ned[i]), yawspeed=float(yawspeed_ned[i]))
-        yield ros.OFFBOARD_CONTROL_MODE, n, M.OffboardControlMode(
+    out = [
+        (ros.TRAJECTORY_SETPOINT, M.TrajectorySetpoint(
+            timestamp=us, position=S(ros.enu_to_ned(p).astype(f32)),
+            velocity=S(ros.enu_to_ned(v).astype(f32)),
+            acceleration=S(ros.enu_to_ned(a).astype(f32)),
+            jerk=S(ros.enu_to_ned(np.asarray(plan.base_jerk, float)).astype(f32)),
+            yaw=S(ros.yaw_enu_to_ned(psi).astype(f32)), yawspeed=S((-w_world[:, 2]).astype(f32)))),
+        (ros.OFFBOARD_CONTROL_MODE, M.OffboardControlMode(
             timestamp=us, position=True, velocity=True, acceleration=True, attitude=False,
-            body_rate=False, thrust_and_torque=False, direct_actuator=False)
-        yield ros.BASE_POSE, n, M.PoseStamped(header=hw, pose=pose(p[i], quat[i]))
-        yield ros.BASE_TWIST, n, M.TwistStamped(
-            header=hw, twist=M.Twist(linear=vec(v[i]), angular=vec(w_world[i])))
-        yield ros.BASE_ACCEL, n, M.AccelStamped(
-            header=hw, accel=M.Accel(linear=vec(a[i]), angular=vec(dw_world[i])))
-        yield ros.JOINT_SETPOINT, n, M.JointState(
-            header=hb, name=joint_names, position=eta[i].copy(), velocity=deta[i].copy(),
-            effort=tau_eta[i].copy() if ff else empty)
-        if ff:
-            yield ros.FEEDFORWARD, n, M.WrenchStamped(
-                header=hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0, z=float(f_t[i])),
-                                           torque=vec(tau_b[i])))
-            nr = rotor.shape[1]
-            yield ros.ROTOR_THRUST, n, M.Float64MultiArray(
-                layout=M.MultiArrayLayout(
-                    dim=[M.MultiArrayDimension(label="rotor", size=nr, stride=nr)], data_offset=0),
-                data=rotor[i].copy())
-        yield ros.TOOL_POSE, n, M.PoseStamped(header=hw, pose=pose(tool_p[i], tool_q[i]))
+            body_rate=False, thrust_and_torque=False, direct_actuator=False)),
+        (ros.BASE_POSE, M.PoseStamped(header=hw, pose=pose(p, quat))),
+        (ros.BASE_TWIST, M.TwistStamped(header=hw, twist=M.Twist(linear=vec(v),
+                                                                  angular=vec(w_world)))),
+        (ros.BASE_ACCEL, M.AccelStamped(header=hw, accel=M.Accel(linear=vec(a),
+                                                                  angular=vec(dw_world)))),
+    ]
+    tau_eta = np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k) if ff else None
+    out.append((ros.JOINT_SETPOINT, M.JointState(
+        header=hb, name=list(vm.desc.joint_names), position=S(eta), velocity=S(deta),
+        effort=S(tau_eta) if ff else np.zeros(0, dtype=np.float64))))
+    if ff:
+        rotor = np.asarray(plan.inp.rotor_thrust, float)
+        nr = rotor.shape[1]
+        out.append((ros.FEEDFORWARD, M.WrenchStamped(
+            header=hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0,
+                                                       z=S(np.asarray(plan.inp.f_t, float))),
+                                       torque=vec(np.asarray(plan.inp.tau_b, float))))))
+        out.append((ros.ROTOR_THRUST, M.Float64MultiArray(
+            layout=M.MultiArrayLayout(
+                dim=[M.MultiArrayDimension(label="rotor", size=nr, stride=nr)], data_offset=0),
+            data=S(rotor))))
+    out.append((ros.TOOL_POSE, M.PoseStamped(header=hw, pose=pose(tool_p, tool_q))))
+    segs = {s.index: s for s in plan.segments}
+    texts = []
+    for i in range(N):
         s = segs[int(plan.segment[i])]
-        g = plan.gripper[i]
-        yield ros.SEGMENT, n, M.String(data=_dumps({
+        texts.append(_dumps({
             "index": int(s.index), "name": s.name, "phase": "move" if plan.moving[i] else "hold",
-            "gripper": g, "segment_gripper": s.gripper, "t": float(t[i]),
+            "gripper": plan.gripper[i], "segment_gripper": s.gripper, "t": float(t[i]),
             "t_start": float(s.t_start), "t_move_end": float(s.t_move_end),
             "t_end": float(s.t_end)}))
-        transforms = [M.TransformStamped(
-            header=hw, child_frame_id=ros.BODY_FRAME,
-            transform=M.Transform(translation=vec(p[i]),
-                                  rotation=M.Quaternion(*map(float, quat[i]))))]
-        for (parent, child, _, pr), q in zip(edges, edge_quats):
-            transforms.append(M.TransformStamped(
-                header=M.Header(stamp=st, frame_id=parent), child_frame_id=child,
-                transform=M.Transform(translation=vec(pr[i]),
-                                      rotation=M.Quaternion(*map(float, q[i])))))
-        yield ros.TF, n, M.TFMessage(transforms=transforms)
+    out.append((ros.SEGMENT, M.String(data=S(texts))))
+    transforms = [M.TransformStamped(
+        header=hw, child_frame_id=ros.BODY_FRAME,
+        transform=M.Transform(translation=vec(p), rotation=rot(quat)))]
+    for (parent, child, _, pr), q in zip(edges, edge_quats):
+        transforms.append(M.TransformStamped(
+            header=M.Header(stamp=st, frame_id=parent), child_frame_id=child,
+            transform=M.Transform(translation=vec(pr), rotation=rot(q))))
+    out.append((ros.TF, M.TFMessage(transforms=transforms)))
+    return ns, out
 
 
-def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, mission) -> dict:
+def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, mission,
+                  bulk: bool = True) -> dict:
+    """The MCAP records. bulk: per-sample topics serialized all at once where they can be
+    (cdr_encode.encode_rows); False: message by message with rosbags (the reference; the same
+    bytes)."""
     from mcap.writer import CompressionType, Writer
 
     store = ros.typestore()
@@ -458,13 +474,29 @@ def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, m
     w.add_metadata("rosbag2", {"ROS_DISTRO": ros.ROS_DISTRO})
     seq = {name: 0 for name in channel_ids}
     counts = dict(seq)
-    for topic, n, msg in iter_messages(plan, vm, start, mission):
-        check_interrupt()  # a deferred SIGINT/SIGTERM stops the write here (amplan.atomic)
-        data = bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype))
+
+    def add(topic: str, n: int, data: bytes) -> None:
         w.add_message(channel_ids[topic], log_time=n, data=data, publish_time=n,
                       sequence=seq[topic])
         seq[topic] += 1
         counts[topic] += 1
+
+    for topic, n, msg in _latched(plan, vm, start, mission):
+        add(topic, n, bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype)))
+    ns, per = _per_sample(plan, vm, start)
+    N = ns.shape[0]
+    rows = {}
+    for topic, obj in per:
+        msgtype = ros.TOPIC_BY_NAME[topic].msgtype
+        rows[topic] = encode_rows(store, msgtype, ros.message_definition(msgtype), obj, N) \
+            if bulk else None
+    for i in range(N):
+        check_interrupt()  # a deferred SIGINT/SIGTERM stops the write here (amplan.atomic)
+        n = int(ns[i])
+        for topic, obj in per:
+            m = rows[topic]
+            add(topic, n, m[i].tobytes() if m is not None else
+                bytes(store.serialize_cdr(take(obj, i), ros.TOPIC_BY_NAME[topic].msgtype)))
     w.finish()
     return counts
 
