@@ -28,15 +28,25 @@ _STD_TAGS = {
 Path_ = tuple  # a field path: ("arm", "joints", 2, "limits")
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads YAML 1.2 floats: PyYAML (YAML 1.1) turns 1e-4, 1.0e4 and 1E5
-    into strings because it wants a dot and a signed exponent."""
+def _loader_class(base: type) -> type:
+    """`base` (a SafeLoader) that also reads YAML 1.2 floats: PyYAML (YAML 1.1) turns 1e-4,
+    1.0e4 and 1E5 into strings because it wants a dot and a signed exponent."""
+
+    class Loader(base):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."))
+    return Loader
 
 
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
+_PyLoader = _loader_class(yaml.SafeLoader)
+# libyaml's parser when PyYAML has it (the pinned wheels do): about 10× faster, the same nodes
+# and marks (tests/test_yamlio.py compares the two on every shipped file)
+_Loader = _loader_class(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", False) \
+    else _PyLoader
 
 
 def fmt_path(path: Path_) -> str:
@@ -185,6 +195,9 @@ def parse_yaml(text: bytes | str, name: str) -> Doc:
         doc.data = _Walker(doc, loader).build(node, ())
     except yaml.MarkedYAMLError as e:
         line = e.problem_mark.line + 1 if e.problem_mark else None
+        if "maximum nesting depth" in str(e.problem):  # libyaml's own limit (1000 levels)
+            raise InputError([Problem(name, line, "", f"at most {MAX_DEPTH} levels of nesting",
+                                      "deeper nesting")]) from None
         raise InputError([Problem(name, line, "", "valid YAML", f"{e.problem or e}")]) from None
     except yaml.YAMLError as e:
         raise InputError([Problem(name, None, "", "valid YAML", str(e))]) from None

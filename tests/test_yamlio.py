@@ -298,3 +298,47 @@ def test_checker_geometry():
     assert [p.found for p in c.problems] == ["the zero vector [0.0, 0.0, 0.0]", "norm 1.1",
                                              "1 + 1 < 3", "string 'xx'"]
     assert "did you mean 'x'?" in c.problems[-1].expected
+
+
+BROKEN = [
+    "a: [1, 2\n", "a: {b: 1\n", "a:\n  - 1\n - 2\n", "a: 'unterminated\n", "a: 1\na: 2\n",
+    "a: !!python/object:os.system 1\n", "? [1]\n: 2\n", "a: &x [*x]\n", "\t a: 1\n",
+    "a: b: c\n", "- 1\n- 2\n", "",
+]
+
+
+def _with_loader(monkeypatch, cls, fn):
+    monkeypatch.setattr(yamlio, "_Loader", cls)
+    try:
+        return fn()
+    except InputError as e:
+        return [(p.file, p.line, p.field, p.expected) for p in e.problems]
+
+
+def test_libyaml_and_pure_python_parsers_agree(monkeypatch):
+    """yamlio uses libyaml's parser when PyYAML has it: on every shipped YAML file the data
+    and the line of every field equal the pure-Python parser's, and malformed documents give
+    the same problem (file, line, field, expected)."""
+    import yaml
+
+    from conftest import ROOT
+
+    assert yaml.__with_libyaml__ and yamlio._Loader is not yamlio._PyLoader
+    files = sorted([*ROOT.glob("tasks/*.yaml"), *ROOT.glob("plants/*.yaml"),
+                    *ROOT.glob("tests/data/**/*.yaml")])
+    assert len(files) >= 8
+    fast, slow = yamlio._Loader, yamlio._PyLoader
+    for f in files:
+        a = _with_loader(monkeypatch, fast, lambda: load_yaml(f))
+        b = _with_loader(monkeypatch, slow, lambda: load_yaml(f))
+        if isinstance(a, list):
+            assert a == b, f
+        else:
+            assert a.data == b.data and a.lines == b.lines, f
+    for text in BROKEN + ["a: 1e-4\nb: 1.0E5\nc: 0x1f\nd: 1_000\n"]:
+        a = _with_loader(monkeypatch, fast, lambda: parse_yaml(text, "t.yaml"))
+        b = _with_loader(monkeypatch, slow, lambda: parse_yaml(text, "t.yaml"))
+        if isinstance(a, list):
+            assert a == b, text
+        else:
+            assert a.data == b.data and a.lines == b.lines, text
