@@ -16,7 +16,9 @@ path3d.png         3D and top views of CoM, base and tool paths, tool targets, c
 Time plots shade the hover holds (grey) and mark segment starts; limit lines are dashed.
 Every figure has a fixed size (`figure_size`) and DPI, is drawn with matplotlib's default style
 (no user matplotlibrc), and is saved without version or date metadata, so the same plan gives
-byte-identical files. matplotlib is imported inside `make_plots` only (Agg canvas, no pyplot).
+byte-identical files. The Axes are placed by `_arrange` (constrained layout's rules, from text
+extents measured without drawing; no layout engine, so each figure is drawn once). matplotlib
+is imported inside `make_plots` only (Agg canvas, no pyplot).
 Files are written atomically; known plot names that this call did not write (joints.png for a
 k = 0 vehicle, tracking.png without tracking) are removed so that a folder never mixes plots of
 two plans.
@@ -86,15 +88,22 @@ def _joint_units(joint) -> tuple[str, str, str]:
 
 
 def _shade(ax, plan: SampledPlan, label: bool = False) -> None:
-    """Grey spans over the hover holds and thin lines at segment starts."""
-    first = True
-    for s in plan.segments:
-        if s.t_end > s.t_move_end + 1e-9:
-            ax.axvspan(s.t_move_end, s.t_end, color=_HOLD, lw=0, zorder=0,
-                       label="hold (hover)" if (label and first) else None)
-            first = False
-        if s.index > 0:
-            ax.axvline(s.t_start, color="0.55", lw=0.6, zorder=0.5)
+    """Grey spans over the hover holds and thin lines at segment starts (one collection each,
+    in data x and Axes y like axvspan / axvline; they do not change the data limits)."""
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    holds = [(s.t_move_end, s.t_end) for s in plan.segments if s.t_end > s.t_move_end + 1e-9]
+    starts = [s.t_start for s in plan.segments if s.index > 0]
+    trans = ax.get_xaxis_transform()
+    if holds:
+        ax.add_collection(PolyCollection(
+            [[(a, 0.0), (a, 1.0), (b, 1.0), (b, 0.0)] for a, b in holds], closed=True,
+            facecolors=_HOLD, edgecolors="none", linewidths=0, zorder=0, transform=trans,
+            label="hold (hover)" if label else None), autolim=False)
+    if starts:
+        ax.add_collection(LineCollection([[(t, 0.0), (t, 1.0)] for t in starts], colors="0.55",
+                                         linewidths=0.6, zorder=0.5, transform=trans),
+                          autolim=False)
     ax.set_xlim(float(plan.t[0]), float(plan.t[-1]))
 
 
@@ -139,20 +148,153 @@ def _legend(ax, outside: bool = True, **kw) -> None:
 
 
 def _save(fig, path: Path) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
     return path
 
 
 def _figure(name: str, title: str, **size_kw):
+    """A figure with an Agg canvas and no layout engine (`_arrange` places the Axes)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figure_size(name, **size_kw), dpi=DPI, layout="constrained")
-    fig.suptitle(title)
+    fig = Figure(figsize=figure_size(name, **size_kw), dpi=DPI, layout="none")
+    FigureCanvasAgg(fig)
+    # the suptitle hangs from one pad below the top edge (where constrained layout puts it)
+    fig.suptitle(title, y=1.0 - _PAD_PT / 72.0 / fig.get_figheight(), va="top")
     return fig
+
+
+# ------------------------------------------------------------------------------ layout
+
+_PAD_PT = 3.0   # padding around every Axes and its decorations (constrained layout's default)
+
+
+def _decorations(ax, renderer, legend: bool, extra=(), rough: bool = False, axes_part=None):
+    """How far (left, right, top, bottom, in pixels) the things drawn around `ax` reach out of
+    its cell: tick marks, tick labels, axis labels and offset texts (the "axes part"), and the
+    title, the legend (if `legend`), secondary axes and `extra` artists (e.g. a left title).
+    Returns (all, axes part).
+
+    `rough`: estimate the tick labels (a 5-character number) instead of asking the axes, for a
+    first placement whose Axes sizes then give the ticks to measure. `axes_part`: reuse these
+    (measured with the same ticks) instead of measuring the axes again."""
+    import matplotlib as mpl
+    from matplotlib.transforms import Bbox
+
+    fig = ax.get_figure()
+    box = ax.get_position(original=True).transformed(fig.transFigure)
+
+    def reach(boxes):
+        boxes = [b for b in boxes if b is not None and np.all(np.isfinite(b.get_points()))]
+        bb = Bbox.union([box, *boxes])
+        return np.maximum([box.x0 - bb.x0, bb.x1 - box.x1, bb.y1 - box.y1, box.y0 - bb.y0], 0.0)
+
+    if ax.name == "3d":   # draws its axes inside its box: ask it for everything (one Axes)
+        d = np.zeros(4) if rough else reach([ax.get_tightbbox(renderer)])
+        return d, d
+    ax.apply_aspect()
+    if axes_part is None:
+        act = ax.get_window_extent(renderer)
+        pt = fig.dpi / 72.0
+        tick = pt * mpl.rcParams["xtick.major.size"]   # outward tick marks
+        boxes = [Bbox.from_extents(act.x0 - tick, act.y0 - tick, act.x1, act.y1)]
+        if rough:
+            from matplotlib.text import Text
+
+            probe = Text(0, 0, "−0.00", fontsize=mpl.rcParams["ytick.labelsize"], figure=fig)
+            ext = probe.get_window_extent(renderer)
+            tick += pt * mpl.rcParams["xtick.major.pad"]
+            x0, y0 = act.x0 - tick, act.y0 - tick
+            if ax.yaxis.get_tick_params().get("labelleft", True):
+                x0 -= ext.width
+            if ax.xaxis.get_tick_params().get("labelbottom", True):
+                y0 -= ext.height
+            if ax.yaxis.label.get_text():
+                x0 -= pt * ax.yaxis.labelpad + ax.yaxis.label.get_window_extent(renderer).width
+            if ax.xaxis.label.get_text():
+                y0 -= pt * ax.xaxis.labelpad + ax.xaxis.label.get_window_extent(renderer).height
+            boxes.append(Bbox.from_extents(x0, y0, act.x1, act.y1))
+        else:
+            boxes += [ax.xaxis.get_tightbbox(renderer), ax.yaxis.get_tightbbox(renderer)]
+        axes_part = reach(boxes)
+    arts = [ax.title if ax.get_title() else None, ax.get_legend() if legend else None]
+    for child in ax.child_axes:   # secondary x axes: placed by their locator when drawn
+        locator = child.get_axes_locator()
+        child.apply_aspect(locator(child, renderer) if locator is not None else None)
+        arts.append(child.xaxis)
+    arts += list(extra)
+    d = reach([a.get_tightbbox(renderer) for a in arts if a is not None and a.get_visible()])
+    return np.maximum(d, axes_part), axes_part
+
+
+def _ticks_key(ax):
+    """What the measured decorations of `ax` depend on besides its size: its ticks and limits."""
+    if ax.name == "3d":
+        return None   # never reused
+    return (tuple(ax.xaxis.get_majorticklocs()), ax.get_xlim(),
+            tuple(ax.yaxis.get_majorticklocs()), ax.get_ylim())
+
+
+def _arrange(fig, axs, *, legends: bool = True, extra=None, width_ratios=None,
+             height_ratios=None, wspace: float = 0.02, hspace: float = 0.02,
+             bottom_legend=None) -> None:
+    """Place the Axes grid `axs` (rows × cols) in `fig` the way constrained layout would, from
+    text extents measured without drawing: per column the widest left/right decorations, per
+    row the tallest top/bottom ones, a pad of `_PAD_PT` around each cell (at least
+    `wspace`/`hspace` figure fractions shared between the inner gaps), the suptitle and a figure
+    legend at the bottom (`bottom_legend`) in the figure margins, Axes sizes in the ratios.
+    `legends`: make room for the Axes legends (placed outside them); `extra` maps an Axes to
+    more artists drawn outside it.
+
+    Three passes, each placing the Axes from decorations taken at the previous placement: a
+    rough one (tick labels estimated), then two measured ones (as constrained layout does); an
+    Axes whose ticks and limits did not change since it was last measured keeps the measured
+    extents of its axes (the costly part: tick labels)."""
+    axs = np.asarray(axs, dtype=object)
+    rows, cols = axs.shape
+    renderer = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    pad = _PAD_PT / 72.0 * fig.dpi
+
+    def pads(n, space, size):
+        inner = max(pad, space / 2 / n * size)
+        lo, hi = np.full(n, inner), np.full(n, inner)
+        lo[0] = hi[-1] = pad
+        return lo, hi
+
+    lpad, rpad = pads(cols, wspace, W)
+    tpad, bpad = pads(rows, hspace, H)
+    wr = np.asarray(width_ratios if width_ratios is not None else [1.0] * cols, float)
+    hr = np.asarray(height_ratios if height_ratios is not None else [1.0] * rows, float)
+    extra = extra or {}
+    top_fig = max([t.get_window_extent(renderer).height + 2 * pad for t in fig.texts] + [0.0])
+    bot_fig = 0.0 if bottom_legend is None else \
+        bottom_legend.get_window_extent(renderer).height + 2 * pad
+    cells = [(r, c, ax) for (r, c), ax in np.ndenumerate(axs)
+             if ax is not None and ax.get_visible()]
+    measured: dict = {}   # Axes -> (ticks key, axes part of its decorations)
+    for rough in (True, False, False):
+        dec = np.zeros((rows, cols, 4))
+        for r, c, ax in cells:
+            key = None if rough else _ticks_key(ax)
+            reuse = measured[ax][1] if key is not None and measured.get(ax, (None,))[0] == key \
+                else None
+            dec[r, c], part = _decorations(ax, renderer, legends, extra.get(ax, ()), rough=rough,
+                                           axes_part=reuse)
+            if not rough:
+                measured[ax] = (key, part)
+        wl = lpad + dec[:, :, 0].max(axis=0)   # margins left / right of each column
+        wh = rpad + dec[:, :, 1].max(axis=0)
+        ht = tpad + dec[:, :, 2].max(axis=1)   # above / below each row
+        hb = bpad + dec[:, :, 3].max(axis=1)
+        aw = (W - np.sum(wl + wh)) * wr / wr.sum()
+        ah = (H - top_fig - bot_fig - np.sum(ht + hb)) * hr / hr.sum()
+        x0 = np.cumsum(wl + aw + wh) - aw - wh
+        y1 = top_fig + np.cumsum(ht + ah + hb) - ah - hb   # Axes tops, from the top edge
+        for (r, c), ax in np.ndenumerate(axs):
+            if ax is not None:
+                ax.set_position([x0[c] / W, 1.0 - (y1[r] + ah[r]) / H, aw[c] / W, ah[r] / H])
 
 
 # ------------------------------------------------------------------------------ time plots
@@ -191,6 +333,7 @@ def _flat_outputs(plan: SampledPlan, title: str, desc):
         _shade(ax, plan)
         _legend(ax)
     axs[-1].set_xlabel("t [s]")
+    _arrange(fig, axs[:, None], height_ratios=[1.3, 1.0] + [1.3] * len(groups))
     return fig
 
 
@@ -224,6 +367,7 @@ def _base(plan: SampledPlan, title: str, limits):
     ax.set_xlabel("t [s]")
     _shade(ax, plan)
     _legend(ax)
+    _arrange(fig, axs[:, None])
     return fig
 
 
@@ -239,6 +383,7 @@ def _body_rates(plan: SampledPlan, title: str, limits):
         _legend(ax)
     _segment_axis(axs[0], plan)
     axs[-1].set_xlabel("t [s]")
+    _arrange(fig, axs[:, None])
     return fig
 
 
@@ -269,6 +414,7 @@ def _joints(plan: SampledPlan, title: str, desc, has_inp: bool):
             _legend(ax, outside=False, fontsize=6.5)
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")
+    _arrange(fig, axs, legends=False)
     return fig
 
 
@@ -307,6 +453,7 @@ def _rotors(plan: SampledPlan, title: str, desc):
     ax.set_xlabel("t [s]")
     _shade(ax, plan)
     _legend(ax)
+    _arrange(fig, axs[:, None], height_ratios=[1.4, 1.0, 1.0])
     return fig
 
 
@@ -339,15 +486,18 @@ def _tracking(plan: SampledPlan | None, tr: Tracking, title: str):
                 ax.set_ylim(bottom=0.0)
     h, lab = axs[0, 0].get_legend_handles_labels()
     h2, lab2 = axs[1, 0].get_legend_handles_labels()
-    fig.legend(h + h2[-1:], lab + lab2[-1:], loc="outside lower center", ncols=4)
+    leg = fig.legend(h + h2[-1:], lab + lab2[-1:], loc="lower center", ncols=4)
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")
+    _arrange(fig, axs, bottom_legend=leg)
     return fig
 
 
 # ------------------------------------------------------------------------------ margins
 
 def _margins(result: PlanResult, title: str):
+    from matplotlib.colors import to_rgba
+
     segs = list(result.segments)
     n = max(len(segs), 1)
     cols = _margin_cols(n)
@@ -358,6 +508,7 @@ def _margins(result: PlanResult, title: str):
     axs = fig.subplots(rows, cols, squeeze=False, sharex=True)
     y = np.arange(len(NAMES))[::-1]
     lo, hi = MARGIN_CLIP
+    titles = {}
     for idx, ax in enumerate(axs.flat):
         if idx >= len(segs):
             ax.set_visible(False)
@@ -373,15 +524,16 @@ def _margins(result: PlanResult, title: str):
         ax.grid(axis="y", visible=False)
         ax.set_xticks([0.0, 0.25, 0.5, 0.75, 1.0])
         if ev is None:
-            ax.set_title(f"{head}  (hold only, {s.hold_s:g} s)", loc="left")
+            titles[ax] = [ax.set_title(f"{head}  (hold only, {s.hold_s:g} s)", loc="left")]
             ax.text(0.45, len(NAMES) / 2 - 0.5, "no motion: nothing to constrain",
                     ha="center", va="center", color="0.4")
             continue
-        ax.set_title(f"{head}   T = {s.T:.2f} s, hold {s.hold_s:g} s", loc="left")
+        titles[ax] = [ax.set_title(f"{head}   T = {s.T:.2f} s, hold {s.hold_s:g} s", loc="left")]
         binding = s.binding if s.binding in ev.margins else None
         if binding is not None:
             yb = y[NAMES.index(binding)]
             ax.axhspan(yb - 0.5, yb + 0.5, color="#d62728", alpha=0.12, lw=0)
+        bars = []   # (y, width, face colour, edge colour): one barh call per Axes
         for yi, name in zip(y, NAMES):
             m = ev.margins.get(name)
             if m is None or not math.isfinite(m.value) and m.value > 0:
@@ -391,8 +543,8 @@ def _margins(result: PlanResult, title: str):
             shown = float(np.clip(v, lo, hi))
             is_bind = name == binding
             color = "#d62728" if is_bind else ("#7f0000" if v < 0 else "#4c72b0")
-            ax.barh(yi, shown, height=0.7, color=color, alpha=1.0 if is_bind else 0.75,
-                    edgecolor="k" if is_bind else "none", lw=0.8)
+            bars.append((yi, shown, to_rgba(color, 1.0 if is_bind else 0.75),
+                         "k" if is_bind else "none"))
             txt = "−inf" if not math.isfinite(v) else f"{v + 0.0:.3f}".replace("-", "−")
             if txt == "−0.000":
                 txt = "0.000"
@@ -404,6 +556,9 @@ def _margins(result: PlanResult, title: str):
                     fontsize=6.8 if is_bind else 6.3,
                     fontweight="bold" if is_bind else "normal",
                     color="#b00000" if is_bind else "0.2", clip_on=False)
+        if bars:
+            by, bw, bc, be = zip(*bars)
+            ax.barh(by, bw, height=0.7, color=bc, edgecolor=be, lw=0.8)
         if binding is not None and idx % cols == 0:
             ax.get_yticklabels()[NAMES.index(binding)].set_fontweight("bold")
     for ax in axs[-1]:
@@ -411,6 +566,7 @@ def _margins(result: PlanResult, title: str):
     for ax in axs.flat:
         if ax.get_visible() and not ax.get_xlabel():
             ax.tick_params(labelbottom=True)
+    _arrange(fig, axs, legends=False, extra=titles)
     return fig
 
 
@@ -457,18 +613,17 @@ def _target_labels(plan: SampledPlan, dims: int) -> list[tuple[np.ndarray, str]]
 
 def _path3d(plan: SampledPlan, title: str):
     fig = _figure("path3d.png", f"{title} — paths in the world frame E (ENU)")
-    fig.get_layout_engine().set(wspace=0.06)
-    gs = fig.add_gridspec(1, 2, width_ratios=[1.5, 1.0])
-    ax = fig.add_subplot(gs[0], projection="3d")
-    top = fig.add_subplot(gs[1])
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
     kin = plan.kin
     paths = ((kin.p, "base p_eb", "#1f77b4", "-", 1.6), (kin.p_ec, "CoM p_ec", "#9467bd", "--", 1.0),
              (plan.tool_position, "tool p_et", "#d62728", "-", 1.4))
     boxes = _unique_boxes(plan)
-    for j, (lo, hi) in enumerate(boxes):
-        for i, e in enumerate(_box_edges(lo, hi)):
-            ax.plot(e[:, 0], e[:, 1], e[:, 2], color="0.6", lw=0.6,
-                    label="corridor boxes" if j == 0 and i == 0 else None)
+    gap = np.full((1, 3), np.nan)
+    for j, (lo, hi) in enumerate(boxes):   # the 12 edges of a box as one line, NaN-separated
+        e = np.concatenate([x for edge in _box_edges(lo, hi) for x in (edge, gap)][:-1])
+        ax.plot(e[:, 0], e[:, 1], e[:, 2], color="0.6", lw=0.6,
+                label="corridor boxes" if j == 0 else None)
         top.add_patch(_rect(lo, hi, first=j == 0))
     for p, lab, col, ls, lw in paths:
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color=col, ls=ls, lw=lw, label=lab)
@@ -511,7 +666,9 @@ def _path3d(plan: SampledPlan, title: str):
     top.set_ylabel("y (north) [m]")
     top.set_title("top view")
     h, lab = top.get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncols=len(h))
+    leg = fig.legend(h, lab, loc="lower center", ncols=len(h))
+    _arrange(fig, [[ax, top]], legends=False, width_ratios=[1.5, 1.0], wspace=0.06,
+             bottom_legend=leg)
     return fig
 
 
