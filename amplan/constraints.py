@@ -186,12 +186,17 @@ class SegmentConstraints:
         lib = None if backend == "numpy" else flatmap.library()
         if backend == "native" and lib is None:
             raise RuntimeError(f"the compiled flatness map is unavailable: {flatmap._WHY}")
-        self.backend = "native" if lib is not None else "numpy"
         self._native = None
         if lib is not None:
-            self._native = flatmap.FlatMap(
-                lib, vm, limits, *((self._box_lo, self._box_hi, self._box_half)
-                                   if boxes is not None else (None, None, None)))
+            try:
+                self._native = flatmap.FlatMap(
+                    lib, vm, limits, *((self._box_lo, self._box_hi, self._box_half)
+                                       if boxes is not None else (None, None, None)))
+            except flatmap.TooLarge:
+                if backend == "native":
+                    raise
+        self.backend = "native" if self._native is not None else "numpy"
+        if self._native is not None:
             k = vm.k
             rot = [f"rotor {i + 1} min" for i in range(len(self.f_max))] + \
                   [f"rotor {i + 1} max" for i in range(len(self.f_max))]

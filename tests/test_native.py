@@ -240,3 +240,16 @@ def test_numpy_fallback_when_no_compiler(tmp_path):
     assert r.returncode == 0
     assert r.stdout.strip() == "False"
     assert r.stderr.count("compiled flatness map is unavailable") == 1 and "numpy" in r.stderr
+
+
+def test_a_vehicle_beyond_the_compiled_sizes_uses_the_numpy_map():
+    """flatmap.c has fixed buffers (32 joints, 64 rotors): a 33-joint arm is planned with the
+    numpy map (no error), and asking for the compiled one says why not."""
+    vm = synthetic_vehicle(np.random.default_rng(5), flatmap.MAX_JOINTS + 1)
+    sc = SegmentConstraints(vm, LIMITS, None)
+    assert sc.backend == "numpy"
+    path = random_path(np.random.default_rng(6), vm, 1)
+    ev = sc.evaluate(path, 6.0, control_samples(6.0, 20.0))
+    assert set(ev.margins) >= {"joint_torque", "body_rate"}
+    with pytest.raises(flatmap.TooLarge, match="at most 32 joints"):
+        SegmentConstraints(vm, LIMITS, None, backend="native")

@@ -35,6 +35,13 @@ JSTRIDE = 46  # reals per joint in the parameter block (flatmap.c)
 NON_FINITE = 1  # return codes of amplan_flatmap
 FREE_FALL = 2
 
+MAX_JOINTS, MAX_ROTORS = 32, 64  # flatmap.c's MAXK and its rotor buffer
+
+
+class TooLarge(ValueError):
+    """A vehicle beyond flatmap.c's fixed sizes: SegmentConstraints uses the numpy map."""
+
+
 _LIB: ctypes.CDLL | None = None
 _TRIED = False
 _WHY = ""
@@ -158,8 +165,8 @@ class FlatMap:
         assert len(self.params) == 17 + JSTRIDE * k + 5 * nrot + 4 + 4 * k + 7 + 9 * nbox
         nk, ni = ctypes.c_int(), ctypes.c_int()
         if not lib.amplan_columns(self.ints.ctypes.data, ctypes.byref(nk), ctypes.byref(ni)):
-            raise ValueError(f"the compiled flatness map takes at most 32 joints and 64 rotors "
-                             f"(this vehicle: {k} joints, {nrot} rotors)")
+            raise TooLarge(f"the compiled flatness map takes at most {MAX_JOINTS} joints and "
+                           f"{MAX_ROTORS} rotors (this vehicle: {k} joints, {nrot} rotors)")
         self.n_kin, self.n_inp = nk.value, ni.value
         self._bad = ctypes.c_int()
 
