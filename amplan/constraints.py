@@ -16,8 +16,8 @@ from scipy.special import comb
 
 from .errors import SingularityError
 from .native import flatmap
-from .flatness import (FlatJets, FlatKinematics, PartialKinematics, complete, inputs,
-                       partial_kinematics)
+from .flatness import (FlatJets, FlatKinematics, PartialKinematics, complete, free_fall_error,
+                       inputs, non_finite_error, partial_kinematics)
 from .mission.types import Box, Limits
 from .poly import PiecewisePath, diff_matrix
 from .vehicle.description import G
@@ -254,11 +254,9 @@ class SegmentConstraints:
         breaks = _breaks(path)
         code, bad, jets, kin, _ = self._native.run(X, breaks, s, T, 1)
         if code == flatmap.NON_FINITE:
-            raise SingularityError("non-finite flat outputs", float(t[bad]), "NaN or inf in σ-jets")
+            raise non_finite_error(t[bad])
         if code == flatmap.FREE_FALL:
-            a = jets[bad, 2 * self._native.n_out + 2] + G
-            raise SingularityError("free fall / tilt ≥ π/2", float(t[bad]),
-                                   f"p̈_z + g = {a:.4g} m/s² ≤ 0: the thrust cannot point up")
+            raise free_fall_error(t[bad], jets[bad, 2 * self._native.n_out + 2] + G)
         return _Table(kin, self._kin_cols), _NativePartial(X, breaks, s, T, jets)
 
     def finish(self, ev: Evaluation, pk: PartialKinematics | None,

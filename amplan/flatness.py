@@ -149,12 +149,22 @@ def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], axis=1)
 
 
+def non_finite_error(t: float) -> SingularityError:
+    return SingularityError("non-finite flat outputs", float(t), "NaN or inf in σ-jets")
+
+
+def free_fall_error(t: float, az: float) -> SingularityError:
+    """az: p̈_z + g at t (≤ FREE_FALL_TOL·g)."""
+    return SingularityError("free fall / tilt ≥ π/2", float(t),
+                            f"p̈_z + g = {az:.4g} m/s² ≤ 0: the thrust cannot point up")
+
+
 def _check_finite(jets: FlatJets) -> None:
     arrs = (jets.s0, jets.s1, jets.s2, jets.s3, jets.s4)
     if all(np.isfinite(x).all() for x in arrs):
         return
     i = int(np.argmax(~np.all(np.isfinite(np.hstack(arrs)), axis=1)))
-    raise SingularityError("non-finite flat outputs", float(jets.t[i]), "NaN or inf in σ-jets")
+    raise non_finite_error(jets.t[i])
 
 
 @dataclass(eq=False)
@@ -201,8 +211,7 @@ def partial_kinematics(vm: VehicleModel, jets: FlatJets,
     bad = ~(a[2] > FREE_FALL_TOL * G)
     if np.any(bad):
         i = int(np.argmax(bad))
-        raise SingularityError("free fall / tilt ≥ π/2", float(jets.t[i]),
-                               f"p̈_z + g = {a[2, i]:.4g} m/s² ≤ 0: the thrust cannot point up")
+        raise free_fall_error(jets.t[i], a[2, i])
     da = s3[:, :3].T
     psi, dpsi = s0[:, 3], s1[:, 3]
 
