@@ -202,12 +202,14 @@ def test_backend_selection_and_errors():
 
 
 def test_build_cache_builds_once_atomically(tmp_path):
-    """An empty AMPLAN_NATIVE_DIR gets the library and nothing else (the temporary file is
-    renamed into place); a second process loads it without compiling again; an unwritable
-    one gives the numpy fallback with a warning."""
+    """AMPLAN_NATIVE_DIR gets the library and nothing else (the temporary file is renamed into
+    place, an earlier source's build is removed); a second process loads it without compiling
+    again; an unwritable one gives the numpy fallback with a warning."""
     code = ("from amplan.native import flatmap; lib = flatmap.library(); "
             "print(lib._name if lib is not None else 'none')")
     d = tmp_path / "cache"
+    d.mkdir()
+    (d / "flatmap-0123456789abcdef.so").write_bytes(b"an earlier source's build")  # pruned
     env = dict(os.environ, AMPLAN_NATIVE_DIR=str(d), AMPLAN_FLATMAP="native")
     first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr

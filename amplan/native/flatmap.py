@@ -91,6 +91,12 @@ def _build(cc: str, key: str) -> Path:
                 raise RuntimeError(f"{cc} failed (exit {proc.returncode}): {tail}")
             os.replace(tmp, d / name)
             log.debug("built %s", d / name)
+            for old in d.glob("flatmap-*.so"):  # earlier sources' builds (a loaded one stays
+                if old.name != name:           # mapped in its process after the unlink)
+                    try:
+                        old.unlink()
+                    except OSError:
+                        pass
             return d / name
         finally:
             if os.path.exists(tmp):
