@@ -1,0 +1,36 @@
+"""`make bench` keeps working: benchmarks/run.py --quick writes a complete bench.json.
+
+No timing is asserted (timings belong to the benchmarks, on a machine that may be shared); what
+is checked is that every key of issue 7 is there with a sane value, that the planner's durations
+equal those of the numpy flatness-map reference, and that TOPPRA bounded every segment.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from conftest import ROOT
+
+KEYS = ("plan_ms_per_segment", "toppra_ms_per_segment", "plan_over_toppra_time",
+        "duration_over_toppra", "presolve_over_optimal", "scaling_k", "scaling_waypoints",
+        "scaling_order", "jobs_speedup", "cosim_realtime_factor", "peak_rss_mb")
+
+
+def test_quick_bench_writes_every_key(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run.py"), "--quick", "-o",
+                        str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    b = json.loads((tmp_path / "bench.json").read_text())
+    assert b["schema"] == "amplan.bench/1"
+    for k in KEYS:
+        assert b.get(k) is not None, k
+    p = b["plan_ms_per_segment"]
+    assert p["optimal"] > 0 and p["presolve"] > 0
+    assert b["flatness_backend"] == "native"
+    assert b["numpy_reference"]["durations_equal"] is True
+    d = b["duration_over_toppra"]
+    assert d["segments"] == 21 and not d["toppra_failed"] and 1.0 <= d["median"] <= d["max"]
+    assert sorted(b["scaling_k"]["ms_per_segment"]) == [str(k) for k in range(1, 8)]
+    assert b["cosim_realtime_factor"]["verify_passed"] is True
+    assert "plan_ms_per_segment (optimal)" in r.stdout and "≤ 5 ms" in r.stdout
