@@ -196,21 +196,23 @@ class SegmentConstraints:
                 if backend == "native":
                     raise
         self.backend = "native" if self._native is not None else "numpy"
+        # component labels per constraint (None: it does not apply), in the order of the value
+        # tables (both backends; the compiled tables' column groups)
+        joints = list(self.names)
+        rotors = range(1, len(self.f_max) + 1)
+        self._kin_spec = [
+            ("corridor", _CORRIDOR if boxes is not None else None),
+            ("joint_position", [f"{n} lower" for n in joints] + [f"{n} upper" for n in joints]
+             if vm.k else None),
+            ("joint_velocity", joints if vm.k else None),
+            ("tilt", ["roll", "pitch"]), ("base_velocity", _XYZ), ("body_rate", _XYZ)]
+        self._inp_spec = [
+            ("rotor_thrust", [f"rotor {i} min" for i in rotors] + [f"rotor {i} max" for i in rotors]),
+            ("total_thrust", ["min", "max"]), ("body_torque", _XYZ),
+            ("joint_torque", joints if vm.k else None)]
+        self._labels = dict(self._kin_spec + self._inp_spec)
         if self._native is not None:
-            k = vm.k
-            rot = [f"rotor {i + 1} min" for i in range(len(self.f_max))] + \
-                  [f"rotor {i + 1} max" for i in range(len(self.f_max))]
-            self._kin_cols = _Columns([
-                ("corridor", _CORRIDOR if boxes is not None else None),
-                ("joint_position", ([f"{n} lower" for n in self.names] +
-                                    [f"{n} upper" for n in self.names]) if k else None),
-                ("joint_velocity", list(self.names) if k else None),
-                ("tilt", ["roll", "pitch"]), ("base_velocity", ["x", "y", "z"]),
-                ("body_rate", ["x", "y", "z"])])
-            self._inp_cols = _Columns([
-                ("rotor_thrust", rot), ("total_thrust", ["min", "max"]),
-                ("body_torque", ["x", "y", "z"]),
-                ("joint_torque", list(self.names) if k else None)])
+            self._kin_cols, self._inp_cols = _Columns(self._kin_spec), _Columns(self._inp_spec)
 
     def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
                  with_inputs: bool = True) -> Evaluation:
@@ -250,8 +252,7 @@ class SegmentConstraints:
 
     def _native_stage1(self, path: PiecewisePath, T: float, s: np.ndarray, t: np.ndarray):
         """The kinematic value table from the compiled map, and what `finish` needs."""
-        X = _stacked_ctrl(path, 5)
-        breaks = _breaks(path)
+        X, breaks = _stacked_ctrl(path, 5), path.breaks
         code, bad, jets, kin, _ = self._native.run(X, breaks, s, T, 1)
         if code == flatmap.NON_FINITE:
             raise non_finite_error(t[bad])
@@ -285,7 +286,7 @@ class SegmentConstraints:
         """Per kinematic constraint: (values (N, c) of normalized margins, component labels),
         or None where the constraint does not apply."""
         v: dict = {}
-        vm, lim = self.vm, self.limits
+        vm, lim, lab = self.vm, self.limits, self._labels
         # corridor on the base, piece by piece
         if self.boxes is not None:
             if len(self.boxes) == 1:
@@ -294,42 +295,43 @@ class SegmentConstraints:
                 piece = path.piece_of(s)
                 lo, hi, half = self._box_lo[piece], self._box_hi[piece], self._box_half[piece]
             v["corridor"] = (np.hstack([(kin.p - lo) / half, (hi - kin.p) / half]),
-                             ["x lower", "y lower", "z lower", "x upper", "y upper", "z upper"])
+                             lab["corridor"])
         else:
             v["corridor"] = None
         if vm.k:
             half = (vm.eta_upper - vm.eta_lower) / 2
             v["joint_position"] = (
                 np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half]),
-                [f"{n} lower" for n in self.names] + [f"{n} upper" for n in self.names])
-            v["joint_velocity"] = ((vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel, self.names)
+                lab["joint_position"])
+            v["joint_velocity"] = ((vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel,
+                                   lab["joint_velocity"])
         else:
             v["joint_position"] = v["joint_velocity"] = None
-        v["tilt"] = ((lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt, ["roll", "pitch"])
+        v["tilt"] = ((lim.tilt - np.abs(kin.rpy[:, :2])) / lim.tilt, lab["tilt"])
         v["base_velocity"] = ((lim.base_velocity - np.abs(kin.v)) / lim.base_velocity,
-                              ["x", "y", "z"])
-        v["body_rate"] = ((lim.body_rate - np.abs(kin.omega)) / lim.body_rate, ["x", "y", "z"])
+                              lab["base_velocity"])
+        v["body_rate"] = ((lim.body_rate - np.abs(kin.omega)) / lim.body_rate, lab["body_rate"])
         return v
 
     def _input_values(self, kin: FlatKinematics) -> dict:
         """As `_kinematic_values`, for the input constraints (one inverse-dynamics call)."""
         inp = inputs(self.vm, kin)
         v: dict = {}
+        lab = self._labels
         f = inp.rotor_thrust
-        n = f.shape[1]
         v["rotor_thrust"] = (np.hstack([f / self.f_max, (self.f_max - f) / self.f_max]),
-                             [f"rotor {i + 1} min" for i in range(n)] +
-                             [f"rotor {i + 1} max" for i in range(n)])
+                             lab["rotor_thrust"])
         v["total_thrust"] = (np.column_stack([inp.f_t / self.ft_max,
                                               (self.ft_max - inp.f_t) / self.ft_max]),
-                             ["min", "max"])
-        v["body_torque"] = ((self.tau_max - np.abs(inp.tau_b)) / self.tau_max, ["x", "y", "z"])
+                             lab["total_thrust"])
+        v["body_torque"] = ((self.tau_max - np.abs(inp.tau_b)) / self.tau_max, lab["body_torque"])
         v["joint_torque"] = (((self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort,
-                              self.names) if self.vm.k else None)
+                              lab["joint_torque"]) if self.vm.k else None)
         return v
 
 
 _CORRIDOR = ["x lower", "y lower", "z lower", "x upper", "y upper", "z upper"]
+_XYZ = ["x", "y", "z"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,16 +399,6 @@ class _Table:
                 prof[name] = rows[:, g]
             out[name] = Margin(float(vals[g]), int(worst[g]), labels[comp[g] - cols.starts[g]])
         return out
-
-
-_BREAKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _breaks(path: PiecewisePath) -> np.ndarray:
-    got = _BREAKS.get(path)
-    if got is None:
-        got = _BREAKS[path] = np.ascontiguousarray(path.breaks, dtype=float)
-    return got
 
 
 def _margins(values, head: int | None, prof: dict | None) -> dict[str, Margin]:

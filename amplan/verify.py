@@ -32,7 +32,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -125,12 +125,57 @@ def _stats(err: np.ndarray) -> tuple[float, float]:
     return (float(np.sqrt(np.mean(n ** 2))) if n.size else 0.0, float(n.max()) if n.size else 0.0)
 
 
+class ControllerGains(NamedTuple):
+    """The controller's gains from the nominal model at the plan's first sample (the controller
+    does not know a mass or inertia mismatch). J: base inertia block of the mass matrix; position
+    gains per unit mass; attitude gains 3 × 3; joint gains per joint; *_max: anti-windup bounds of
+    the integral states (each integral term limited to a physical authority)."""
+
+    J: np.ndarray
+    Kp: float
+    Kv: float
+    Ki: float
+    KR: np.ndarray
+    Kw: np.ndarray
+    KRi: np.ndarray
+    Kjp: np.ndarray
+    Kjd: np.ndarray
+    Kji: np.ndarray
+    ip_max: float
+    iR_max: np.ndarray
+    ij_max: np.ndarray
+
+
+def controller_gains(vm, rec, gains: Gains) -> ControllerGains:
+    import pinocchio as pin
+
+    from .vehicle.description import G
+
+    k = vm.k
+    q0 = np.concatenate([rec.base_position[0], rec.base_quat[0], rec.joint_position[0]])
+    M0 = pin.crba(vm.model, vm.data, q0)
+    M0 = np.triu(M0) + np.triu(M0, 1).T
+    J = M0[3:6, 3:6]
+    # effective joint inertia with the other joints and the floating base free: 1/(M⁻¹)_jj
+    I_eff = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
+    # servo gains on the geometric mean of the effective and the locked (diagonal) inertia:
+    # stable at 250 Hz for the coupled chain, stiff enough against gravity
+    Ij = np.sqrt(I_eff * np.diag(M0)[6:]) if k else np.zeros(0)
+    Ki = gains.pos_ki
+    KRi = J * gains.att_wn ** 3 / gains.integral_div
+    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div
+    return ControllerGains(
+        J=J, Kp=gains.pos_wn ** 2, Kv=2 * gains.pos_zeta * gains.pos_wn, Ki=Ki,
+        KR=J * gains.att_wn ** 2, Kw=J * 2 * gains.att_zeta * gains.att_wn, KRi=KRi,
+        Kjp=Ij * gains.joint_wn ** 2, Kjd=Ij * 2 * gains.joint_zeta * gains.joint_wn, Kji=Kji,
+        ip_max=0.3 * G / Ki, iR_max=vm.desc.body_torque_max / np.diag(KRi),
+        ij_max=vm.eta_effort / Kji if k else np.zeros(0))
+
+
 def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforward: str | None = None,
                plant: Path | None = None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                progress: Callable[[float], None] | None = None, gains: Gains = Gains()) -> VerifyOutcome:
     """Co-simulate the plan in `mcap_path` and write verify.json (atomically) to `out_json`."""
-    import pinocchio as pin
-
     from .export import read_mcap
     from .plant.cache import ensure_fmu
     from .plant.cosim import InitialState, PlantSim
@@ -163,28 +208,9 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     t_end = float(rec.t[-1])
     n_steps = int(math.ceil(t_end / dt - 1e-9))
 
-    # nominal model quantities for the controller (it does not know the mismatch)
     m_t = vm.m_t
-    q0 = np.concatenate([rec.base_position[0], rec.base_quat[0], rec.joint_position[0]])
-    M0 = pin.crba(vm.model, vm.data, q0)
-    M0 = np.triu(M0) + np.triu(M0, 1).T
-    J = M0[3:6, 3:6]
-    # effective joint inertia with the other joints and the floating base free: 1/(M⁻¹)_jj
-    I_eff = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
-    # servo gains on the geometric mean of the effective and the locked (diagonal) inertia:
-    # stable at 250 Hz for the coupled chain, stiff enough against gravity
-    Ij = np.sqrt(I_eff * np.diag(M0)[6:]) if k else np.zeros(0)
-    Kp, Kv, Ki = gains.pos_wn ** 2, 2 * gains.pos_zeta * gains.pos_wn, gains.pos_ki
-    KR = J * gains.att_wn ** 2
-    Kw = J * 2 * gains.att_zeta * gains.att_wn
-    KRi = J * gains.att_wn ** 3 / gains.integral_div
-    Kjp = Ij * gains.joint_wn ** 2
-    Kjd = Ij * 2 * gains.joint_zeta * gains.joint_wn
-    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div
-    # anti-windup: each integral term is limited to a physical authority
-    ip_max = 0.3 * G / Ki
-    iR_max = vm.desc.body_torque_max / np.diag(KRi)
-    ij_max = vm.eta_effort / Kji if k else np.zeros(0)
+    J, Kp, Kv, Ki, KR, Kw, KRi, Kjp, Kjd, Kji, ip_max, iR_max, ij_max = \
+        controller_gains(vm, rec, gains)
     Dp = vm.allocation_pinv
     fmax = vm.f_max
 

@@ -92,9 +92,10 @@ def flatmap_backend() -> str:
     return "native" if flatmap.available() else "numpy"
 
 
-def numpy_reference(repeats: int = 3) -> dict:
+def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
     """plan_ms_per_segment with the numpy flatness map (AMPLAN_FLATMAP=numpy, a subprocess):
-    what the compiled map saves, on the same machine a moment later."""
+    what the compiled map saves, on the same machine a moment later; and whether every segment
+    of `segments` (this run's `run()["segments"]`) got the same T and binding there."""
     import os
     import subprocess
     import sys
@@ -105,8 +106,13 @@ def numpy_reference(repeats: int = 3) -> dict:
                            str(repeats)], env=env, capture_output=True, text=True, check=True)
     got = json.loads(proc.stdout)
     assert got["flatness_backend"] == "numpy"
+
+    def key(segs):
+        return {(s["mission"], s["segment"]): (s["T_optimal"], s["T_presolve"], s["binding"])
+                for s in segs}
+
     return {"plan_ms_per_segment": got["plan_ms_per_segment"],
-            "durations_equal": None, "_segments": got["segments"]}
+            "durations_equal": key(segments) == key(got["segments"])}
 
 
 if __name__ == "__main__":

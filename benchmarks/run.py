@@ -83,11 +83,7 @@ def main(argv=None) -> int:
     print("planning vs TOPPRA …", file=sys.stderr)
     b.update(bench_planning.run(repeats=rep))
     print("planning with the numpy flatness map (reference) …", file=sys.stderr)
-    ref = bench_planning.numpy_reference(repeats=max(1, rep // 2 + 1))
-    key = lambda s: (s["mission"], s["segment"])  # noqa: E731
-    mine = {key(s): (s["T_optimal"], s["T_presolve"], s["binding"]) for s in b["segments"]}
-    theirs = {key(s): (s["T_optimal"], s["T_presolve"], s["binding"]) for s in ref.pop("_segments")}
-    ref["durations_equal"] = mine == theirs
+    ref = bench_planning.numpy_reference(b["segments"], repeats=max(1, rep // 2 + 1))
     ref["native_speedup"] = (ref["plan_ms_per_segment"]["optimal"]
                              / b["plan_ms_per_segment"]["optimal"])
     b["numpy_reference"] = ref

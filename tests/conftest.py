@@ -119,6 +119,41 @@ def write_weak_shoulder_mission(tmp: Path) -> Path:
     return path
 
 
+def short_move_mission(name: str, hold_s: float) -> str:
+    """One short camera-arm move (the Case 3 vehicle) for the verify tests."""
+    return f"""\
+name: {name}
+plant: {ROOT / 'plants/am4dof_camera.yaml'}
+rate_hz: 20
+start:
+  base_position: [0.0, 0.0, 1.5]
+  yaw: 0.0
+  joints: [0.0, 0.6, -0.3, 0.0]
+limits:
+  base_velocity: 1.5
+waypoints:
+  - name: ahead
+    position: [1.9, 0.5, 1.6]
+    rpy: [0.0, 0.3, 0.4]
+    hold_s: {hold_s}
+"""
+
+
+def plan_to_mcap(folder: Path, key: str, text: str):
+    """Mission text → folder/<key>.yaml, planned (no TOPPRA) and written to folder/<key>.mcap:
+    (mission, mcap path)."""
+    from amplan.export import write_mcap
+    from amplan.mission import load_missions
+    from amplan.planner import plan_mission
+    from amplan.vehicle.model import VehicleModel
+
+    (folder / f"{key}.yaml").write_text(text)
+    m = load_missions(folder / f"{key}.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    assert res.status == "ok", res.error
+    return m, write_mcap(res.plan, VehicleModel(m.vehicle), folder / f"{key}.mcap", mission=m)
+
+
 def _register_fuzz_profiles() -> str:
     import os
 

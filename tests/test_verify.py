@@ -7,40 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplan.export import write_mcap
-from amplan.mission import load_missions
-from amplan.planner import plan_mission
-from amplan.vehicle.model import VehicleModel
 from amplan.verify import run_verify
 
-ROOT = Path(__file__).resolve().parents[1]
-MISSION = f"""\
-name: short_move
-plant: {ROOT / 'plants/am4dof_camera.yaml'}
-rate_hz: 20
-start:
-  base_position: [0.0, 0.0, 1.5]
-  yaw: 0.0
-  joints: [0.0, 0.6, -0.3, 0.0]
-limits:
-  base_velocity: 1.5
-waypoints:
-  - name: ahead
-    position: [1.9, 0.5, 1.6]
-    rpy: [0.0, 0.3, 0.4]
-    hold_s: 1.0
-"""
+from conftest import plan_to_mcap, short_move_mission
+MISSION = short_move_mission("short_move", 1.0)
 
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory):
-    d = tmp_path_factory.mktemp("verify")
-    (d / "m.yaml").write_text(MISSION)
-    m = load_missions(d / "m.yaml")[0]
-    res = plan_mission(m, toppra=False)
-    assert res.status == "ok"
-    path = write_mcap(res.plan, VehicleModel(m.vehicle), d / "plan.mcap", mission=m)
-    return m, path
+    return plan_to_mcap(tmp_path_factory.mktemp("verify"), "plan", MISSION)
 
 
 @pytest.fixture(scope="module")

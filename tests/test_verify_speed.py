@@ -14,31 +14,15 @@ import numpy as np
 import pytest
 
 from amplan.errors import PlantError
-from amplan.export import read_mcap, write_mcap
-from amplan.mission import load_missions
+from amplan.export import read_mcap
 from amplan.plant import InitialState, PlantSim, ensure_fmu
-from amplan.planner import plan_mission
 from amplan.vehicle.model import VehicleModel
-from amplan.verify import (CONTROL_HZ, Gains, _quat_to_R, _scaled_parameters, run_verify)
+from amplan.verify import (CONTROL_HZ, Gains, _quat_to_R, _scaled_parameters, controller_gains,
+                           run_verify)
 
-from conftest import ROOT
+from conftest import ROOT, plan_to_mcap, short_move_mission
 
-ARM = f"""\
-name: arm_move
-plant: {ROOT / 'plants/am4dof_camera.yaml'}
-rate_hz: 20
-start:
-  base_position: [0.0, 0.0, 1.5]
-  yaw: 0.0
-  joints: [0.0, 0.6, -0.3, 0.0]
-limits:
-  base_velocity: 1.5
-waypoints:
-  - name: ahead
-    position: [1.9, 0.5, 1.6]
-    rpy: [0.0, 0.3, 0.4]
-    hold_s: 0.5
-"""
+ARM = short_move_mission("arm_move", 0.5)
 
 BOOM = f"""\
 name: boom_move
@@ -58,14 +42,7 @@ waypoints:
 @pytest.fixture(scope="module")
 def plans(tmp_path_factory):
     d = tmp_path_factory.mktemp("verify_speed")
-    out = {}
-    for key, text in (("arm", ARM), ("boom", BOOM)):
-        (d / f"{key}.yaml").write_text(text)
-        m = load_missions(d / f"{key}.yaml")[0]
-        res = plan_mission(m, toppra=False)
-        assert res.status == "ok"
-        out[key] = (m, write_mcap(res.plan, VehicleModel(m.vehicle), d / f"{key}.mcap", mission=m))
-    return out
+    return {key: plan_to_mcap(d, key, text) for key, text in (("arm", ARM), ("boom", BOOM))}
 
 
 # ------------------------------------------------------------------ the vector form (reference)
@@ -91,8 +68,6 @@ def _R_from_z_yaw(z, psi):
 def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale=1.0,
                      gains: Gains = Gains()):
     """(base_err, tool_err, saturated, saturation_s) of run_verify's former numpy loop."""
-    import pinocchio as pin
-
     from amplan.vehicle.description import G
 
     rec = read_mcap(mcap)
@@ -104,22 +79,8 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
     t_end = float(rec.t[-1])
     n_steps = int(math.ceil(t_end / dt - 1e-9))
     m_t = vm.m_t
-    q0 = np.concatenate([rec.base_position[0], rec.base_quat[0], rec.joint_position[0]])
-    M0 = pin.crba(vm.model, vm.data, q0)
-    M0 = np.triu(M0) + np.triu(M0, 1).T
-    J = M0[3:6, 3:6]
-    I_eff = 1.0 / np.diag(np.linalg.inv(M0))[6:] if k else np.zeros(0)
-    Ij = np.sqrt(I_eff * np.diag(M0)[6:]) if k else np.zeros(0)
-    Kp, Kv, Ki = gains.pos_wn ** 2, 2 * gains.pos_zeta * gains.pos_wn, gains.pos_ki
-    KR = J * gains.att_wn ** 2
-    Kw = J * 2 * gains.att_zeta * gains.att_wn
-    KRi = J * gains.att_wn ** 3 / gains.integral_div
-    Kjp = Ij * gains.joint_wn ** 2
-    Kjd = Ij * 2 * gains.joint_zeta * gains.joint_wn
-    Kji = Ij * gains.joint_wn ** 3 / gains.integral_div
-    ip_max = 0.3 * G / Ki
-    iR_max = vm.desc.body_torque_max / np.diag(KRi)
-    ij_max = vm.eta_effort / Kji if k else np.zeros(0)
+    J, Kp, Kv, Ki, KR, Kw, KRi, Kjp, Kjd, Kji, ip_max, iR_max, ij_max = \
+        controller_gains(vm, rec, gains)   # shared: the setup, not the loop under test
     Dp, fmax = vm.allocation_pinv, vm.f_max
     init = InitialState(p=rec.base_position[0], quat=rec.base_quat[0], v=rec.base_velocity[0],
                         omega=rec.body_rates[0], eta=rec.joint_position[0],

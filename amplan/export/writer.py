@@ -485,18 +485,19 @@ def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, m
         add(topic, n, bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype)))
     ns, per = _per_sample(plan, vm, start)
     N = ns.shape[0]
-    rows = {}
+    # per topic: (topic, message, its type, all rows serialized at once or None)
+    plan_rows = []
     for topic, obj in per:
         msgtype = ros.TOPIC_BY_NAME[topic].msgtype
-        rows[topic] = encode_rows(store, msgtype, ros.message_definition(msgtype), obj, N) \
+        rows = encode_rows(store, msgtype, ros.message_definition(msgtype), obj, N) \
             if bulk else None
+        plan_rows.append((topic, obj, msgtype, rows))
     for i in range(N):
         check_interrupt()  # a deferred SIGINT/SIGTERM stops the write here (amplan.atomic)
         n = int(ns[i])
-        for topic, obj in per:
-            m = rows[topic]
-            add(topic, n, m[i].tobytes() if m is not None else
-                bytes(store.serialize_cdr(take(obj, i), ros.TOPIC_BY_NAME[topic].msgtype)))
+        for topic, obj, msgtype, rows in plan_rows:
+            add(topic, n, rows[i].tobytes() if rows is not None else
+                bytes(store.serialize_cdr(take(obj, i), msgtype)))
     w.finish()
     return counts
 

@@ -168,7 +168,7 @@ static void path_jet(const double *X, const double *breaks, int npieces, int j, 
 }
 
 /* stage 1 and (inputs) stage 2 of one sample from its jet; writes the tables' rows */
-static void sample(const Veh *v, const double *jet, int nout, int piece, int stage, double *kr,
+static void sample(const Veh *v, const double *jet, int nout, int box, int stage, double *kr,
                    double *ir) {
     const int k = v->k;
     const double *s0 = jet, *s1 = jet + nout, *s2 = jet + 2 * nout, *s3 = jet + 3 * nout,
@@ -273,7 +273,7 @@ static void sample(const Veh *v, const double *jet, int nout, int piece, int sta
     if (stage & 1) {
         int col = 0;
         if (v->nbox) {
-            const double *bx = v->boxes + 9 * (v->nbox == 1 ? 0 : piece);
+            const double *bx = v->boxes + 9 * box;
             for (int i = 0; i < 3; i++) kr[col++] = (pos[i] - bx[i]) / bx[6 + i];
             for (int i = 0; i < 3; i++) kr[col++] = (bx[3 + i] - pos[i]) / bx[6 + i];
         }
@@ -458,7 +458,8 @@ int amplan_flatmap(const int *I, const double *P, const double *X, const double 
         }
     }
     for (int i = 0; i < N; i++) {
-        sample(&v, jets + (size_t)i * w, nout, piece_of(breaks, npieces, s[i]), stage & 3,
+        int box = v.nbox > 1 ? piece_of(breaks, npieces, s[i]) : 0; /* one box per piece */
+        sample(&v, jets + (size_t)i * w, nout, box, stage & 3,
                (stage & 1) ? kin + (size_t)i * nkin : NULL,
                (stage & 2) ? inp + (size_t)i * ninp : NULL);
     }

@@ -179,6 +179,7 @@ class FlatMap:
     def run(self, X: np.ndarray, breaks: np.ndarray, s: np.ndarray, T: float, stage: int,
             jets: np.ndarray | None = None):
         N = len(s)
+        breaks = np.ascontiguousarray(breaks, dtype=float)  # no copy when it already is
         if jets is None:
             jets = np.empty((N, 5 * self.n_out))
         kin = np.empty((N, self.n_kin)) if stage & 1 else None
