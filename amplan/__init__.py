@@ -1,6 +1,8 @@
 """amplan — flatness-based kinodynamic planner for aerial manipulators.
 
-Pipeline: mission → vehicle → ik → spatial → temporal → flatness → export → verify.
+Pipeline, one package per stage: mission → vehicle → dynamics → plan → export / plant →
+verify → report; `batch` and `cli` on top. Ground floor (used by all): errors, atomic, yamlio,
+schema.
 """
 import logging
 

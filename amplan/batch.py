@@ -15,7 +15,7 @@ Missions are independent: an infeasible mission, a failed verification or an une
 one mission never stops the others; the batch exit code is the worst mission's (0 ok,
 1 infeasible / verification failed / error, 2 bad input).
 
-`amplan.report.make_plots` and `amplan.verify.run_verify` are optional: when they cannot be
+`amplan.report.plots.make_plots` and `amplan.verify.run.run_verify` are optional: when they cannot be
 imported, that step is skipped and the outcome carries a warning (the client logs it once).
 """
 from __future__ import annotations
@@ -46,8 +46,8 @@ log = logging.getLogger(__name__)
 OWNED_FILES = ("summary.json", "plan.mcap", "verify.json")
 #: Modules imported once by the forkserver before it forks workers (imports only, no solver or
 #: model state in use: the workers start warm without inheriting anything mid-use).
-PRELOAD = ["amplan.batch", "amplan.planner", "amplan.summary", "amplan.export", "pinocchio",
-           "cvxpy", "toppra", "matplotlib"]
+PRELOAD = ["amplan.batch", "amplan.plan.planner", "amplan.report.summary", "amplan.export",
+           "pinocchio", "cvxpy", "toppra", "matplotlib"]
 
 # One mission at a time per process: Dask workers may run several tasks in threads of one
 # process, and matplotlib's pyplot, CVXPY's canonicalisation caches and Pinocchio data are not
@@ -141,7 +141,7 @@ def _optional(module: str, attr: str, warnings: list[str]):
         return getattr(importlib.import_module(f"amplan.{module}"), attr)
     except (ImportError, AttributeError) as e:
         warnings.append(f"amplan.{module}.{attr} is not available ({type(e).__name__}: {e}); "
-                        f"{'verification' if module == 'verify' else 'plots'} skipped")
+                        f"{'verification' if module.startswith('verify') else 'plots'} skipped")
         return None
 
 
@@ -159,14 +159,14 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
     """Plan one mission and write its files into `out`; returns the outcome's fields."""
     from .atomic import write_text
     from .export import write_mcap
-    from .planner import plan_mission
-    from .summary import summary_dict, summary_json, table
+    from .plan.planner import plan_mission
+    from .report.summary import summary_dict, summary_json, table
     from .vehicle.model import VehicleModel
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
     if opts.planner == "waypoint":
-        from .baseline import plan_waypoint_mission
+        from .plan.waypoint_baseline import plan_waypoint_mission
 
         res = plan_waypoint_mission(mission)
     else:
@@ -203,7 +203,7 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
     _remove_stale(out, written)
 
     if opts.plots:
-        make_plots = _optional("report", "make_plots", warnings)
+        make_plots = _optional("report.plots", "make_plots", warnings)
         if make_plots is not None:
             t = time.perf_counter()
             try:
@@ -218,7 +218,7 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
 def _verify(mission, opts: BatchOptions, out: Path, fields: dict, timings: dict, written: set,
             warnings: list[str]):
     """Run amplan.verify on out/plan.mcap (when the module exists); returns the tracking."""
-    run_verify = _optional("verify", "run_verify", warnings)
+    run_verify = _optional("verify.run", "run_verify", warnings)
     if run_verify is None:
         return None
     t = time.perf_counter()

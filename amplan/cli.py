@@ -188,7 +188,7 @@ def compare(baseline_dir, new_dir, rtol):
       amplan compare ci/baseline outputs
       amplan compare ci/baseline outputs --rtol 0.05
     """
-    from .compare import compare_dirs, comparison_table
+    from .report.compare import compare_dirs, comparison_table
 
     try:
         cmp = compare_dirs(Path(baseline_dir), Path(new_dir), rtol=rtol)
@@ -204,8 +204,8 @@ def check(missions):
     """Validate MISSIONS and run the hover IK for every waypoint, without planning."""
     import numpy as np
 
-    from . import ik
-    from .planner import _ik_weights, _start_config
+    from .plan import ik
+    from .plan.planner import _ik_weights, _start_config
     from .vehicle.model import VehicleModel
 
     try:
@@ -241,6 +241,7 @@ def vehicle(vehicle):
     """Print a vehicle's mass properties and hover inputs."""
     import json
 
+    from .dynamics.flatness import hover_summary
     from .vehicle import VehicleModel, load_vehicle
 
     try:
@@ -248,7 +249,7 @@ def vehicle(vehicle):
     except InputError as e:
         _fail_input(e)
     vm = VehicleModel(desc)
-    s = vm.summary()
+    s = hover_summary(vm)
     s["thrust_bounds_lemma2_N"] = list(vm.thrust_bounds_tightened)
     s["d_com_m"] = vm.d_com.tolist()
     click.echo(json.dumps(s, indent=2))
@@ -266,12 +267,12 @@ def _register_optional():
     except ImportError:
         pass
     try:
-        from .verify_cli import verify as verify_cmd
+        from .verify.cli import verify as verify_cmd
         main.add_command(verify_cmd)
     except ImportError:
         pass
     try:
-        from .verify_cli import feedforward_study
+        from .verify.cli import feedforward_study
         main.add_command(feedforward_study)
     except ImportError:
         pass

@@ -23,8 +23,8 @@ def run(repeats: int = 3, task: str = "recon_4dof") -> dict:
 def _run(tmp: Path, repeats: int = 3, task: str = "recon_4dof") -> dict:
     from amplan.export import read_mcap, write_mcap
     from amplan.plant.cache import ensure_fmu
-    from amplan.planner import plan_mission
-    from amplan.verify import Gains, run_verify
+    from amplan.plan.planner import plan_mission
+    from amplan.verify.run import Gains, run_verify
     from amplan.vehicle.model import VehicleModel
 
     m = load(ROOT / "tasks" / f"{task}.yaml")

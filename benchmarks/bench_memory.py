@@ -21,7 +21,7 @@ def status(key):
     return float("nan")
 
 from amplan.mission import load_missions
-from amplan.planner import plan_mission
+from amplan.plan.planner import plan_mission
 (m,) = load_missions({path!r})
 rss0 = status("VmRSS")
 res = plan_mission(m)

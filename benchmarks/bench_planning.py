@@ -2,7 +2,7 @@
 lower bound, over the shipped missions (tasks/*.yaml), both modes.
 
 Per repeat and mission: plan_mission in optimal and in presolve mode (no TOPPRA inside), then
-amplan.toppra_check.toppra_duration on each optimal-mode segment path with the mission's limits
+amplan.plan.toppra_bound.toppra_duration on each optimal-mode segment path with the mission's limits
 (thrust, tilt, joint-velocity, yaw-rate and base-velocity relaxations: see its docstring) and,
 for reference, without them (the planner's cross-check: thrust, tilt, joint velocities), timed
 in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial +
@@ -22,8 +22,8 @@ from common import TASKS, load, median, moving, over_toppra, timed, toppra_T
 
 
 def run(repeats: int = 5) -> dict:
-    from amplan.planner import plan_mission
-    from amplan.toppra_check import toppra_duration
+    from amplan.plan.planner import plan_mission
+    from amplan.plan.toppra_bound import toppra_duration
     from amplan.vehicle.model import VehicleModel
 
     missions = [load(t) for t in TASKS]
@@ -87,7 +87,7 @@ def run(repeats: int = 5) -> dict:
 
 
 def flatmap_backend() -> str:
-    from amplan.native import flatmap
+    from amplan.dynamics import flatmap
 
     return "native" if flatmap.available() else "numpy"
 

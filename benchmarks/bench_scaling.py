@@ -25,7 +25,7 @@ ORDERS = (5, 7, 9, 11, 13, 15)
 
 
 def _per_segment_ms(m, repeats: int) -> float:
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
 
     plan_mission(m, toppra=False)  # warm-up (d_com, CVXPY shapes)
     per = {}
@@ -45,7 +45,7 @@ def _durations_by_order(missions, m_: int) -> dict:
     """The shipped missions replanned at order m_: duration_over_toppra statistics (median, max,
     segments, toppra_failed), median T and T_toppra, binding counts, missions not planned; and
     T per segment label."""
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
     from amplan.vehicle.model import VehicleModel
 
     rows, binding, not_ok = [], {}, []
@@ -85,7 +85,7 @@ def run(repeats: int = 3) -> dict:
 
 
 def _run(tmp: Path, repeats: int = 3) -> dict:
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
 
     out: dict = {}
     # k = 1 … 7 joints, 4 waypoints each

@@ -74,9 +74,9 @@ def with_order(mission, order: int, hover: int):
 
 def toppra_T(vm, mission, seg):
     """TOPPRA's time-optimal duration of a planned segment's path with the mission's limits
-    (amplan.toppra_check.toppra_duration; None on failure): the reference of
+    (amplan.plan.toppra_bound.toppra_duration; None on failure): the reference of
     duration_over_toppra."""
-    from amplan.toppra_check import toppra_duration
+    from amplan.plan.toppra_bound import toppra_duration
 
     return toppra_duration(vm, seg.path, mission.limits.tilt, limits=mission.limits)
 

@@ -36,7 +36,7 @@ def random_poly(rng: np.random.Generator, vm, degree: int = 7, scale: float = 2.
 
 def poly_jets(coef: np.ndarray, t):
     """FlatJets of the polynomial σ(t) = Σ coef[j] t^j at times t (N,)."""
-    from amplan.flatness import FlatJets
+    from amplan.dynamics.flatness import FlatJets
 
     t = np.atleast_1d(np.asarray(t, dtype=float))
     out, c = [], np.asarray(coef, dtype=float)
@@ -144,7 +144,7 @@ def plan_to_mcap(folder: Path, key: str, text: str):
     (mission, mcap path)."""
     from amplan.export import write_mcap
     from amplan.mission import load_missions
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
     from amplan.vehicle.model import VehicleModel
 
     (folder / f"{key}.yaml").write_text(text)

@@ -61,9 +61,9 @@ def synthetic_plan(vehicle_yaml: str = "plants/am4dof_camera.yaml", rate_hz: flo
     has_feedforward False, inp None (the exporter must not touch it).
     The matching VehicleModel is `vehicle_model(vehicle_yaml)` (cached).
     """
-    from amplan.flatness import FlatJets, flat_map, kinematics, rotation_to_quat
+    from amplan.dynamics.flatness import FlatJets, flat_map, kinematics, rotation_to_quat
     from amplan.mission.types import Box
-    from amplan.plan_types import SampledPlan, SegmentInfo
+    from amplan.plan.types import SampledPlan, SegmentInfo
 
     vm = vehicle_model(vehicle_yaml)
     wps = _waypoints(vm)

@@ -1,4 +1,4 @@
-"""The Ruckig kinematic waypoint baseline (amplan.baseline, `--planner waypoint`).
+"""The Ruckig kinematic waypoint baseline (amplan.plan.waypoint_baseline, `--planner waypoint`).
 
 Oracles: Ruckig itself (a second, independent calculation with the documented limits, evaluated
 with Ruckig's own `at_time`), finite differences of the sampled attitude and CoM, the hover IK
@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import ruckig
 
-from amplan.baseline import (JERK_S, RAMP_S, VERTICAL_ACCEL_G, KinematicLimits, config_jets,
-                             plan_waypoint_mission, waypoint_kinematics)
+from amplan.plan.waypoint_baseline import (JERK_S, RAMP_S, VERTICAL_ACCEL_G, KinematicLimits,
+                                           config_jets, plan_waypoint_mission, waypoint_kinematics)
 from amplan.export import mcap_info, read_mcap, write_mcap
 from amplan.mission import load_missions
-from amplan.planner import plan_mission
+from amplan.plan.planner import plan_mission
 from amplan.vehicle import VehicleModel
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -214,8 +214,8 @@ def test_dask_local_cluster_gives_the_same_files(runs):
 # ------------------------------------------------------------------ verify and plots, in-process
 
 def _fake_modules(monkeypatch, calls: list, passed: bool):
-    """Stand-ins for amplan.verify.run_verify and amplan.report.make_plots."""
-    from amplan.verify_types import Tracking, VerifyOutcome
+    """Stand-ins for amplan.verify.run.run_verify and amplan.report.plots.make_plots."""
+    from amplan.verify.types import Tracking, VerifyOutcome
 
     def run_verify(mcap_path, out_json, *, mission, feedforward=None, plant=None, mass_scale=1.0,
                    inertia_scale=1.0, progress=None):
@@ -237,8 +237,8 @@ def _fake_modules(monkeypatch, calls: list, passed: bool):
         (Path(out_dir) / "base.png").write_bytes(b"png")
         return [Path(out_dir) / "base.png"]
 
-    monkeypatch.setitem(sys.modules, "amplan.verify", types.SimpleNamespace(run_verify=run_verify))
-    monkeypatch.setitem(sys.modules, "amplan.report", types.SimpleNamespace(make_plots=make_plots))
+    monkeypatch.setitem(sys.modules, "amplan.verify.run", types.SimpleNamespace(run_verify=run_verify))
+    monkeypatch.setitem(sys.modules, "amplan.report.plots", types.SimpleNamespace(make_plots=make_plots))
 
 
 def _invoke(args):
@@ -285,15 +285,15 @@ def test_verify_then_plots_with_tracking_and_a_failed_verification_exits_1(tmp_p
 
 def test_missing_verify_and_report_modules_are_skipped_with_a_warning(tmp_path, monkeypatch,
                                                                         caplog):
-    monkeypatch.setitem(sys.modules, "amplan.verify", None)   # import raises ImportError
-    monkeypatch.setitem(sys.modules, "amplan.report", types.SimpleNamespace())  # no make_plots
+    monkeypatch.setitem(sys.modules, "amplan.verify.run", None)   # import raises ImportError
+    monkeypatch.setitem(sys.modules, "amplan.report.plots", types.SimpleNamespace())  # no make_plots
     (tmp_path / "a.yaml").write_text(mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44)))
     with caplog.at_level("WARNING", logger="amplan.batch"):
         r = _invoke(["plan", tmp_path / "a.yaml", "-o", tmp_path / "out", "--jobs", 1])
     assert r.exit_code == 0, r.output
     text = caplog.text
-    assert "amplan.verify.run_verify is not available" in text and "verification skipped" in text
-    assert "amplan.report.make_plots is not available" in text and "plots skipped" in text
+    assert "amplan.verify.run.run_verify is not available" in text and "verification skipped" in text
+    assert "amplan.report.plots.make_plots is not available" in text and "plots skipped" in text
     assert (tmp_path / "out" / "hop_a" / "plan.mcap").exists()
     assert not (tmp_path / "out" / "hop_a" / "verify.json").exists()
 

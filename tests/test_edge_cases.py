@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplan import ik
-from amplan.constraints import NAMES, TOL
+from amplan.plan import ik
+from amplan.plan.constraints import NAMES, TOL
 from amplan.errors import MissionError
 from amplan.export import read_mcap, write_mcap
-from amplan.flatness import rotation_to_rpy
+from amplan.dynamics.flatness import rotation_to_rpy
 from amplan.mission import load_missions, parse_missions
-from amplan.planner import plan_mission
+from amplan.plan.planner import plan_mission
 from amplan.vehicle.model import VehicleModel
 from amplan.yamlio import parse_yaml
 from conftest import ROOT, model
@@ -260,7 +260,7 @@ waypoints:
 
 def test_free_fall_and_tilt_beyond_90_degrees_are_rejected_not_nan():
     from amplan.errors import SingularityError
-    from amplan.flatness import FlatJets, kinematics
+    from amplan.dynamics.flatness import FlatJets, kinematics
 
     vm = VehicleModel(mission(TILT_AT.replace("START", "0.0").replace("PITCH", "0.5")).vehicle)
     z = np.zeros((1, 5))
@@ -501,8 +501,8 @@ def load_missions_text(folder: Path, text: str):
 
 def test_every_constraint_violation_is_told_in_physical_units():
     """temporal._violation turns a normalized margin back into the limit's own units."""
-    from amplan.constraints import Margin, SegmentConstraints
-    from amplan.temporal import _violation
+    from amplan.plan.constraints import Margin, SegmentConstraints
+    from amplan.plan.temporal import _violation
 
     m, res = plan("""\
 name: units

@@ -791,7 +791,7 @@ def test_vehicle_without_arm_round_trips(tmp_path):
     """k = 0 (fixed boom, Case 1): the TF chain is base_link → tool only."""
     from amplan.export import read_mcap, write_mcap
     from amplan.mission.loader import load_missions
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
     from amplan.vehicle.model import VehicleModel
 
     m = load_missions("tasks/case1_boom.yaml")[0]

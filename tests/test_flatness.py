@@ -1,4 +1,4 @@
-"""Oracles for the flatness map (amplan.flatness): σ-jets → state → inputs.
+"""Oracles for the flatness map (amplan.dynamics.flatness): σ-jets → state → inputs.
 
 Every expected value is computed here independently of amplan's own formulas: hover statics by
 hand, the ZYX Euler angles of paper eqs. (4), (5) differentiated with a small Taylor arithmetic,
@@ -12,10 +12,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from amplan.errors import SingularityError
-from amplan.flatness import (FlatJets, flat_map, hover_inputs, hover_jets, inputs, kinematics,
-                             pin_state, rotation_to_quat, rotation_to_rpy)
+from amplan.dynamics.flatness import (FlatJets, flat_map, hover_inputs, hover_jets, inputs,
+                                      kinematics, pin_state, rotation_to_quat, rotation_to_rpy)
 from amplan.vehicle import VehicleModel
-from amplan.vehicle.description import parse_vehicle, rpy_matrix
+from amplan.vehicle.loader import parse_vehicle
+from amplan.vehicle.types import rpy_matrix
 from amplan.yamlio import parse_yaml
 
 from conftest import G, PLANTS, com_offset, fk, model, poly_jets, random_poly

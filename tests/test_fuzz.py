@@ -28,11 +28,11 @@ import yaml
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from amplan.constraints import NAMES, TOL, SegmentConstraints, control_samples
+from amplan.plan.constraints import NAMES, TOL, SegmentConstraints, control_samples
 from amplan.errors import InfeasibleError, MissionError
 from amplan.mission import parse_missions, quat_from_rpy
-from amplan.planner import plan_mission
-from amplan.temporal import DENSE, MIN_DENSE_SAMPLES
+from amplan.plan.planner import plan_mission
+from amplan.plan.temporal import DENSE, MIN_DENSE_SAMPLES
 from amplan.vehicle import VehicleModel
 from amplan.yamlio import parse_yaml
 from conftest import FUZZ_PROFILE, ROOT

@@ -1,4 +1,4 @@
-"""The fast path of the hover IK (amplan.ik._root_fast, _closest_newton) against SciPy's path.
+"""The fast path of the hover IK (amplan.plan.ik._root_fast, _closest_newton) against SciPy's path.
 
 ik.solve first tries an unbounded trust-region Gauss–Newton and a Newton method on the KKT
 conditions of the redundancy resolution, and falls back to SciPy's bounded TRF and SLSQP (the
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from amplan import ik
+from amplan.plan import ik
 from amplan.errors import InfeasibleError
 from conftest import model
 

@@ -1,4 +1,4 @@
-"""The compiled flatness map (amplan/native/flatmap.c) against the numpy reference.
+"""The compiled flatness map (amplan/dynamics/flatmap.c) against the numpy reference.
 
 Every column of both value tables (kinematic and input margins) on random multi-piece Bernstein
 paths, for every shipped vehicle and random synthetic arms (unaligned axes, rotated origins,
@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplan.constraints import (SegmentConstraints, _Columns, _margins, _stacked_ctrl, _Table,
-                                control_samples, path_jets)
+from amplan.plan.constraints import (SegmentConstraints, _Columns, _margins, _stacked_ctrl, _Table,
+                                     control_samples, path_jets)
 from amplan.errors import SingularityError
-from amplan.flatness import FlatJets, partial_kinematics, complete
+from amplan.dynamics.flatness import FlatJets, partial_kinematics, complete
 from amplan.mission.types import Box, Limits
-from amplan.native import flatmap
-from amplan.poly import PiecewisePath
+from amplan.dynamics import flatmap
+from amplan.plan.poly import PiecewisePath
 
 from conftest import PLANTS, ROOT, model
 from test_vdyn import synthetic_vehicle
@@ -173,7 +173,7 @@ def test_planned_durations_and_bindings_equal_the_reference():
 import json, sys
 from pathlib import Path
 from amplan.mission import load_missions
-from amplan.planner import plan_mission
+from amplan.plan.planner import plan_mission
 out = []
 for f in sorted(Path(sys.argv[1]).glob("*.yaml")):
     for mode in ("optimal", "presolve"):
@@ -205,7 +205,7 @@ def test_build_cache_builds_once_atomically(tmp_path):
     """AMPLAN_NATIVE_DIR gets the library and nothing else (the temporary file is renamed into
     place, an earlier source's build is removed); a second process loads it without compiling
     again; an unwritable one gives the numpy fallback with a warning."""
-    code = ("from amplan.native import flatmap; lib = flatmap.library(); "
+    code = ("from amplan.dynamics import flatmap; lib = flatmap.library(); "
             "print(lib._name if lib is not None else 'none')")
     d = tmp_path / "cache"
     d.mkdir()
@@ -236,7 +236,7 @@ def test_build_cache_builds_once_atomically(tmp_path):
 
 def test_numpy_fallback_when_no_compiler(tmp_path):
     """No gcc: one warning on stderr, and the numpy reference is used."""
-    code = "from amplan.native import flatmap; print(flatmap.available())"
+    code = "from amplan.dynamics import flatmap; print(flatmap.available())"
     env = dict(os.environ, CC="no-such-compiler-amplan", AMPLAN_NATIVE_DIR=str(tmp_path))
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert r.returncode == 0

@@ -21,14 +21,14 @@ import pytest
 from scipy.optimize import minimize, minimize_scalar
 from scipy.spatial.transform import Rotation
 
-from amplan import ik, spatial
-from amplan.constraints import NAMES, SegmentConstraints, control_samples
+from amplan.plan import ik, spatial
+from amplan.plan.constraints import NAMES, SegmentConstraints, control_samples
 from amplan.errors import InfeasibleError
-from amplan.flatness import hover_inputs
+from amplan.dynamics.flatness import hover_inputs
 from amplan.mission import load_missions
 from amplan.mission.types import Box
-from amplan.planner import com_margin_world, plan_mission
-from amplan.summary import SCHEMA, summary_dict, summary_json
+from amplan.plan.planner import com_margin_world, plan_mission
+from amplan.report.summary import SCHEMA, summary_dict, summary_json
 from amplan.vehicle import VehicleModel
 
 from conftest import ROOT, WEAK_SHOULDER_ETA0, com_offset, model, tool_pose, write_weak_shoulder_mission
@@ -298,7 +298,7 @@ def test_redundancy_resolution_is_the_exact_minimum_distance():
 
 def _bernstein_end_derivs(X, d, end, h):
     """d-th derivative (w.r.t. s) at u = 0 or 1 of one Bernstein piece of width h, from the
-    forward-difference formula m!/(m−d)! Δ^d X (written here, independent of amplan.poly)."""
+    forward-difference formula m!/(m−d)! Δ^d X (written here, independent of amplan.plan.poly)."""
     m = X.shape[0] - 1
     i0 = 0 if end == 0 else m - d
     diff = sum((-1) ** (d - i) * comb(d, i) * X[i0 + i] for i in range(d + 1))
@@ -644,7 +644,7 @@ def test_sampled_plan_satisfies_every_table_I_limit(planned):
 def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
     """The separable active-set solution (spatial.solve(solver='exact')) is an independent
     derivation of the same QP: it matches OSQP on every segment of the shipped missions."""
-    from amplan import planner
+    from amplan.plan import planner
     from amplan.mission import load_missions
 
     n = determined = 0
@@ -681,8 +681,8 @@ def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
 def test_path_jets_equal_the_path_derivatives():
     """constraints.path_jets (one degree-elevated Bernstein product) = PiecewisePath.jets (one
     basis per derivative), for orders 5 … 15, one and several pieces."""
-    from amplan.constraints import path_jets
-    from amplan.poly import PiecewisePath
+    from amplan.plan.constraints import path_jets
+    from amplan.plan.poly import PiecewisePath
 
     rng = np.random.default_rng(3)
     for m in (5, 9, 11, 15):
@@ -700,7 +700,7 @@ def test_dense_check_equals_evaluating_every_dense_sample():
     reach its sampled minimum or 0 (temporal.refine_intervals); on every segment of the shipped
     missions, at the chosen T and at T − 1 ms, it gives the same feasibility and the same
     margin per constraint as evaluating all 10× samples, and it evaluates fewer of them."""
-    from amplan.temporal import DENSE, MIN_DENSE_SAMPLES, _Search
+    from amplan.plan.temporal import DENSE, MIN_DENSE_SAMPLES, _Search
 
     evaluated = total = 0
     for f in ("recon_4dof", "pick_place_3dof", "case1_boom"):
@@ -727,7 +727,7 @@ def test_dense_check_equals_evaluating_every_dense_sample():
 def test_refine_intervals_finds_a_dip_between_samples():
     """A margin that dips below 0 between two samples (a narrow parabola) is looked inside; a
     flat margin and one far from its minimum and from 0 are not."""
-    from amplan.temporal import refine_intervals
+    from amplan.plan.temporal import refine_intervals
 
     s = np.linspace(0.0, 1.0, 41)
     mu = np.minimum(0.5, 0.2 + 30.0 * (s - 0.4875) ** 2)    # min 0.2 between samples 19 and 20
@@ -745,7 +745,7 @@ def test_toppra_bound_on_gripper_only_segments():
     """TOPPRA's LP fails on a path whose CoM barely moves (only the finger) with the default
     s̈ cap; the retry with a smaller cap gives a bound between the finger's travel at its
     velocity limit (minus the caps' cost) and the planner's duration."""
-    from amplan.toppra_check import CAPS, cap_cost, toppra_duration
+    from amplan.plan.toppra_bound import CAPS, cap_cost, toppra_duration
 
     m = load_missions(ROOT / "tasks" / "pick_place_3dof.yaml")[0]
     res = plan_mission(m, toppra=False)

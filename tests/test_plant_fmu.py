@@ -17,8 +17,9 @@ import pytest
 from click.testing import CliRunner
 
 from amplan.errors import PlantError
-from amplan.flatness import flat_map, hover_inputs
-from amplan.plant import InitialState, PlantSim, build_fmu, ensure_fmu
+from amplan.dynamics.flatness import flat_map, hover_inputs
+from amplan.plant import build_fmu, ensure_fmu
+from amplan.verify.cosim import InitialState, PlantSim
 from amplan.plant import fmu as fmu_mod
 from amplan.plant.cache import cached_fmu_path
 from amplan.plant.cli import plant

@@ -33,7 +33,7 @@ BASE_POSE, JOINTS, TWIST, TOOL = ("/amplan/base_pose", "/amplan/joint_setpoint",
 def plans(tmp_path_factory) -> dict[str, Path]:
     """name → plan.mcap, for every shipped mission (planned here) and the synthetic plans."""
     from amplan.mission import load_missions
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
     from amplan.vehicle.model import VehicleModel
 
     d = tmp_path_factory.mktemp("plans")

@@ -1,8 +1,8 @@
-"""amplan.report: plots for real small plans (k = 0 and k = 4), with and without tracking.
+"""amplan.report.plots: plots for real small plans (k = 0 and k = 4), with and without tracking.
 
 Checks: the expected files, valid PNGs of the documented pixel size, no version/date metadata,
 byte-identical output across processes (determinism), stale plots removed, infeasible results,
-and that `import amplan.report` does not import matplotlib.
+and that `import amplan.report.plots` does not import matplotlib.
 """
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ ALL = ["flat_outputs.png", "base.png", "body_rates.png", "joints.png", "rotors.p
 
 def plan_for(key: str, folder: Path):
     from amplan.mission import load_missions
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
 
     path = folder / f"mission_{key}.yaml"
     path.write_text(MISSIONS[key])
@@ -66,7 +66,7 @@ def plan_for(key: str, folder: Path):
 
 def synthetic_tracking(plan):
     """Small smooth errors (mm level) and a short rotor-saturation window."""
-    from amplan.verify_types import Tracking
+    from amplan.verify.types import Tracking
 
     t = plan.t
     base = np.stack([8e-3 * np.sin(1.3 * t), 3e-3 * np.cos(2.1 * t), 12e-3 * np.sin(0.7 * t)], 1)
@@ -78,7 +78,7 @@ def synthetic_tracking(plan):
 def run(key: str, out: Path, with_tracking: bool) -> list[Path]:
     """Plan mission `key` in `out`'s parent and write its plots to `out` (also used by the
     determinism subprocess)."""
-    from amplan.report import make_plots
+    from amplan.report.plots import make_plots
 
     out.parent.mkdir(parents=True, exist_ok=True)
     res = plan_for(key, out.parent)
@@ -105,7 +105,7 @@ def png_info(path: Path) -> tuple[int, int, list[bytes]]:
 
 
 def expected_px(name: str, res) -> tuple[int, int]:
-    from amplan.report import DPI, figure_size
+    from amplan.report.plots import DPI, figure_size
 
     w, h = figure_size(name, k=res.mission.vehicle.k, n_segments=len(res.segments))
     return round(w * DPI), round(h * DPI)
@@ -115,7 +115,7 @@ def expected_px(name: str, res) -> tuple[int, int]:
 def k4_plots(tmp_path_factory):
     folder = tmp_path_factory.mktemp("k4")
     res = plan_for("k4", folder)
-    from amplan.report import make_plots
+    from amplan.report.plots import make_plots
 
     had_pyplot = "matplotlib.pyplot" in sys.modules
     paths = make_plots(res, folder / "plots", synthetic_tracking(res.plan))
@@ -126,7 +126,7 @@ def k4_plots(tmp_path_factory):
 def k0_plots(tmp_path_factory):
     folder = tmp_path_factory.mktemp("k0")
     res = plan_for("k0", folder)
-    from amplan.report import make_plots
+    from amplan.report.plots import make_plots
 
     plots = folder / "plots"
     plots.mkdir()
@@ -136,7 +136,7 @@ def k0_plots(tmp_path_factory):
 
 
 def test_import_does_not_load_matplotlib():
-    code = "import sys, amplan.report; print(sorted(m for m in sys.modules if 'matplotlib' in m))"
+    code = "import sys, amplan.report.plots; print(sorted(m for m in sys.modules if 'matplotlib' in m))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "[]"
@@ -158,7 +158,7 @@ def test_k4_with_tracking_writes_every_plot(k4_plots):
 
 def test_joint_rows_and_margin_grid_scale_with_the_plan(k4_plots):
     res, plots, _, _ = k4_plots
-    from amplan.report import DPI, figure_size
+    from amplan.report.plots import DPI, figure_size
 
     assert res.mission.vehicle.k == 4 and len(res.segments) == 2
     assert png_info(plots / "joints.png")[1] == round(figure_size("joints.png", k=4)[1] * DPI)
@@ -196,7 +196,7 @@ def test_plots_are_byte_identical_across_processes(k0_plots, tmp_path):
 
 
 def test_infeasible_result(k4_plots, tmp_path):
-    from amplan.report import make_plots
+    from amplan.report.plots import make_plots
 
     res = k4_plots[0]
     # the failure happened at the second waypoint: the first segment's margins are still shown

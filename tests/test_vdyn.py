@@ -1,4 +1,4 @@
-"""Oracles for amplan.vdyn (the vectorized kinematics and inverse dynamics of the hot path).
+"""Oracles for amplan.vehicle.vdyn (the vectorized kinematics and inverse dynamics of the hot path).
 
 Pinocchio is the oracle: centerOfMass (c, ċ, c̈), rnea (free-flyer base wrench and joint efforts)
 and frame placements, per sample, on random states of every shipped vehicle (the prismatic
@@ -12,10 +12,10 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from amplan.flatness import inputs, kinematics
-from amplan.vdyn import VDyn
+from amplan.dynamics.flatness import inputs, kinematics
+from amplan.vehicle.vdyn import VDyn
 from amplan.vehicle import VehicleModel
-from amplan.vehicle.description import parse_vehicle
+from amplan.vehicle.loader import parse_vehicle
 from amplan.yamlio import parse_yaml
 
 from conftest import PLANTS, model, poly_jets, random_poly

@@ -11,7 +11,7 @@ import yaml
 
 from amplan.errors import VehicleError
 from amplan.vehicle import VehicleModel, load_vehicle
-from amplan.vehicle.description import parse_vehicle
+from amplan.vehicle.loader import parse_vehicle
 from amplan.vehicle.urdf import vehicle_urdf
 from amplan.yamlio import parse_yaml
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplan.verify import run_verify
+from amplan.verify.run import run_verify
 
 from conftest import plan_to_mcap, short_move_mission
 MISSION = short_move_mission("short_move", 1.0)

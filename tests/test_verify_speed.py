@@ -15,10 +15,11 @@ import pytest
 
 from amplan.errors import PlantError
 from amplan.export import read_mcap
-from amplan.plant import InitialState, PlantSim, ensure_fmu
+from amplan.plant import ensure_fmu
+from amplan.verify.cosim import InitialState, PlantSim
 from amplan.vehicle.model import VehicleModel
-from amplan.verify import (CONTROL_HZ, Gains, _quat_to_R, _scaled_parameters, controller_gains,
-                           run_verify)
+from amplan.verify.run import (CONTROL_HZ, Gains, _quat_to_R, _scaled_parameters, controller_gains,
+                               run_verify)
 
 from conftest import ROOT, plan_to_mcap, short_move_mission
 
@@ -68,7 +69,7 @@ def _R_from_z_yaw(z, psi):
 def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale=1.0,
                      gains: Gains = Gains()):
     """(base_err, tool_err, saturated, saturation_s) of run_verify's former numpy loop."""
-    from amplan.vehicle.description import G
+    from amplan.vehicle.types import G
 
     rec = read_mcap(mcap)
     desc = mission.vehicle
@@ -200,7 +201,7 @@ def test_saturating_rotors_are_flagged_like_the_vector_form(plans):
 
 
 def test_divergence_is_still_reported(plans):
-    from amplan.verify import VerifyError
+    from amplan.verify.run import VerifyError
 
     m, mcap = plans["arm"]
     with pytest.raises(VerifyError, match=r"diverged at t = -?\d+\.\d\d s \(base error \d+\.\d m\)"):

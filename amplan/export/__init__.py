@@ -1,4 +1,5 @@
-"""MCAP export of a SampledPlan as ROS 2 / PX4 setpoints, and reading it back.
+"""The export stage: takes a SampledPlan and gives plan.mcap (ROS 2 / PX4 setpoints, the mission
+and vehicle attached); reads a plan.mcap back into a PlanRecording (for verify and inspect).
 
 File format (contract, project issue 4):
 

@@ -17,8 +17,8 @@ import numpy as np
 from .. import __version__
 from ..atomic import atomic_path, check_interrupt
 from ..errors import AmplanError, ExportError
-from ..flatness import rotation_to_quat
-from ..plan_types import SampledPlan
+from ..dynamics.flatness import rotation_to_quat
+from ..plan.types import SampledPlan
 from . import ros
 from .cdr_encode import PerSample, encode_rows, take
 

@@ -1,4 +1,8 @@
-"""Mission files: loading, validation, typed mission objects."""
+"""The mission stage: takes a mission YAML file (or a folder, or a `missions:` list) and gives
+validated, frozen `Mission` objects (waypoints, limits, planner and verify options, vehicle).
+
+Every problem of a file is reported at once as file:line: field: expected …, found ….
+"""
 from .loader import load_missions, parse_missions, quat_from_rpy, safe_name
 from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptions, Waypoint
 

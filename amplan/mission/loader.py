@@ -92,7 +92,8 @@ import numpy as np
 
 from ..errors import InputError, MissionError, Problem, VehicleError
 from ..schema import Checker
-from ..vehicle.description import VehicleDescription, load_vehicle
+from ..vehicle.types import VehicleDescription
+from ..vehicle.loader import load_vehicle
 from ..yamlio import Doc, Path_, describe, fmt_path, load_yaml
 from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptions, Waypoint
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..vehicle.description import VehicleDescription
+from ..vehicle.types import VehicleDescription
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,14 +1,12 @@
-"""The plant: an FMI 2.0 Co-Simulation FMU of the vehicle, its cache and co-simulation.
+"""The plant stage: takes a VehicleDescription and gives an FMI 2.0 Co-Simulation FMU of the
+vehicle (forward dynamics derived with CasADi independently of the planner, generated as C).
 
-The forward dynamics are derived with CasADi independently of the planner's Pinocchio model
-(`dynamics`), generated as plain C and wrapped in hand-written fmi2 functions (`fmu`), cached by
-vehicle hash (`cache`) and driven through FMPy (`cosim`). Heavy imports (CasADi, FMPy) happen
-inside the functions that need them.
+`dynamics` (the Lagrangian), `variables` (the FMU's variables), `fmu` (C sources, gcc, the zip),
+`cache` (built FMUs keyed by the vehicle). Co-simulation is in `amplan.verify.cosim`.
+Heavy imports (CasADi, FMPy) happen inside the functions that need them.
 """
 from .cache import cached_fmu_path, default_cache_dir, ensure_fmu
-from .cosim import InitialState, PlantSim, PlantState
 from .fmu import GENERATOR_VERSION, BuildResult, build_fmu, build_key, model_identifier
 
-__all__ = ["BuildResult", "GENERATOR_VERSION", "InitialState", "PlantSim", "PlantState",
-           "build_fmu", "build_key", "cached_fmu_path", "default_cache_dir", "ensure_fmu",
-           "model_identifier"]
+__all__ = ["BuildResult", "GENERATOR_VERSION", "build_fmu", "build_key", "cached_fmu_path",
+           "default_cache_dir", "ensure_fmu", "model_identifier"]

@@ -11,7 +11,8 @@ import logging
 import re
 from pathlib import Path
 
-from ..vehicle.description import VehicleDescription, load_vehicle
+from ..vehicle.types import VehicleDescription
+from ..vehicle.loader import load_vehicle
 from .fmu import BuildResult, build_fmu, build_key, model_identifier, read_build_info
 
 log = logging.getLogger(__name__)

@@ -28,7 +28,7 @@ def build(vehicle: str, output: str | None, force: bool) -> None:
     """
     from pathlib import Path
 
-    from ..vehicle.description import load_vehicle
+    from ..vehicle.loader import load_vehicle
     from .cache import ensure_fmu, is_current
     from .fmu import BuildResult, build_fmu, model_identifier, read_build_info
 

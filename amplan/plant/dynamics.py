@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..vehicle.description import G, VehicleDescription
+from ..vehicle.types import G, VehicleDescription
 
 log = logging.getLogger(__name__)
 

@@ -29,7 +29,8 @@ import numpy as np
 
 from .. import __version__
 from ..errors import PlantError
-from ..vehicle.description import VehicleDescription, load_vehicle
+from ..vehicle.types import VehicleDescription
+from ..vehicle.loader import load_vehicle
 from .variables import UNITS, VariableTable, c_layout_header, plant_variables
 
 log = logging.getLogger(__name__)

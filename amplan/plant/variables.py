@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..vehicle.description import VehicleDescription
+from ..vehicle.types import VehicleDescription
 from .dynamics import PlantFunctions, default_joint_positions, hover_start
 
 #: FMI unit name → (SI base-unit exponents, display units {name: (factor, offset)}).

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .description import G, VehicleDescription
+from .types import G, VehicleDescription
 from .urdf import link_names
 
 
@@ -83,8 +83,8 @@ class VehicleModel:
 
     @cached_property
     def vdyn(self):
-        """The vectorized kinematics/dynamics of this vehicle (amplan.vdyn.VDyn)."""
-        from ..vdyn import VDyn
+        """The vectorized kinematics/dynamics of this vehicle (amplan.vehicle.vdyn.VDyn)."""
+        from .vdyn import VDyn
 
         return VDyn(self.desc)
 
@@ -92,7 +92,7 @@ class VehicleModel:
                  backend: str = "vdyn") -> ArmJets:
         """c(η), ċ, c̈ in B for N samples. eta, deta, ddeta: shape (N, k).
 
-        backend "vdyn": vectorized over the samples (amplan.vdyn); "pinocchio": Pinocchio's
+        backend "vdyn": vectorized over the samples (amplan.vehicle.vdyn); "pinocchio": Pinocchio's
         centerOfMass, one call per sample (the reference implementation).
         """
         if backend == "vdyn":
@@ -250,14 +250,3 @@ class VehicleModel:
                                  bounds=list(zip(lo, hi)))
                     best[ax] = max(best[ax], abs(self.com_offset(r.x)[ax]))
         return best * 1.02
-
-    def summary(self) -> dict:
-        """Mass properties and hover inputs at η = clip(0, limits) (for `amplan vehicle`)."""
-        from ..flatness import hover_inputs
-
-        eta0 = np.clip(np.zeros(self.k), self.eta_lower, self.eta_upper)
-        h = hover_inputs(self, eta0)
-        return {"name": self.desc.name, "mass_kg": self.m_t, "hover_thrust_N": self.hover_thrust,
-                "rotor_thrust_N": h.rotor_thrust[0].tolist(), "body_torque_Nm": h.tau_b[0].tolist(),
-                "joint_torque_Nm": dict(zip(self.desc.joint_names, h.tau_eta[0].tolist())),
-                "eta": eta0.tolist(), "com_offset_m": self.com_offset(eta0).tolist()}

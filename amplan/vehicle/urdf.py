@@ -13,7 +13,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from ..errors import Problem, VehicleError
-from .description import Body, Joint, VehicleDescription
+from .types import Body, Joint, VehicleDescription
 
 
 def arm_from_urdf(path: Path) -> tuple[list[Joint], Body | None]:

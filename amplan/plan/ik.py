@@ -15,8 +15,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from .errors import InfeasibleError
-from .vehicle.model import VehicleModel
+from ..errors import InfeasibleError
+from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
 ORIENTATION_TOL = 1e-6  # rad

@@ -1,13 +1,11 @@
-"""Vehicle description: the multirotor, the arm, the tool, the gripper, d_am.
+"""Vehicle files: `plants/*.yaml` (the arm optionally from a URDF) parsed and validated into
+`vehicle.types.VehicleDescription`, every problem reported at once with file:line.
 
-Parsed from `plants/*.yaml` (the arm optionally from a URDF) into frozen dataclasses.
-All quantities SI, frames FLU (x forward, y left, z up), rotations as 3×3 matrices.
 The file format is documented in README.md ("Vehicle files").
 """
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -15,113 +13,7 @@ import numpy as np
 from ..errors import VehicleError
 from ..schema import Checker
 from ..yamlio import Doc, load_yaml
-
-G = 9.80665
-
-CCW, CW = +1, -1
-
-
-def rpy_matrix(rpy) -> np.ndarray:
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll) for rpy = (roll, pitch, yaw) (URDF and ZYX convention)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
-@dataclass(frozen=True, eq=False)
-class Body:
-    """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3)."""
-
-    name: str
-    mass: float
-    com: np.ndarray
-    inertia: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
-class Rotor:
-    """One rotor: position in B (m), spin (+1 CCW / −1 CW seen from above), max thrust (N)."""
-
-    position: np.ndarray
-    spin: int
-    max_thrust: float
-
-
-@dataclass(frozen=True, eq=False)
-class Joint:
-    """One arm joint and the link it moves.
-
-    origin_R, origin_p: pose of the joint frame in the parent (previous joint's, or B) frame.
-    axis: unit axis in the joint frame. Limits in rad / m, rad/s / m/s, N·m / N.
-    """
-
-    name: str
-    kind: str  # "revolute" | "prismatic"
-    axis: np.ndarray
-    origin_R: np.ndarray
-    origin_p: np.ndarray
-    link: Body
-    lower: float
-    upper: float
-    velocity: float
-    effort: float
-
-
-@dataclass(frozen=True, eq=False)
-class Tool:
-    """Tool frame: fixed pose relative to the frame of joint `parent` (index, −1 = the base)."""
-
-    name: str
-    kind: str  # "camera" | "gripper" | "sensor" | "none"
-    parent: int
-    origin_R: np.ndarray
-    origin_p: np.ndarray
-
-
-@dataclass(frozen=True)
-class Gripper:
-    """Gripper opening is joint `joint` (index); `open`/`closed` positions of that joint."""
-
-    joint: int
-    open: float
-    closed: float
-
-
-@dataclass(frozen=True, eq=False)
-class VehicleDescription:
-    name: str
-    file: str
-    sha256: str
-    base: Body
-    rotors: tuple[Rotor, ...]
-    moment_ratio: float  # c_m / c_f (m): yaw reaction torque per newton of thrust
-    rotor_time_constant: float  # s, first-order thrust lag (plant model)
-    body_torque_max: np.ndarray  # (3,) N·m
-    joints: tuple[Joint, ...]
-    tool: Tool
-    gripper: Gripper | None
-    d_am: np.ndarray  # (3,) m, semi-axes of the ellipsoid enclosing the vehicle
-    description: str = ""
-    source_text: bytes = field(default=b"", repr=False)
-
-    @property
-    def k(self) -> int:
-        return len(self.joints)
-
-    @property
-    def n_rotors(self) -> int:
-        return len(self.rotors)
-
-    @property
-    def joint_names(self) -> list[str]:
-        return [j.name for j in self.joints]
-
-    @property
-    def total_mass(self) -> float:
-        return self.base.mass + sum(j.link.mass for j in self.joints)
-
+from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescription, rpy_matrix
 
 # ---------------------------------------------------------------------------------- parsing
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .errors import AmplanError, InputError
+from ..errors import AmplanError, InputError
 
 
 @click.command()
@@ -28,7 +28,7 @@ def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
     Example:
       amplan verify outputs/recon_4dof/plan.mcap --feedforward velocity
     """
-    from .verify import run_verify
+    from .run import run_verify
 
     path = Path(plan)
     if not path.is_file():

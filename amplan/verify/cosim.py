@@ -160,7 +160,7 @@ class PlantSim:
     def from_vehicle(cls, vehicle, cache_dir: str | Path | None = None, **kwargs) -> PlantSim:
         """PlantSim of the cached FMU of `vehicle` (a VehicleDescription or a vehicle YAML path),
         built first if needed (see `amplan.plant.cache.ensure_fmu`). kwargs go to PlantSim."""
-        from .cache import ensure_fmu
+        from ..plant.cache import ensure_fmu
 
         return cls(ensure_fmu(vehicle, cache_dir).path, **kwargs)
 

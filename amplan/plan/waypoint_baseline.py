@@ -58,13 +58,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InfeasibleError
-from .flatness import FlatJets, _cross, kinematics
-from .mission.types import Box, Mission
-from .plan_types import SampledPlan
+from ..errors import InfeasibleError
+from ..dynamics.flatness import FlatJets, _cross, kinematics
+from ..mission.types import Box, Mission
+from .types import SampledPlan
 from .planner import PlanResult, SegmentResult, Timeline, _segment_boxes, hover_steps, plan_fields
-from .vehicle.description import G
-from .vehicle.model import ArmJets, VehicleModel
+from ..vehicle.types import G
+from ..vehicle.model import ArmJets, VehicleModel
 
 log = logging.getLogger(__name__)
 

@@ -36,8 +36,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .errors import AmplanError, InputError
-from .verify_types import Tracking, VerifyOutcome
+from ..errors import AmplanError, InputError
+from .types import Tracking, VerifyOutcome
 
 log = logging.getLogger(__name__)
 SCHEMA = "amplan.verify/1"
@@ -70,8 +70,8 @@ def _quat_to_R(q: np.ndarray) -> np.ndarray:
 
 
 def _load_vehicle(rec):
-    from .vehicle.description import load_vehicle, parse_vehicle
-    from .yamlio import parse_yaml
+    from ..vehicle.loader import load_vehicle, parse_vehicle
+    from ..yamlio import parse_yaml
 
     f = rec.metadata.get("vehicle_file", "")
     sha = rec.metadata.get("vehicle_sha256", "")
@@ -86,7 +86,7 @@ def _load_vehicle(rec):
 
 
 def _tolerances(rec, mission) -> dict:
-    from .mission.types import VerifyOptions
+    from ..mission.types import VerifyOptions
 
     if mission is not None:
         v = mission.verify
@@ -94,7 +94,7 @@ def _tolerances(rec, mission) -> dict:
         v = VerifyOptions()
         f = rec.metadata.get("mission_file", "")
         try:
-            from .mission import load_missions
+            from ..mission import load_missions
 
             if f and Path(f).is_file():
                 for m in load_missions(f):
@@ -149,7 +149,7 @@ class ControllerGains(NamedTuple):
 def controller_gains(vm, rec, gains: Gains) -> ControllerGains:
     import pinocchio as pin
 
-    from .vehicle.description import G
+    from ..vehicle.types import G
 
     k = vm.k
     q0 = np.concatenate([rec.base_position[0], rec.base_quat[0], rec.joint_position[0]])
@@ -176,11 +176,11 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
                plant: Path | None = None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                progress: Callable[[float], None] | None = None, gains: Gains = Gains()) -> VerifyOutcome:
     """Co-simulate the plan in `mcap_path` and write verify.json (atomically) to `out_json`."""
-    from .export import read_mcap
-    from .plant.cache import ensure_fmu
-    from .plant.cosim import InitialState, PlantSim
-    from .vehicle.description import G
-    from .vehicle.model import VehicleModel
+    from ..export import read_mcap
+    from ..plant.cache import ensure_fmu
+    from .cosim import InitialState, PlantSim
+    from ..vehicle.types import G
+    from ..vehicle.model import VehicleModel
 
     rec = read_mcap(mcap_path)
     # the vehicle the user named (through the mission) when there is one; else the MCAP's. Only a
@@ -217,7 +217,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     if rec.rotor_thrust is not None:
         f0 = rec.rotor_thrust[0]
     else:
-        from .flatness import hover_inputs
+        from ..dynamics.flatness import hover_inputs
 
         f0 = hover_inputs(vm, rec.joint_position[0]).rotor_thrust[0]
     init = InitialState(p=rec.base_position[0], quat=rec.base_quat[0], v=rec.base_velocity[0],
@@ -413,7 +413,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         "failures": failed, "segments": segs,
     }
     if out_json is not None:
-        from .atomic import write_text
+        from ..atomic import write_text
 
         write_text(out_json, json.dumps(report, indent=2) + "\n")
     tracking = Tracking(rec.t, base_err, tool_err, rec.segment, sat)

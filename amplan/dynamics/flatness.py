@@ -13,10 +13,10 @@ from functools import cached_property
 
 import numpy as np
 
-from . import vdyn as vd
-from .errors import SingularityError
-from .vehicle.description import G
-from .vehicle.model import ArmJets, VehicleModel
+from ..vehicle import vdyn as vd
+from ..errors import SingularityError
+from ..vehicle.types import G
+from ..vehicle.model import ArmJets, VehicleModel
 
 E3 = np.array([0.0, 0.0, 1.0])
 FREE_FALL_TOL = 1e-6  # (p̈_z + g) below this fraction of g is treated as free fall
@@ -338,7 +338,7 @@ BACKENDS = ("vdyn", "pinocchio")
 def inputs(vm: VehicleModel, kin: FlatKinematics, backend: str = "vdyn") -> FlatInputs:
     """Inverse dynamics → f_t, τ_b, τ_η, rotor thrusts.
 
-    backend "vdyn": the vectorized recursive Newton–Euler of amplan.vdyn over all samples at
+    backend "vdyn": the vectorized recursive Newton–Euler of amplan.vehicle.vdyn over all samples at
     once (reusing the arm's chain state from `kin.arm` when it has one); "pinocchio": Pinocchio's
     RNEA, one call per sample (the reference implementation, used by tests as the oracle).
     """
@@ -403,3 +403,13 @@ def hover_inputs(vm: VehicleModel, eta: np.ndarray, psi: float = 0.0) -> FlatInp
     return FlatInputs(f_t=f_t, tau_b=tau_b, tau_eta=tau[:, 6:], rotor_thrust=rotor,
                       lateral_residual=np.hypot(tau[:, 0], tau[:, 1]) / f_t,
                       thrust_residual=np.abs(tau[:, 2] - f_t) / f_t)
+
+
+def hover_summary(vm: VehicleModel) -> dict:
+    """Mass properties and hover inputs at η = clip(0, limits) (for `amplan vehicle`)."""
+    eta0 = np.clip(np.zeros(vm.k), vm.eta_lower, vm.eta_upper)
+    h = hover_inputs(vm, eta0)
+    return {"name": vm.desc.name, "mass_kg": vm.m_t, "hover_thrust_N": vm.hover_thrust,
+            "rotor_thrust_N": h.rotor_thrust[0].tolist(), "body_torque_Nm": h.tau_b[0].tolist(),
+            "joint_torque_Nm": dict(zip(vm.desc.joint_names, h.tau_eta[0].tolist())),
+            "eta": eta0.tolist(), "com_offset_m": vm.com_offset(eta0).tolist()}

@@ -32,13 +32,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .atomic import atomic_path
-from .constraints import NAMES
+from ..atomic import atomic_path
+from ..plan.constraints import NAMES
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .plan_types import SampledPlan
-    from .planner import PlanResult
-    from .verify_types import Tracking
+    from ..plan.types import SampledPlan
+    from ..plan.planner import PlanResult
+    from ..verify.types import Tracking
 
 log = logging.getLogger(__name__)
 

@@ -14,14 +14,14 @@ from functools import lru_cache
 import numpy as np
 from scipy.special import comb
 
-from .errors import SingularityError
-from .native import flatmap
-from .flatness import (FlatJets, FlatKinematics, PartialKinematics, complete, free_fall_error,
-                       inputs, non_finite_error, partial_kinematics)
-from .mission.types import Box, Limits
+from ..errors import SingularityError
+from ..dynamics import flatmap
+from ..dynamics.flatness import (FlatJets, FlatKinematics, PartialKinematics, complete,
+                                 free_fall_error, inputs, non_finite_error, partial_kinematics)
+from ..mission.types import Box, Limits
 from .poly import PiecewisePath, diff_matrix
-from .vehicle.description import G
-from .vehicle.model import VehicleModel
+from ..vehicle.types import G
+from ..vehicle.model import VehicleModel
 
 NAMES = ("corridor", "joint_position", "tilt", "base_velocity", "body_rate", "joint_velocity",
          "rotor_thrust", "total_thrust", "body_torque", "joint_torque")
@@ -168,7 +168,7 @@ class SegmentConstraints:
 
     def __init__(self, vm: VehicleModel, limits: Limits, boxes: tuple[Box, ...] | None,
                  backend: str | None = None):
-        """backend: "native" (the compiled map, amplan.native.flatmap), "numpy" (the
+        """backend: "native" (the compiled map, amplan.dynamics.flatmap), "numpy" (the
         reference; the only one whose evaluations carry `kin`), or None: native when it is
         available."""
         self.vm, self.limits, self.boxes = vm, limits, boxes

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InfeasibleError
-from .mission.types import Box
+from ..errors import InfeasibleError
+from ..mission.types import Box
 from .poly import PiecewisePath, diff_matrix, eval_matrix, gram
 
 log = logging.getLogger(__name__)

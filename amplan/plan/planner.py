@@ -11,13 +11,13 @@ import numpy as np
 
 from . import ik, spatial, temporal
 from .constraints import Evaluation, SegmentConstraints
-from .errors import InfeasibleError
-from .flatness import FlatJets, flat_map, kinematics
-from .mission.types import Box, Mission
-from .plan_types import SampledPlan, SegmentInfo
+from ..errors import InfeasibleError
+from ..dynamics.flatness import FlatJets, flat_map, kinematics
+from ..mission.types import Box, Mission
+from .types import SampledPlan, SegmentInfo
 from .poly import PiecewisePath
-from .toppra_check import toppra_duration
-from .vehicle.model import VehicleModel
+from .toppra_bound import toppra_duration
+from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
 JERK_H = 1e-4  # s, central-difference step for the base jerk
@@ -135,7 +135,7 @@ def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str
 
     Raises InfeasibleError with a hint, e.g. "shoulder_pitch needs 3.10 N·m at hover, limit 2.50 N·m".
     """
-    from .flatness import hover_inputs
+    from ..dynamics.flatness import hover_inputs
 
     h = hover_inputs(vm, cfg.eta, cfg.psi)
     for j, (tau, lim) in enumerate(zip(h.tau_eta[0], vm.eta_effort)):
@@ -239,7 +239,7 @@ def hover_steps(vm: VehicleModel, mission: Mission) -> Iterator[HoverStep]:
     """The mission's segments as hover-to-hover steps, solved lazily (IK of waypoint i + 1 runs
     only after the consumer has handled step i). Raises InfeasibleError from the IK.
 
-    Shared by the flatness planner and the kinematic baseline (amplan.baseline) so both plan
+    Shared by the flatness planner and the kinematic baseline (amplan.plan.waypoint_baseline) so both plan
     the same segment list between the same hover configurations.
     """
     cfg = _start_config(vm, mission)
@@ -350,7 +350,7 @@ def plan_fields(vm: VehicleModel, mission: Mission, segments, tl: Timeline, t: n
     """The SampledPlan fields every planner fills the same way: tool pose (E) from the base pose
     and the arm's FK, per-sample segment/moving/gripper, the segment table, mission and vehicle
     identity. t (N,) s; kin: FlatKinematics at t."""
-    from .flatness import rotation_to_quat
+    from ..dynamics.flatness import rotation_to_quat
 
     R_bt, p_bt = vm.vdyn.tool(kin.eta)  # vectorized FK (= Pinocchio, tests/test_vdyn.py)
     tool_p = kin.p + np.einsum("nij,nj->ni", kin.R, p_bt)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path, write_text
+from ..atomic import atomic_path, write_text
 
 log = logging.getLogger(__name__)
 SCHEMA = "amplan.compare/1"
@@ -40,13 +40,13 @@ RUNS = (Run("flatness", "full", "flatness, full FF"),
 
 
 def run_study(mission_path: str | Path, out_dir: str | Path, mission_name: str | None = None) -> dict:
-    from .baseline import plan_waypoint_mission
-    from .errors import InfeasibleError
-    from .export import write_mcap
-    from .mission import load_missions
-    from .planner import plan_mission
-    from .vehicle.model import VehicleModel
-    from .verify import run_verify
+    from ..plan.waypoint_baseline import plan_waypoint_mission
+    from ..errors import InfeasibleError
+    from ..export import write_mcap
+    from ..mission import load_missions
+    from ..plan.planner import plan_mission
+    from ..vehicle.model import VehicleModel
+    from .run import run_verify
 
     missions = load_missions(mission_path)
     m = next((x for x in missions if mission_name in (None, x.name)), None)

@@ -7,7 +7,7 @@ the sample count. flatmap.c computes the same value tables as the numpy referenc
 
 The library is compiled once per machine and source (`gcc -O2`, no fast-math and no FP
 contraction, so results do not depend on the CPU's FMA support) into $AMPLAN_NATIVE_DIR when
-set, else the first writable of `amplan/native/_build/`, `~/.cache/amplan/native/` and the
+set, else the first writable of `amplan/dynamics/_build/`, `~/.cache/amplan/native/` and the
 temporary folder, atomically
 (temporary file, then rename: concurrent `--jobs` workers may race, both results are equal).
 `AMPLAN_FLATMAP=numpy` selects the numpy reference; when gcc is missing or fails, amplan warns
@@ -154,7 +154,7 @@ class FlatMap:
         self.lib, self.k, self.n_out = lib, k, 4 + k
         self.ints = np.array([k, nrot, nbox, *[int(j.revolute) for j in vd.joints]],
                              dtype=np.intc)
-        from ..flatness import FREE_FALL_TOL, G
+        from .flatness import FREE_FALL_TOL, G
 
         P = [G, vm.m_t, vd.m_t, FREE_FALL_TOL, vd.base_mass, *vd.base_com,
              *np.asarray(vd.base_inertia).ravel()]

@@ -4,8 +4,8 @@ from __future__ import annotations
 import json
 import math
 
-from .constraints import NAMES
-from .planner import PlanResult
+from ..plan.constraints import NAMES
+from ..plan.planner import PlanResult
 
 SCHEMA = "amplan.summary/1"
 

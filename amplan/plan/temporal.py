@@ -27,10 +27,10 @@ import numpy as np
 
 from .constraints import (KINEMATIC, TOL, Evaluation, Margin, SegmentConstraints, control_samples,
                           path_jets)
-from .errors import InfeasibleError
+from ..errors import InfeasibleError
 from .poly import PiecewisePath
-from .vehicle.description import G
-from .vehicle.model import VehicleModel
+from ..vehicle.types import G
+from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
 MS = 1e-3

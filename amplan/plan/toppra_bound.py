@@ -23,8 +23,8 @@ import math
 import numpy as np
 
 from .poly import PiecewisePath
-from .vehicle.description import G
-from .vehicle.model import VehicleModel
+from ..vehicle.types import G
+from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
 # TOPPRA logs its own numerical retries as warnings ("x[198] reduced from …"): noise to a user,

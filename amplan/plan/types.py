@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flatness import FlatInputs, FlatKinematics
-from .mission.types import Box
+from ..dynamics.flatness import FlatInputs, FlatKinematics
+from ..mission.types import Box
 
 
 @dataclass(frozen=True, eq=False)

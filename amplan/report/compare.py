@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InputError, Problem
+from ..errors import InputError, Problem
 
 SUMMARY_SCHEMA = "amplan.summary/1"
 VERIFY_SCHEMA = "amplan.verify/1"
