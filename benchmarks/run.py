@@ -18,6 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_cosim  # noqa: E402
 import bench_jobs  # noqa: E402
+import bench_mcap  # noqa: E402
 import bench_memory  # noqa: E402
 import bench_planning  # noqa: E402
 import bench_scaling  # noqa: E402
@@ -28,6 +29,12 @@ SCHEMA = "amplan.bench/1"
 
 def _f(x, fmt="{:.2f}"):
     return "n/a" if x is None else fmt.format(x)
+
+
+def _mcap(b: dict, what: str) -> str:
+    m = b["mcap_fast_paths"]
+    return (f"{_f(m[what + '_ms'], '{:.0f}')} / {_f(m[what + '_reference_ms'], '{:.0f}')} "
+            f"({_f(m[what + '_speedup'], '{:.1f}')}×)")
 
 
 def table(b: dict) -> str:
@@ -62,6 +69,9 @@ def table(b: dict) -> str:
          f"null ({j.get('reason')})", ""),
         ("cosim_realtime_factor (whole verify)", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),
         ("  co-simulation loop alone", _f(b["cosim_realtime_factor"]["loop_value"], "{:.1f}"), "≥ 50"),
+        ("mcap write ms, bulk / rosbags per message", _mcap(b, "write"), "faster"),
+        ("mcap read ms, fast / mcap + mcap-ros2", _mcap(b, "read"), "faster"),
+        ("  record scan ms, numpy / mcap StreamReader", _mcap(b, "scan"), "faster"),
         ("peak_rss_mb (64-waypoint mission)", _f(b["peak_rss_mb"]["value"], "{:.0f}"), ""),
     ]
     wid = max(len(r[0]) for r in rows)
@@ -93,6 +103,8 @@ def main(argv=None) -> int:
     b["jobs_speedup"] = bench_jobs.run(repeats=1 if a.quick else 2)
     print("co-simulation …", file=sys.stderr)
     b["cosim_realtime_factor"] = bench_cosim.run(repeats=1 if a.quick else 3)
+    print("MCAP fast paths …", file=sys.stderr)
+    b["mcap_fast_paths"] = bench_mcap.run(repeats=1 if a.quick else 5)
     print("memory …", file=sys.stderr)
     b["peak_rss_mb"] = bench_memory.run()
     b["machine"]["load_average_end"] = list(__import__("os").getloadavg())

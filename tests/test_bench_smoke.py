@@ -14,7 +14,8 @@ from conftest import ROOT
 
 KEYS = ("plan_ms_per_segment", "toppra_ms_per_segment", "plan_over_toppra_time",
         "duration_over_toppra", "presolve_over_optimal", "scaling_k", "scaling_waypoints",
-        "scaling_order", "jobs_speedup", "cosim_realtime_factor", "peak_rss_mb")
+        "scaling_order", "jobs_speedup", "cosim_realtime_factor", "mcap_fast_paths",
+        "peak_rss_mb")
 
 
 def test_quick_bench_writes_every_key(tmp_path):
@@ -33,4 +34,5 @@ def test_quick_bench_writes_every_key(tmp_path):
     assert d["segments"] == 21 and not d["toppra_failed"] and 1.0 <= d["median"] <= d["max"]
     assert sorted(b["scaling_k"]["ms_per_segment"]) == [str(k) for k in range(1, 8)]
     assert b["cosim_realtime_factor"]["verify_passed"] is True
+    assert b["mcap_fast_paths"]["write_identical"] is True
     assert "plan_ms_per_segment (optimal)" in r.stdout and "≤ 5 ms" in r.stdout

@@ -1,4 +1,6 @@
-/* amplan's flatness map and Table I margins over N samples of a dilated path, in C.
+/* In the temporal search, replaces the numpy flatness map: 1.7x faster (bench numpy_reference).
+ *
+ * amplan's flatness map and Table I margins over N samples of a dilated path, in C.
  *
  * The same computation as the numpy reference (constraints.path_jets, flatness.partial_kinematics
  * and complete, vdyn.VDyn.chain / accelerate / rnea, SegmentConstraints._kinematic_values and

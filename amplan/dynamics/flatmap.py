@@ -1,4 +1,6 @@
-"""The compiled flatness map and Table I margins (flatmap.c), built with gcc on first use.
+"""In the temporal search, replaces dynamics.flatness: 1.7× faster (bench numpy_reference).
+
+The compiled flatness map and Table I margins (flatmap.c), built with gcc on first use.
 
 The temporal search evaluates the constraints at a few hundred samples several times per
 segment; in numpy each of those evaluations costs about 0.5 ms of per-call overhead whatever

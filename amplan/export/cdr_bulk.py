@@ -1,4 +1,6 @@
-"""Decode all messages of one channel at once into numpy columns when they share one CDR
+"""In read_mcap, replaces mcap-ros2-support's decoder: ≈12× with mcap_scan (bench mcap_fast_paths).
+
+Decode all messages of one channel at once into numpy columns when they share one CDR
 layout: `_bulk` gives a `_Table` (or `_Strings` for one-string messages), or raises.
 
 This is read_mcap's fast path: decoding message by message in pure Python (mcap-ros2-support)

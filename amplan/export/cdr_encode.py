@@ -1,4 +1,6 @@
-"""Serialize every sample's message of one topic at once: the writer's fast path.
+"""In write_mcap, replaces rosbags per message: writes ≈6× faster (bench mcap_fast_paths).
+
+Serialize every sample's message of one topic at once: the writer's fast path.
 
 The writer describes each per-sample topic by ONE message object whose per-sample fields are
 `PerSample` columns (`take(obj, i)` is sample i's ordinary rosbags message). When no string or

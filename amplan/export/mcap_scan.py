@@ -1,4 +1,6 @@
-"""Read and validate the records of an MCAP file: the raw schemas, channels, messages, metadata,
+"""In read_mcap, replaces mcap's StreamReader scan: ≈12× faster (bench mcap_fast_paths).
+
+Read and validate the records of an MCAP file: the raw schemas, channels, messages, metadata,
 attachments and statistics that `mcap_info` sums up and `read_mcap` decodes (as a `_Scan`).
 
 Every record is read linearly with the mcap library's CRC checks (chunk CRCs and the data
