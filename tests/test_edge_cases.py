@@ -19,7 +19,7 @@ from amplan.plan import ik
 from amplan.plan.constraints import NAMES, TOL
 from amplan.errors import MissionError
 from amplan.export import read_mcap, write_mcap
-from amplan.dynamics.flatness import rotation_to_rpy
+from amplan.rotations import rotation_to_rpy
 from amplan.mission import load_missions, parse_missions
 from amplan.plan.planner import plan_mission
 from amplan.vehicle.model import VehicleModel

@@ -13,10 +13,10 @@ from scipy.spatial.transform import Rotation
 
 from amplan.errors import SingularityError
 from amplan.dynamics.flatness import (FlatJets, flat_map, hover_inputs, hover_jets, inputs,
-                                      kinematics, pin_state, rotation_to_quat, rotation_to_rpy)
+                                      kinematics, pin_state)
 from amplan.vehicle import VehicleModel
 from amplan.vehicle.loader import parse_vehicle
-from amplan.vehicle.types import rpy_matrix
+from amplan.rotations import rotation_to_quat, rotation_to_rpy, rpy_matrix
 from amplan.yamlio import parse_yaml
 
 from conftest import G, PLANTS, com_offset, fk, model, poly_jets, random_poly

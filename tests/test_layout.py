@@ -17,7 +17,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "amplan"
 MAX_LINES = 80
 LAYERS = {  # top-level part of a module name → rank (equal rank, different part: no imports)
-    "__init__": 0, "errors": 0, "atomic": 0, "yamlio": 0, "schema": 0,
+    "__init__": 0, "errors": 0, "atomic": 0, "yamlio": 0, "schema": 0, "rotations": 0,
     "vehicle": 1, "mission": 2, "dynamics": 3, "plan": 4, "export": 5, "plant": 5,
     "verify": 6, "report": 7, "batch": 8, "cli": 9,
 }

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from amplan.errors import InputError, MissionError
 from amplan.mission import load_missions, parse_missions, quat_from_rpy, safe_name
-from amplan.vehicle.types import rpy_matrix
+from amplan.rotations import rpy_matrix
 from amplan.yamlio import parse_yaml
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,7 +18,7 @@ from amplan.export import read_mcap
 from amplan.plant import ensure_fmu
 from amplan.verify.cosim import InitialState, PlantSim
 from amplan.vehicle.model import VehicleModel
-from amplan.verify.run import (CONTROL_HZ, Gains, _quat_to_R, _scaled_parameters, controller_gains,
+from amplan.verify.run import (CONTROL_HZ, Gains, _scaled_parameters, controller_gains,
                                run_verify)
 
 from conftest import ROOT, plan_to_mcap, short_move_mission
@@ -38,6 +38,14 @@ waypoints:
     rpy: [0.0, 0.3, 0.8]
     hold_s: 0.5
 """
+
+
+def _quat_to_R(q):
+    """Rotation matrix of a unit quaternion (x, y, z, w), written out here for the old loop."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..vehicle import vdyn as vd
 from ..errors import SingularityError
+from ..rotations import rotation_to_quat
 from ..vehicle.types import G
 from ..vehicle.model import ArmJets, VehicleModel
 
@@ -103,50 +104,6 @@ def _cross(a, b):
 
 def _unit(a):
     return a / np.linalg.norm(a, axis=1, keepdims=True)
-
-
-def rotation_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) → unit quaternions (N, 4) as (x, y, z, w), w ≥ 0.
-
-    Per sample, the formula of the largest of (R00, R11, R22, trace) (numerically safe),
-    evaluated on the samples of each case only."""
-    R = np.asarray(R, dtype=float)
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    case = np.argmax(np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2], tr], axis=1), axis=1)
-    q = np.empty((R.shape[0], 4))
-    for c in range(4):
-        sel = case == c
-        if c == 3 and sel.all():
-            sel = slice(None)
-        elif not sel.any():
-            continue
-        r = R[sel]
-        r00, r01, r02 = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2]
-        r10, r11, r12 = r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
-        r20, r21, r22 = r[:, 2, 0], r[:, 2, 1], r[:, 2, 2]
-        if c == 3:
-            s = 2.0 * np.sqrt(1.0 + tr[sel])
-            vals = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)
-        elif c == 0:
-            s = 2.0 * np.sqrt(1.0 + r00 - r11 - r22)
-            vals = (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
-        elif c == 1:
-            s = 2.0 * np.sqrt(1.0 + r11 - r00 - r22)
-            vals = ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)
-        else:
-            s = 2.0 * np.sqrt(1.0 + r22 - r00 - r11)
-            vals = ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)
-        q[sel] = np.stack(vals, axis=1)
-    q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (roll φ, pitch θ, yaw ψ) of R_eb = Rz(ψ)Ry(θ)Rx(φ). Shape (N, 3)."""
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    pitch = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    return np.stack([roll, pitch, yaw], axis=1)
 
 
 def non_finite_error(t: float) -> SingularityError:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ExportError
+from ..rotations import quat_to_matrix
 from . import ros
 from .cdr_bulk import _bulk, _Table
 from .mcap_scan import _Scan, _scan_file
@@ -458,7 +459,7 @@ def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
 
     base_p = pose.vec("pose.position")
     base_q = pose.quat("pose.orientation")
-    Rm = ros.quat_to_matrix(base_q)
+    Rm = quat_to_matrix(base_q, normalize=True)
     w_world = twist.vec("twist.angular")
     dw_world = accel.vec("accel.angular")
     f32 = np.float32
@@ -544,7 +545,7 @@ def _read_generic(path) -> PlanRecording:
 
     base_p = np.array([_xyz(m.pose.position) for m in poses])
     base_q = np.array([_xyz(m.pose.orientation) + [m.pose.orientation.w] for m in poses])
-    Rm = ros.quat_to_matrix(base_q)
+    Rm = quat_to_matrix(base_q, normalize=True)
     w_world = np.array([_xyz(m.twist.angular) for m in twist])
     dw_world = np.array([_xyz(m.accel.angular) for m in accel])
     f32 = np.float32

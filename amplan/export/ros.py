@@ -13,6 +13,8 @@ from importlib import resources
 
 import numpy as np
 
+from ..rotations import wrap_pi
+
 ROS_DISTRO = "humble"
 WORLD_FRAME = "world"
 BODY_FRAME = "base_link"
@@ -127,11 +129,6 @@ def message_definition(msgtype: str) -> str:
 
 # ---------------------------------------------------------------------------------- frames
 
-def wrap_pi(x: np.ndarray) -> np.ndarray:
-    """Wrap angles (rad) to (−π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(x, dtype=float), 2 * np.pi)
-
-
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
     """World vectors ENU (x east, y north, z up) → NED: (x, y, z) → (y, x, −z). (..., 3)."""
     v = np.asarray(v, dtype=float)
@@ -146,26 +143,3 @@ def ned_to_enu(v: np.ndarray) -> np.ndarray:
 def yaw_enu_to_ned(psi: np.ndarray) -> np.ndarray:
     """ZYX yaw of FLU in ENU → ZYX yaw of FRD in NED: π/2 − ψ wrapped to (−π, π]."""
     return wrap_pi(np.pi / 2 - np.asarray(psi, dtype=float))
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Quaternions (..., 4) as (x, y, z, w) → rotation matrices (..., 3, 3). Normalizes."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=-2)
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a ⊗ b of (..., 4) quaternions in (x, y, z, w) order."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)

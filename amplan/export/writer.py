@@ -17,7 +17,7 @@ import numpy as np
 from .. import __version__
 from ..atomic import atomic_path, check_interrupt
 from ..errors import AmplanError, ExportError
-from ..dynamics.flatness import rotation_to_quat
+from ..rotations import quat_multiply, rotation_to_quat
 from ..plan.types import SampledPlan
 from . import ros
 from .cdr_encode import PerSample, encode_rows, take
@@ -246,7 +246,7 @@ def _markers(M, plan: SampledPlan, mission, stamp) -> object:
         q = q / np.linalg.norm(q)
         for a, (qa, color) in enumerate(axis_rot):
             out.append(marker("waypoint_axes", 3 * s.index + a, M.Marker.ARROW, s.target_position,
-                              ros.quat_multiply(q, qa), (0.15, 0.01, 0.02), color))
+                              quat_multiply(q, qa), (0.15, 0.01, 0.02), color))
         label_pos = np.asarray(s.target_position, float) + np.array([0.0, 0.0, 0.08])
         out.append(marker("waypoint_names", s.index, M.Marker.TEXT_VIEW_FACING, label_pos,
                           (0, 0, 0, 1), (0, 0, 0.06), (1, 1, 1, 1), text=f"{s.index}: {s.name}"))

@@ -3,7 +3,8 @@ validated, frozen `Mission` objects (waypoints, limits, planner and verify optio
 
 Every problem of a file is reported at once as file:line: field: expected …, found ….
 """
-from .loader import load_missions, parse_missions, quat_from_rpy, safe_name
+from ..rotations import quat_from_rpy
+from .loader import load_missions, parse_missions, safe_name
 from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptions, Waypoint
 
 __all__ = ["Box", "Limits", "Mission", "PlannerOptions", "StartState", "VerifyOptions", "Waypoint",

@@ -91,6 +91,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, MissionError, Problem, VehicleError
+from ..rotations import quat_from_rpy
 from ..schema import Checker
 from ..vehicle.types import VehicleDescription
 from ..vehicle.loader import load_vehicle
@@ -99,7 +100,7 @@ from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptio
 
 log = logging.getLogger(__name__)
 
-__all__ = ["load_missions", "parse_missions", "safe_name", "quat_from_rpy"]
+__all__ = ["load_missions", "parse_missions", "safe_name"]
 
 MISSION_KEYS = ["name", "plant", "rate_hz", "start", "limits", "planner", "verify", "waypoints"]
 START_KEYS = ["base_position", "yaw", "joints", "tool"]
@@ -128,16 +129,6 @@ def safe_name(name: str) -> str:
     May return '' (callers report that); never returns '.' or '..'.
     """
     return re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")
-
-
-def quat_from_rpy(rpy) -> np.ndarray:
-    """(roll, pitch, yaw) in rad, ZYX (R = Rz·Ry·Rx) → unit quaternion (x, y, z, w), shape (4,)."""
-    r, p, y = (0.5 * float(a) for a in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy,
-                     cr * cp * cy + sr * sp * sy])
 
 
 class _MissionDoc:

@@ -350,7 +350,7 @@ def plan_fields(vm: VehicleModel, mission: Mission, segments, tl: Timeline, t: n
     """The SampledPlan fields every planner fills the same way: tool pose (E) from the base pose
     and the arm's FK, per-sample segment/moving/gripper, the segment table, mission and vehicle
     identity. t (N,) s; kin: FlatKinematics at t."""
-    from ..dynamics.flatness import rotation_to_quat
+    from ..rotations import rotation_to_quat
 
     R_bt, p_bt = vm.vdyn.tool(kin.eta)  # vectorized FK (= Pinocchio, tests/test_vdyn.py)
     tool_p = kin.p + np.einsum("nij,nj->ni", kin.R, p_bt)

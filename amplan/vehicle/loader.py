@@ -13,7 +13,8 @@ import numpy as np
 from ..errors import VehicleError
 from ..schema import Checker
 from ..yamlio import Doc, load_yaml
-from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescription, rpy_matrix
+from ..rotations import rpy_matrix
+from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescription
 
 # ---------------------------------------------------------------------------------- parsing
 

@@ -15,15 +15,6 @@ G = 9.80665
 CCW, CW = +1, -1
 
 
-def rpy_matrix(rpy) -> np.ndarray:
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll) for rpy = (roll, pitch, yaw) (URDF and ZYX convention)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 @dataclass(frozen=True, eq=False)
 class Body:
     """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3)."""

@@ -13,6 +13,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from ..errors import Problem, VehicleError
+from ..rotations import rotation_to_rpy
 from .types import Body, Joint, VehicleDescription
 
 
@@ -87,12 +88,6 @@ def _fmt(v) -> str:
     return " ".join(f"{x:.9g}" for x in np.asarray(v, dtype=float).ravel())
 
 
-def _rpy(R: np.ndarray) -> np.ndarray:
-    """ZYX roll, pitch, yaw of R (URDF convention)."""
-    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
-    return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
-
-
 def _inertial(body: Body) -> str:
     I = body.inertia
     return (f'    <inertial>\n      <origin xyz="{_fmt(body.com)}" rpy="0 0 0"/>\n'
@@ -127,7 +122,7 @@ def vehicle_urdf(desc: VehicleDescription) -> str:
         parts.append(f'  <link name="{escape(lname)}">\n{_inertial(j.link)}  </link>\n')
         parts.append(f'  <joint name="{escape(j.name)}" type="{j.kind}">\n'
                      f'    <parent link="{parent}"/>\n    <child link="{escape(lname)}"/>\n'
-                     f'    <origin xyz="{_fmt(j.origin_p)}" rpy="{_fmt(_rpy(j.origin_R))}"/>\n'
+                     f'    <origin xyz="{_fmt(j.origin_p)}" rpy="{_fmt(rotation_to_rpy(j.origin_R))}"/>\n'
                      f'    <axis xyz="{_fmt(j.axis)}"/>\n'
                      f'    <limit lower="{lo:.9g}" upper="{hi:.9g}" velocity="{j.velocity:.9g}" '
                      f'effort="{j.effort:.9g}"/>\n  </joint>\n')
@@ -137,6 +132,6 @@ def vehicle_urdf(desc: VehicleDescription) -> str:
     parts.append('  <link name="tool"/>\n')
     parts.append(f'  <joint name="tool_joint" type="fixed">\n    <parent link="{escape(tparent)}"/>\n'
                  f'    <child link="tool"/>\n'
-                 f'    <origin xyz="{_fmt(tool.origin_p)}" rpy="{_fmt(_rpy(tool.origin_R))}"/>\n  </joint>\n')
+                 f'    <origin xyz="{_fmt(tool.origin_p)}" rpy="{_fmt(rotation_to_rpy(tool.origin_R))}"/>\n  </joint>\n')
     parts.append("</robot>\n")
     return "".join(parts)

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..rotations import quat_to_matrix
+
 G = 9.80665  # m/s², the same as vehicle.description.G (ARCHITECTURE.md)
 
 
@@ -81,22 +83,6 @@ def cumsum_links(x: np.ndarray, reverse: bool = False) -> np.ndarray:
 
 def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def quat_to_matrix(quat: np.ndarray) -> np.ndarray:
-    """Unit quaternions (N, 4) as (x, y, z, w) → rotation matrices (N, 3, 3)."""
-    x, y, z, w = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    R = np.empty((quat.shape[0], 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - z * w)
-    R[:, 0, 2] = 2 * (x * z + y * w)
-    R[:, 1, 0] = 2 * (x * y + z * w)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - x * w)
-    R[:, 2, 0] = 2 * (x * z - y * w)
-    R[:, 2, 1] = 2 * (y * z + x * w)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
 
 
 @dataclass(frozen=True, eq=False)

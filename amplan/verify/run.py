@@ -37,6 +37,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ..errors import AmplanError, InputError
+from ..rotations import quat_to_matrix
 from .types import Tracking, VerifyOutcome
 
 log = logging.getLogger(__name__)
@@ -60,13 +61,6 @@ class Gains:
     joint_wn: float = 25.0
     joint_zeta: float = 1.0
     integral_div: float = 20.0
-
-
-def _quat_to_R(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def _load_vehicle(rec):
@@ -224,7 +218,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
                         omega=rec.body_rates[0], eta=rec.joint_position[0],
                         deta=rec.joint_velocity[0], rotor_thrust=np.clip(f0, 0, fmax))
     params = _scaled_parameters(desc, mass_scale, inertia_scale)
-    Rd_all = np.array([_quat_to_R(q) for q in rec.base_quat])
+    Rd_all = quat_to_matrix(rec.base_quat)
     yaw_all = np.arctan2(Rd_all[:, 1, 0], Rd_all[:, 0, 0])
 
     base_err = np.zeros((N, 3))
