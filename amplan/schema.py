@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -16,6 +17,26 @@ from .errors import InputError, Problem
 from .yamlio import Doc, Path_, describe
 
 MISSING = object()
+
+#: Names that reach generated C, modelDescription.xml, URDF and ROS messages (vehicle, body,
+#: joint and tool names): a closed alphabet, so no name can end a string literal or an attribute.
+IDENTIFIER = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+IDENTIFIER_WHAT = ("a name of 1 to 64 characters from [A-Za-z0-9_.-], not starting with "
+                   "'.' or '-'")
+MAX_TEXT = 2000
+
+
+def inertia_problem(inertia: np.ndarray) -> tuple[str, str] | None:
+    """(expected, found) when the symmetric 3×3 `inertia` (kg·m², about the CoM) is not
+    physical: not positive definite, or principal moments breaking the triangle inequality."""
+    eig = np.linalg.eigvalsh(inertia)
+    if eig[0] <= 0:
+        return "a positive-definite inertia", f"eigenvalues {np.round(eig, 9).tolist()}"
+    a, b, c = eig
+    if a + b < c * (1 - 1e-9):
+        return ("principal moments satisfying the triangle inequality (I1 + I2 ≥ I3)",
+                f"{a:.6g} + {b:.6g} < {c:.6g}")
+    return None
 
 
 class Checker:
@@ -100,8 +121,37 @@ class Checker:
 
     def string(self, path: Path_, value: Any, pattern: Callable[[str], bool] | None = None,
                what: str = "a non-empty string") -> str | None:
+        """A non-empty string of printable characters (no control, bidirectional or other
+        format characters: they would reach the terminal, XML and file names)."""
         if not isinstance(value, str) or not value.strip() or (pattern and not pattern(value)):
             self.add(path, what, describe(value))
+            return None
+        if not value.isprintable():
+            bad = next(ch for ch in value if not ch.isprintable())
+            self.add(path, f"{what} of printable characters",
+                     f"{describe(value)} (character U+{ord(bad):04X})")
+            return None
+        return value
+
+    def identifier(self, path: Path_, value: Any) -> str | None:
+        """A name from the closed alphabet IDENTIFIER (it reaches generated C and XML)."""
+        if not isinstance(value, str) or not IDENTIFIER.fullmatch(value):
+            self.add(path, IDENTIFIER_WHAT, describe(value))
+            return None
+        return value
+
+    def text(self, path: Path_, value: Any) -> str | None:
+        """Free text (descriptions): a string of printable characters, newlines and tabs, at
+        most MAX_TEXT characters."""
+        if not isinstance(value, str):
+            self.add(path, "a string", describe(value))
+            return None
+        bad = next((ch for ch in value if not (ch.isprintable() or ch in "\n\t")), None)
+        if bad is not None or len(value) > MAX_TEXT:
+            why = f" (character U+{ord(bad):04X})" if bad is not None else \
+                f" ({len(value)} characters)"
+            self.add(path, f"text of at most {MAX_TEXT} printable characters",
+                     describe(value) + why)
             return None
         return value
 
@@ -174,14 +224,9 @@ class Checker:
             return None
         ixx, iyy, izz, ixy, ixz, iyz = vals
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        eig = np.linalg.eigvalsh(inertia)
-        if eig[0] <= 0:
-            self.add(path, "a positive-definite inertia", f"eigenvalues {np.round(eig, 9).tolist()}")
-            return None
-        a, b, c = eig
-        if a + b < c * (1 - 1e-9):
-            self.add(path, "principal moments satisfying the triangle inequality (I1 + I2 ≥ I3)",
-                     f"{a:.6g} + {b:.6g} < {c:.6g}")
+        bad = inertia_problem(inertia)
+        if bad is not None:
+            self.add(path, *bad)
             return None
         return inertia
 

@@ -159,23 +159,21 @@ class _Walker:
 
 def load_yaml(path: str | Path, what: str = "YAML file") -> Doc:
     """Load one YAML document safely. Raises InputError with file and line on any problem."""
+    from .inputfile import describe_oserror, read_regular
+
     p = Path(path)
     name = str(path)
-    try:
-        with p.open("rb") as fh:  # read at most MAX_BYTES + 1 (st_size lies for pipes, /dev/zero)
-            text = fh.read(MAX_BYTES + 1)
+    try:  # a regular file only (a FIFO or /dev/zero would block or never end)
+        text = read_regular(p, MAX_BYTES)
         if len(text) > MAX_BYTES:
             size = max(p.stat().st_size, len(text))
             raise InputError([Problem(name, None, "", f"a {what} of at most {MAX_BYTES} bytes",
                                       f"{size} bytes" if size > MAX_BYTES else "more")])
     except InputError:
         raise
-    except IsADirectoryError:
-        raise InputError([Problem(name, None, "", f"a readable {what}", "a directory")]) from None
-    except FileNotFoundError:
-        raise InputError([Problem(name, None, "", f"a readable {what}", "no such file")]) from None
     except OSError as e:
-        raise InputError([Problem(name, None, "", f"a readable {what}", e.strerror or str(e))]) from None
+        raise InputError([Problem(name, None, "", f"a readable {what}",
+                                  describe_oserror(e))]) from None
     return parse_yaml(text, name)
 
 

@@ -237,7 +237,7 @@ BAD = [
      "string 'hex'", None),
     ("joint type typo", "type: prismatic", "type: prismatik", "arm.joints[3].type",
      "did you mean 'prismatic'?", "string 'prismatik'", None),
-    ("name as number", "name: am3dof_gripper", "name: 12", "name", "a non-empty string", "12", None),
+    ("name as number", "name: am3dof_gripper", "name: 12", "name", "a name of 1 to 64 characters", "12", None),
     ("NaN mass", "mass: 2.75", "mass: .nan", "base.mass", "a finite number > 0", "nan", None),
     ("inf thrust", "max_thrust: 18.0", "max_thrust: .inf", "rotors.max_thrust", "a finite number > 0",
      "inf", None),
@@ -418,7 +418,7 @@ def test_urdf_arm_loads(tmp_path):
 @pytest.mark.parametrize("links,joints,field,expected", [
     (["r", "a", "b"], [("j1", "revolute", "r", "a", 1), ("j2", "revolute", "r", "b", 1)],
      "joint j2", "a serial chain"),
-    (["r", "a"], [("j1", "revolute", "r", "a", 0)], "joint j1", "effort > 0"),
+    (["r", "a"], [("j1", "revolute", "r", "a", 0)], "joint 'j1' limit.effort", "effort limit > 0"),
     (["r", "a"], [("j1", "floating", "r", "a", 1)], "joint j1", "revolute or prismatic"),
 ])
 def test_invalid_urdf_arm_is_reported(tmp_path, links, joints, field, expected):
@@ -429,6 +429,60 @@ def test_invalid_urdf_arm_is_reported(tmp_path, links, joints, field, expected):
     assert p.file == str(tmp_path / "arm.urdf") and p.field == field and expected in p.expected
 
 
+GOOD_INERTIA = 'ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"'
+GOOD_LIMIT = 'lower="-1" upper="1" velocity="1" effort="1"'
+BAD_URDF = [  # (id, old text of the URDF, new text, field, expected, found)
+    ("negative inertia", GOOD_INERTIA, GOOD_INERTIA.replace('izz="1e-4"', 'izz="-1e-4"'),
+     "link 'r' inertial.inertia", "a positive-definite inertia", "eigenvalues"),
+    ("indefinite inertia", GOOD_INERTIA, GOOD_INERTIA.replace('ixy="0"', 'ixy="3e-4"'),
+     "link 'r' inertial.inertia", "a positive-definite inertia", "eigenvalues"),
+    ("triangle inequality", GOOD_INERTIA, GOOD_INERTIA.replace('izz="1e-4"', 'izz="5e-4"'),
+     "link 'r' inertial.inertia", "triangle inequality", "<"),
+    ("nan inertia", GOOD_INERTIA, GOOD_INERTIA.replace('iyy="1e-4"', 'iyy="nan"'),
+     "link 'r' inertial.inertia.iyy", "1 finite number(s)", "'nan'"),
+    ("negative mass", '<mass value="0.1"/>', '<mass value="-0.1"/>',
+     "link 'r' inertial.mass.value", "a mass > 0 kg", "-0.1"),
+    ("zero axis", '<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>',
+     "joint 'j1' axis.xyz", "a non-zero axis", "'0 0 0'"),
+    ("two-number axis", '<axis xyz="0 1 0"/>', '<axis xyz="0 1"/>',
+     "joint 'j1' axis.xyz", "3 finite number(s)", "'0 1'"),
+    ("inf origin", '<origin xyz="0.1 0.02 -0.03"', '<origin xyz="0.1 inf -0.03"',
+     "joint 'j1' origin.xyz", "3 finite number(s)", "inf"),
+    ("nan limit", GOOD_LIMIT, GOOD_LIMIT.replace('upper="1"', 'upper="nan"'),
+     "joint 'j1' limit.upper", "1 finite number(s)", "'nan'"),
+    ("inverted limits", GOOD_LIMIT, GOOD_LIMIT.replace('lower="-1"', 'lower="2"'),
+     "joint 'j1' limit", "lower < upper", "lower 2, upper 1"),
+    ("zero velocity", GOOD_LIMIT, GOOD_LIMIT.replace('velocity="1"', 'velocity="0"'),
+     "joint 'j1' limit.velocity", "a velocity limit > 0", "0"),
+    ("no limit", f"<limit {GOOD_LIMIT}/>", "", "joint 'j1' limit", "a <limit", "nothing"),
+    ("hostile joint name", 'joint name="j1"', 'joint name="j1&quot;);system(&quot;x"',
+     "joint name", "a name of 1 to 64 characters", "j1\");system("),
+    ("hostile link name", '<link name="a">', '<link name="a&#10;#define">',
+     "link name", "a name of 1 to 64 characters", "\\n#define"),
+]
+
+
+@pytest.mark.parametrize("case", BAD_URDF, ids=[c[0] for c in BAD_URDF])
+def test_malformed_urdf_is_reported_naming_the_element(tmp_path, case):
+    """Each malformed element gives one problem with the URDF's file, line and element, before
+    Pinocchio reads the file (which accepts these and crashes or yields NaN later)."""
+    _, old, new, field, expected, found = case
+    v = urdf_vehicle(tmp_path, ["r", "a"], [("j1", "revolute", "r", "a", 1)])
+    urdf = tmp_path / "arm.urdf"
+    text = urdf.read_text().replace("><", ">\n<")
+    assert old in text
+    urdf.write_text(text.replace(old, new, 1))
+    with pytest.raises(VehicleError) as ei:
+        load_vehicle(v)
+    probs = [p for p in ei.value.problems if p.field == field]
+    assert len(probs) == 1, [str(p) for p in ei.value.problems]
+    p = probs[0]
+    assert p.file == str(urdf) and expected in p.expected and found in p.found, str(p)
+    if new:  # the line of the changed element
+        lines = urdf.read_text().splitlines()
+        assert p.line == next(i for i, ln in enumerate(lines, 1) if new in ln), str(p)
+
+
 def test_unreadable_urdf_is_reported(tmp_path):
     (tmp_path / "arm.urdf").write_text("<robot name='a'><link name='x'></robot>")
     text = GRIPPER.replace("arm:\n  joints:", "arm:\n  urdf: arm.urdf\n  old:")
@@ -437,7 +491,7 @@ def test_unreadable_urdf_is_reported(tmp_path):
         load_vehicle(tmp_path / "v.yaml")
     fields = {p.field: p for p in ei.value.problems}
     assert set(fields) == {"arm.old", ""}, [str(p) for p in ei.value.problems]
-    assert fields[""].file == str(tmp_path / "arm.urdf") and "a valid URDF" in fields[""].expected
+    assert fields[""].file == str(tmp_path / "arm.urdf") and "well-formed XML" in fields[""].expected
 
 
 # ------------------------------------------------------------------ URDF out

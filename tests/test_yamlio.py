@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from pathlib import Path
 
 from amplan import yamlio
 from amplan.errors import InputError, Problem
@@ -167,9 +168,25 @@ def test_size_limit(tmp_path, monkeypatch):
 
 
 def test_size_limit_holds_for_files_that_report_no_size(monkeypatch):
-    monkeypatch.setattr(yamlio, "MAX_BYTES", 4096)
-    with pytest.raises(InputError, match="at most 4096 bytes"):
+    monkeypatch.setattr(yamlio, "MAX_BYTES", 64)
+    assert Path("/proc/self/status").stat().st_size == 0
+    with pytest.raises(InputError, match="at most 64 bytes"):
+        load_yaml("/proc/self/status")
+
+
+def test_devices_and_fifos_are_refused_without_blocking(tmp_path):
+    """A FIFO with no writer would block a read forever, /dev/zero never ends: neither is a
+    regular file, and both are refused at once, saying what they are (issue 14)."""
+    import os
+
+    fifo = tmp_path / "mission.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match=r"expected a readable mission file, found a FIFO"):
+        load_yaml(fifo, "mission file")
+    with pytest.raises(InputError, match="found a character device"):
         load_yaml("/dev/zero")
+    with pytest.raises(InputError, match="found a directory"):
+        load_yaml(tmp_path)
 
 
 def test_default_size_limit_is_2_mib():

@@ -86,10 +86,12 @@ class _Scan:
 
 def _read_file(path: Path) -> bytes:
     name = str(path)
-    try:
-        data = Path(path).read_bytes()
+    from ..inputfile import describe_oserror, read_regular
+
+    try:  # a regular file only: a FIFO or a device would block forever
+        data = read_regular(path)
     except OSError as e:
-        raise ExportError(name, f"cannot read the file: {e.strerror or e}") from None
+        raise ExportError(name, f"cannot read the file: {describe_oserror(e)}") from None
     if len(data) < 2 * len(MAGIC) + FOOTER_SIZE or not data.startswith(MAGIC):
         raise ExportError(name, "not an MCAP file (no MCAP magic at the start)")
     if not data.endswith(MAGIC):

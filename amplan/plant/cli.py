@@ -26,24 +26,18 @@ def build(vehicle: str, output: str | None, force: bool) -> None:
       amplan plant build plants/am4dof_camera.yaml
       amplan plant build plants/quad_boom.yaml -o plants/build/quad_boom.fmu
     """
-    from pathlib import Path
-
     from ..vehicle.loader import load_vehicle
-    from .cache import ensure_fmu, is_current
-    from .fmu import BuildResult, build_fmu, model_identifier, read_build_info
+    from .cache import current_build, ensure_fmu
+    from .fmu import build_fmu
 
     try:
         desc = load_vehicle(vehicle)
         if output is None:
             res = ensure_fmu(desc, force=force)
-        elif not force and is_current(output, desc):
-            info = read_build_info(output) or {}
-            res = BuildResult(Path(output), model_identifier(desc), info.get("guid", ""),
-                              info.get("key", ""), 0.0, cached=True)
-        else:
-            res = build_fmu(desc, output)
+        else:  # up to date only when it is the file amplan recorded building there
+            res = (None if force else current_build(output, desc)) or build_fmu(desc, output)
     except AmplanError as e:
-        click.echo(f"amplan plant build: {e}", err=True)
+        click.echo(printable(f"amplan plant build: {e}", keep_newlines=True), err=True)
         sys.exit(e.exit_code)
     state = "up to date" if res.cached else f"built in {res.seconds:.1f} s"
-    click.echo(f"{res.path} ({res.model_identifier}, {state})")
+    click.echo(printable(f"{res.path} ({res.model_identifier}, {state}, sha256 {res.sha256})"))

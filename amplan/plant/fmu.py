@@ -29,8 +29,10 @@ import numpy as np
 
 from .. import __version__
 from ..errors import PlantError
-from ..vehicle.types import VehicleDescription
+from ..text import xml_text
 from ..vehicle.loader import load_vehicle
+from ..vehicle.types import VehicleDescription
+from . import trust
 from .variables import UNITS, VariableTable, c_layout_header, plant_variables
 
 log = logging.getLogger(__name__)
@@ -48,7 +50,8 @@ class BuildResult:
     """Outcome of one FMU build (or cache hit).
 
     path: the .fmu file; key: the cache key (hex sha256) it was built for; seconds: wall time of
-    the build (0 for a cache hit); cached: True when an existing FMU was reused.
+    the build (0 for a cache hit); cached: True when an existing FMU was reused; sha256: digest
+    of the .fmu file as amplan wrote it (pass it to PlantSim, which refuses other bytes).
     """
 
     path: Path
@@ -57,6 +60,7 @@ class BuildResult:
     key: str
     seconds: float
     cached: bool = False
+    sha256: str = ""
 
 
 def model_identifier(desc: VehicleDescription) -> str:
@@ -123,9 +127,10 @@ def model_description_xml(desc: VehicleDescription, table: VariableTable, ident:
                           guid: str, sources: list[str]) -> bytes:
     """modelDescription.xml (FMI 2.0, Co-Simulation, structured names, units)."""
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": desc.name, "guid": guid,
-        "description": f"amplan plant: {desc.description or desc.name} "
-                       f"({desc.n_rotors} rotors, {desc.k} joints); forward dynamics by CasADi",
+        "fmiVersion": "2.0", "modelName": xml_text(desc.name), "guid": guid,
+        "description": xml_text(f"amplan plant: {desc.description or desc.name} "
+                                f"({desc.n_rotors} rotors, {desc.k} joints); forward dynamics "
+                                "by CasADi"),
         "generationTool": f"amplan {__version__} (plant generator {GENERATOR_VERSION})",
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
     cs = ET.SubElement(root, "CoSimulation", {
@@ -152,7 +157,8 @@ def model_description_xml(desc: VehicleDescription, table: VariableTable, ident:
                                               "stepSize": repr(DEFAULT_STEP)})
     mv = ET.SubElement(root, "ModelVariables")
     for v in table.variables:
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+        attrs = {"name": xml_text(v.name), "valueReference": str(v.vr),
+                 "description": xml_text(v.description),
                  "causality": v.causality, "variability": v.variability}
         if v.initial is not None:
             attrs["initial"] = v.initial
@@ -251,19 +257,12 @@ def build_fmu(vehicle: VehicleDescription | str | Path, output: str | Path) -> B
         try:
             _zip_dir(root, Path(tmp_fmu))
             os.chmod(tmp_fmu, 0o644)  # mkstemp creates 0600
+            data = Path(tmp_fmu).read_bytes()
+            trust.record_build(output, data, key)  # outside the FMU, before it is in place
             os.replace(tmp_fmu, output)
         except BaseException:
             Path(tmp_fmu).unlink(missing_ok=True)
             raise
     seconds = time.perf_counter() - t0
     log.info("built plant FMU %s in %.2f s (gcc %.2f s)", output, seconds, t_cc)
-    return BuildResult(output, ident, guid, key, seconds)
-
-
-def read_build_info(path: str | Path) -> dict | None:
-    """The `resources/amplan_build.json` of an FMU, or None if absent or unreadable."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            return json.loads(zf.read("resources/amplan_build.json"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None
+    return BuildResult(output, ident, guid, key, seconds, sha256=trust.sha256(data))

@@ -40,7 +40,7 @@ def _body(c: Checker, path, value, default_name: str) -> Body | None:
     m = c.mapping(path, value, ["name", "mass", "com", "inertia"], ["mass", "inertia"])
     if m is None:
         return None
-    name = c.string(path + ("name",), m.get("name", default_name))
+    name = c.identifier(path + ("name",), m.get("name", default_name))
     mass = c.number(path + ("mass",), m.get("mass"), positive=True) if "mass" in m else None
     com = c.vector(path + ("com",), m.get("com", [0, 0, 0]), 3)
     inertia = c.inertia(path + ("inertia",), m.get("inertia")) if "inertia" in m else None
@@ -112,7 +112,7 @@ def _joint(c: Checker, path, value, index: int) -> Joint | None:
                   ["name", "type", "axis", "limits", "link"])
     if m is None:
         return None
-    name = c.string(path + ("name",), m.get("name")) if "name" in m else None
+    name = c.identifier(path + ("name",), m.get("name")) if "name" in m else None
     kind = c.choice(path + ("type",), m.get("type"), ["revolute", "prismatic"]) if "type" in m else None
     axis = c.unit_vector(path + ("axis",), m.get("axis")) if "axis" in m else None
     R, p = _origin(c, path + ("origin",), m.get("origin"))
@@ -145,10 +145,8 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
     top = c.mapping((), doc.data, _TOP, ["name", "base", "rotors", "tool", "d_am"])
     if top is None:
         c.raise_if_any()
-    name = c.string(("name",), top.get("name")) if "name" in top else None
-    descr = top.get("description", "")
-    if not isinstance(descr, str):
-        c.add(("description",), "a string", repr(descr))
+    name = c.identifier(("name",), top.get("name")) if "name" in top else None
+    descr = c.text(("description",), top.get("description", ""))
     base = _body(c, ("base",), top.get("base"), "base_link") if "base" in top else None
     rotors, ratio, tau = _rotors(c, top.get("rotors")) if "rotors" in top else (None, None, None)
     d_am = c.vector(("d_am",), top.get("d_am"), 3, positive=True) if "d_am" in top else None
@@ -214,7 +212,7 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
     tm = c.mapping(("tool",), top.get("tool"), ["name", "kind", "parent", "origin"]) \
         if "tool" in top else None
     if tm is not None:
-        tname = c.string(("tool", "name"), tm.get("name", "tool"))
+        tname = c.identifier(("tool", "name"), tm.get("name", "tool"))
         kind = c.choice(("tool", "kind"), tm.get("kind", "none"), ["camera", "gripper", "sensor", "none"])
         parent_name = tm.get("parent", names[-1] if names else "base")
         parent = joint_ref(("tool", "parent"), parent_name, "'base' or a joint name", True)
@@ -248,7 +246,7 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         base=_merge_bodies(base, base_extra) if base_extra else base,
         rotors=tuple(rotors), moment_ratio=ratio, rotor_time_constant=tau,
         body_torque_max=tmax, joints=tuple(joints), tool=tool, gripper=gripper, d_am=d_am,
-        description=descr if isinstance(descr, str) else "", source_text=doc.text)
+        description=descr, source_text=doc.text)
 
 
 def _default_torque_max(rotors: list[Rotor], ratio: float) -> np.ndarray:

@@ -8,27 +8,33 @@ inertial data, root link `base_link` and tool link `tool`, for `/robot_descripti
 from __future__ import annotations
 
 from pathlib import Path
-from xml.sax.saxutils import escape
+from xml.sax.saxutils import escape as _escape
 
 import numpy as np
 
 from ..errors import Problem, VehicleError
 from ..rotations import rotation_to_rpy
+from ..text import xml_text
 from .types import Body, Joint, VehicleDescription
 
 
 def arm_from_urdf(path: Path) -> tuple[list[Joint], Body | None]:
     import pinocchio as pin
 
+    from .urdf_check import urdf_problems
+
     name = str(path)
     if not Path(path).is_file():
         raise VehicleError([Problem(name, None, "", "a readable URDF file", "no such file")])
+    problems = urdf_problems(path)
+    if problems:
+        raise VehicleError(problems)
     try:
         model = pin.buildModelFromUrdf(str(path))
     except Exception as e:  # Pinocchio raises plain RuntimeError/ValueError
         raise VehicleError([Problem(name, None, "", "a valid URDF", str(e).splitlines()[0])]) from None
     joints: list[Joint] = []
-    problems: list[Problem] = []
+    problems = []
     for i in range(1, model.njoints):
         jm = model.joints[i]
         jname = model.names[i]
@@ -82,6 +88,11 @@ def _child_link(model, joint_id: int) -> str:
         if f.parentJoint == joint_id and f.type == pin.FrameType.BODY:
             return f.name
     return model.names[joint_id] + "_link"
+
+
+def escape(s: str) -> str:
+    """XML attribute value text: markup characters and quotes escaped."""
+    return _escape(xml_text(s), {'"': "&quot;", "\n": "&#10;", "\r": "&#13;", "\t": "&#9;"})
 
 
 def _fmt(v) -> str:

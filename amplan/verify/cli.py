@@ -7,6 +7,53 @@ from pathlib import Path
 import click
 
 from ..errors import AmplanError, InputError
+from ..inputfile import describe_oserror, kind_of
+from ..text import printable
+
+
+def echo(message: str, err: bool = False) -> None:
+    """click.echo of text that may hold names from files: non-printable characters escaped."""
+    click.echo(printable(message, keep_newlines=True), err=err)
+
+
+def _file_problem(path: Path, what: str) -> str | None:
+    """Why `path` cannot be read as `what` (a regular file), or None."""
+    import os
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as e:
+        return f"{path}: expected {what}, found {describe_oserror(e)}"
+    if not stat.S_ISREG(mode):
+        return f"{path}: expected {what}, found {kind_of(mode)}"
+    return None
+
+
+def _argument_problem(plan: Path, plant: str | None, mass_scale: float,
+                      inertia_scale: float) -> str | None:
+    """The first bad argument of `amplan verify` (exit 2 before anything runs), or None."""
+    import math
+    import zipfile
+
+    bad = _file_problem(plan, "a plan.mcap file")
+    if bad:
+        return bad
+    for opt, v in (("--mass-scale", mass_scale), ("--inertia-scale", inertia_scale)):
+        if not (math.isfinite(v) and v > 0):
+            return f"{opt}: expected a finite number > 0, found {v!r}"
+    if plant is not None:
+        bad = _file_problem(Path(plant), "an FMU file (--plant)")
+        if bad:
+            return bad
+        try:
+            with zipfile.ZipFile(plant) as zf:
+                zf.getinfo("modelDescription.xml")
+        except (zipfile.BadZipFile, KeyError, OSError) as e:
+            why = "no modelDescription.xml" if isinstance(e, KeyError) else "not a zip archive"
+            return f"{plant}: --plant: expected an FMU (a zip archive with modelDescription.xml), " \
+                   f"found {why}"
+    return None
 
 
 @click.command()
@@ -31,32 +78,32 @@ def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
     from .run import run_verify
 
     path = Path(plan)
-    if not path.is_file():
-        click.echo(f"error: {path}: expected a plan.mcap file, found no such file", err=True)
-        sys.exit(2)
-    if mass_scale <= 0 or inertia_scale <= 0:
-        click.echo("error: --mass-scale/--inertia-scale: expected > 0", err=True)
+    problem = _argument_problem(path, plant, mass_scale, inertia_scale)
+    if problem:
+        echo(f"error: {problem}", err=True)
         sys.exit(2)
     out = Path(output) if output else path.with_name("verify.json")
     try:
         res = run_verify(path, out, feedforward=feedforward, plant=Path(plant) if plant else None,
                          mass_scale=mass_scale, inertia_scale=inertia_scale)
     except InputError as e:
-        click.echo(f"error: {e}", err=True)
+        echo(f"error: {e}", err=True)
         sys.exit(2)
     except AmplanError as e:
-        click.echo(f"error: {e}", err=True)
+        echo(f"error: {e}", err=True)
         sys.exit(e.exit_code or 1)
     r = res.report
-    click.echo(f"{r['mission']}: {'passed' if res.passed else 'FAILED'} (feedforward {r['feedforward']}, "
-               f"plant {Path(r['plant']).name})")
-    click.echo(f"  tool rms {r['tool_rms_m'] * 1e3:.1f} mm, max {r['tool_max_m'] * 1e3:.1f} mm, final "
-               f"{r['final_tool_error_m'] * 1e3:.1f} mm; base rms {r['base_rms_m'] * 1e3:.1f} mm, "
-               f"max {r['base_max_m'] * 1e3:.1f} mm; rotor saturation {r['rotor_saturation_s']:.2f} s; "
-               f"{r['realtime_factor']}× real time")
+    echo(f"{r['mission']}: {'passed' if res.passed else 'FAILED'} (feedforward {r['feedforward']}, "
+         f"plant {Path(r['plant']).name})")
+    echo(f"  plant FMU {r['plant']} ({'as named by --plant' if plant else 'amplan-built, digest checked'}"
+         f", sha256 {r['plant_sha256']})")
+    echo(f"  tool rms {r['tool_rms_m'] * 1e3:.1f} mm, max {r['tool_max_m'] * 1e3:.1f} mm, final "
+         f"{r['final_tool_error_m'] * 1e3:.1f} mm; base rms {r['base_rms_m'] * 1e3:.1f} mm, "
+         f"max {r['base_max_m'] * 1e3:.1f} mm; rotor saturation {r['rotor_saturation_s']:.2f} s; "
+         f"{r['realtime_factor']}× real time")
     for f in r["failures"]:
-        click.echo(f"  exceeds tolerance: {f}", err=True)
-    click.echo(f"  wrote {out}")
+        echo(f"  exceeds tolerance: {f}", err=True)
+    echo(f"  wrote {out}")
     sys.exit(0 if res.passed else 1)
 
 
@@ -72,10 +119,10 @@ def feedforward_study(mission, output, name):
     try:
         res = run_study(mission, output, name)
     except InputError as e:
-        click.echo(f"error: {e}", err=True)
+        echo(f"error: {e}", err=True)
         sys.exit(2)
     except AmplanError as e:
-        click.echo(f"error: {e}", err=True)
+        echo(f"error: {e}", err=True)
         sys.exit(1)
-    click.echo(table(res))
-    click.echo(f"wrote {Path(output) / 'compare.json'}, {Path(output) / 'tracking.png'}")
+    echo(table(res))
+    echo(f"wrote {Path(output) / 'compare.json'}, {Path(output) / 'tracking.png'}")

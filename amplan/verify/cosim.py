@@ -96,25 +96,39 @@ class PlantSim:
     fmu_path: the .fmu file. initial_state: an InitialState or a mapping with its field names.
     parameters: {name: value} for FMU parameters; an array parameter may be given by its base
     name with a sequence (e.g. "rotor_max_thrust": [...]). start_time: s.
-    Raises PlantError for unknown names, wrong sizes and failing FMI calls (with the FMU's log).
+    sha256: the digest the FMU must have (the cache's `BuildResult.sha256`); the file is read
+    once, hashed, and only those bytes are extracted and loaded, so a file changed after the
+    check never runs. `self.sha256` is the digest of what was loaded.
+    Raises PlantError for a digest mismatch, unknown names, wrong sizes and failing FMI calls
+    (with the FMU's log).
     """
 
     def __init__(self, fmu_path: str | Path, initial_state: InitialState | Mapping | None = None,
                  parameters: Mapping[str, float | Sequence[float]] | None = None, *,
-                 start_time: float = 0.0, instance_name: str = "plant"):
-        from fmpy import extract, read_model_description
+                 start_time: float = 0.0, instance_name: str = "plant",
+                 sha256: str | None = None):
         from fmpy.fmi2 import FMU2Slave
 
         self.path = Path(fmu_path)
-        if not self.path.is_file():
-            raise PlantError(f"{self.path}: no such FMU")
         self._messages: list[str] = []
         self._fmu = None
         self._dir = None
+        md = self._load_checked(sha256)
+        self.t = float(start_time)
         try:
-            md = read_model_description(str(self.path))
-        except Exception as e:  # FMPy raises plain exceptions for unreadable archives
-            raise PlantError(f"{self.path}: not a readable FMU ({e})") from None
+            self._layout(md)
+            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir_fmu,
+                                  modelIdentifier=md.coSimulation.modelIdentifier,
+                                  instanceName=instance_name)
+            self._callbacks = self._make_callbacks()
+            self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
+            self._initialize(initial_state, parameters, start_time)
+        except BaseException:
+            self.close()
+            raise
+
+    def _layout(self, md) -> None:
+        """Value references and the preallocated input/output buffers of this FMU."""
         if md.coSimulation is None:
             raise PlantError(f"{self.path}: not a Co-Simulation FMU")
         self.model_description = md
@@ -143,28 +157,48 @@ class PlantSim:
         self._out = (ctypes.c_double * len(out_names))()
         self._out_np = np.ctypeslib.as_array(self._out)
 
-        self.t = float(start_time)
-        try:
-            self._dir = extract(str(self.path))
-            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
-                                  modelIdentifier=md.coSimulation.modelIdentifier,
-                                  instanceName=instance_name)
-            self._callbacks = self._make_callbacks()
-            self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
-            self._initialize(initial_state, parameters, start_time)
-        except BaseException:
-            self.close()
-            raise
-
     @classmethod
     def from_vehicle(cls, vehicle, cache_dir: str | Path | None = None, **kwargs) -> PlantSim:
         """PlantSim of the cached FMU of `vehicle` (a VehicleDescription or a vehicle YAML path),
         built first if needed (see `amplan.plant.cache.ensure_fmu`). kwargs go to PlantSim."""
         from ..plant.cache import ensure_fmu
 
-        return cls(ensure_fmu(vehicle, cache_dir).path, **kwargs)
+        built = ensure_fmu(vehicle, cache_dir)
+        return cls(built.path, sha256=built.sha256, **kwargs)
 
     # ------------------------------------------------------------------ setup helpers
+    def _load_checked(self, sha256: str | None):
+        """Read the FMU once, check its digest, extract those bytes into a private folder
+        (self._dir) and return their model description."""
+        import tempfile
+
+        from fmpy import extract, read_model_description
+
+        from ..plant.trust import read_fmu_bytes
+        from ..plant.trust import sha256 as digest
+
+        try:
+            data = read_fmu_bytes(self.path)
+        except FileNotFoundError:
+            raise PlantError(f"{self.path}: no such FMU") from None
+        except OSError as e:
+            raise PlantError(f"{self.path}: expected an FMU file, found {e.strerror or e}") from None
+        self.sha256 = digest(data)
+        if sha256 is not None and self.sha256 != sha256:
+            raise PlantError(f"{self.path}: sha256 {self.sha256} is not the digest recorded when "
+                             f"amplan built it ({sha256}): the file changed, not loading it")
+        self._dir = tempfile.mkdtemp(prefix="amplan-plant-")
+        copy = Path(self._dir) / "plant.fmu"
+        copy.write_bytes(data)
+        try:
+            md = read_model_description(str(copy))
+            extract(str(copy), unzipdir=str(Path(self._dir) / "fmu"))
+        except Exception as e:  # FMPy and zipfile raise plain exceptions for bad archives
+            self.close()
+            raise PlantError(f"{self.path}: not a readable FMU ({e})") from None
+        self._dir_fmu = str(Path(self._dir) / "fmu")
+        return md
+
     def _count(self, base: str) -> int:
         n = 0
         while f"{base}[{n + 1}]" in self.vr:

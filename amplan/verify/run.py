@@ -194,7 +194,10 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         log.info("%s carries no feedforward (kinematic plan): flying it with velocity feedforward",
                  mcap_path)
         ff = "velocity"
-    fmu_path = Path(plant) if plant is not None else ensure_fmu(desc, cache_dir).path
+    # a user-named plant is loaded as named (its digest is reported); a cached one only when its
+    # bytes are the ones amplan recorded building (PlantSim checks the bytes it loads)
+    built = None if plant is not None else ensure_fmu(desc, cache_dir)
+    fmu_path, fmu_sha256 = (Path(plant), None) if built is None else (built.path, built.sha256)
     k, nrot = vm.k, vm.desc.n_rotors
     N = rec.n_samples
     rate = rec.rate_hz
@@ -228,7 +231,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     e3 = np.array([0.0, 0.0, 1.0])
     wall0 = time.perf_counter()
     try:
-        sim = PlantSim(fmu_path, initial_state=init, parameters=params)
+        sim = PlantSim(fmu_path, initial_state=init, parameters=params, sha256=fmu_sha256)
     except AmplanError:
         raise
     n_settle = int(round(gains.settle_s / dt))
@@ -396,6 +399,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     failed = [f"{k_} {v:.4f} m > {tol[k_]:.4f} m" for k_, v in checks.items() if v > tol[k_]]
     report = {
         "schema": SCHEMA, "passed": not failed, "feedforward": ff, "plant": str(fmu_path),
+        "plant_sha256": sim.sha256,
         "mission": rec.mission_name, "planner": rec.metadata.get("planner", ""),
         "tool_rms_m": round(tool_rms, 6), "tool_max_m": round(tool_max, 6),
         "base_rms_m": round(base_rms, 6), "base_max_m": round(base_max, 6),
