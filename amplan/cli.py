@@ -16,6 +16,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from .console import echo
 from .errors import AmplanError, InputError
 
 log = logging.getLogger("amplan")
@@ -23,7 +24,7 @@ log = logging.getLogger("amplan")
 
 def _fail_input(e: InputError) -> None:
     for line in str(e).splitlines():
-        click.echo(f"error: {line}", err=True)
+        echo(f"error: {line}", err=True)
     sys.exit(2)
 
 
@@ -48,6 +49,26 @@ def main(verbose: int, quiet: bool) -> None:
     logging.getLogger("toppra").setLevel(logging.DEBUG if verbose >= 2 else logging.ERROR)
 
 
+def _check_writable(path: str, option: str) -> None:
+    """InputError unless a file can be created at `path` (tried: a probe file in its folder)."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{path}: {option}: expected a file path, found a directory")
+    folder = p.parent
+    if not folder.is_dir():
+        raise InputError(f"{path}: {option}: expected a file in an existing folder, found "
+                         f"{'no folder' if not folder.exists() else 'a file'} {folder}")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError(f"{path}: {option}: expected a writable folder, found {folder} "
+                         f"({e.strerror or e})") from None
+
+
 def _load_all(paths: tuple[str, ...]):
     from .mission import load_missions
 
@@ -55,6 +76,8 @@ def _load_all(paths: tuple[str, ...]):
     for p in paths:
         path = Path(p)
         files = sorted(path.glob("*.yaml")) if path.is_dir() else [path]
+        if path.is_dir() and not files:
+            problems.append(f"{path}: expected a folder of mission files (*.yaml), found none")
         for f in files:
             try:
                 missions.extend(load_missions(f))
@@ -86,7 +109,8 @@ def _load_all(paths: tuple[str, ...]):
 @click.option("--no-plots", is_flag=True, help="Do not write plots/*.png.")
 @click.option("--no-toppra", is_flag=True, help="Skip the TOPPRA cross-check.")
 @click.option("--start-time", default=0, type=int, show_default=True,
-              help="Mission start time written in the MCAP (ns).")
+              help="Mission start time written in the MCAP (ns, 0 to 2147483647999999999: "
+                   "ROS time's int32 seconds).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
               help="Missions planned in parallel worker processes (default: number of CPUs; "
                    "1 = in this process).")
@@ -113,7 +137,14 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
     from .batch import BatchOptions, BatchSetupError, default_jobs, failure_text, outcome_line, \
         outcome_table, run_batch, write_junit
 
+    from .export.ros import MAX_STAMP_NS
+
     try:
+        if not 0 <= start_time <= MAX_STAMP_NS:
+            raise InputError(f"--start-time: expected an integer in [0, {MAX_STAMP_NS}] ns (ROS "
+                             f"time: int32 seconds), found {start_time}")
+        if junit:
+            _check_writable(junit, "--junit")
         loaded = _load_all(missions)
         if Path(output).exists() and not Path(output).is_dir():
             raise InputError(f"{output}: -o/--output: expected a folder, found a file")
@@ -135,12 +166,12 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
             bar.update(1, o.name)
             return
         if not quiet:
-            click.echo(f"[{n_done}/{n_total}] {outcome_line(o)}")
+            echo(f"[{n_done}/{n_total}] {outcome_line(o)}")
             if verbose and o.segment_table:
-                click.echo(textwrap.indent(o.segment_table, "    "))
+                echo(textwrap.indent(o.segment_table, "    "))
         why = failure_text(o)
         if why:
-            click.echo(f"  {o.name}: {why}", err=True)
+            echo(f"  {o.name}: {why}", err=True)
 
     try:
         with bar if bar is not None else contextlib.nullcontext():
@@ -149,24 +180,29 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
     except BatchSetupError as e:
         _fail_input(e)
     except KeyboardInterrupt:
-        click.echo("interrupted: the files written so far are complete (atomic writes)", err=True)
+        echo("interrupted: the files written so far are complete (atomic writes)", err=True)
         sys.exit(130)
     if bar is not None:
         for o in result.outcomes:
             if verbose and o.segment_table:
-                click.echo(f"{o.name}:\n" + textwrap.indent(o.segment_table, "    "))
+                echo(f"{o.name}:\n" + textwrap.indent(o.segment_table, "    "))
             why = failure_text(o)
             if why:
-                click.echo(f"  {o.name}: {why}", err=True)
+                echo(f"  {o.name}: {why}", err=True)
+    code = result.exit_code
     if junit:
-        write_junit(junit, result)
+        try:
+            write_junit(junit, result)
+        except OSError as e:  # checked before planning; the folder changed since
+            echo(f"error: {junit}: --junit: cannot write the report ({e.strerror or e})", err=True)
+            code, junit = max(code, 2), None
     if not quiet:
-        click.echo(outcome_table(result.outcomes))
+        echo(outcome_table(result.outcomes))
         bad = sum(1 for o in result.outcomes if o.exit_code)
-        click.echo(f"{len(result.outcomes)} missions, {bad} failed, {result.wall_s:.1f} s wall "
+        echo(f"{len(result.outcomes)} missions, {bad} failed, {result.wall_s:.1f} s wall "
                    f"({result.where}); outputs in {output}"
                    + (f"; JUnit report {junit}" if junit else ""))
-    sys.exit(result.exit_code)
+    sys.exit(code)
 
 
 @main.command()
@@ -194,7 +230,7 @@ def compare(baseline_dir, new_dir, rtol):
         cmp = compare_dirs(Path(baseline_dir), Path(new_dir), rtol=rtol)
     except InputError as e:
         _fail_input(e)
-    click.echo(comparison_table(cmp))
+    echo(comparison_table(cmp))
     sys.exit(1 if cmp.regressions else 0)
 
 
@@ -216,7 +252,7 @@ def check(missions):
     for m in loaded:
         vm = VehicleModel(m.vehicle)
         case, _ = ik.classify(vm)
-        click.echo(f"{m.name}: vehicle {m.vehicle.name} (Case {case}, k = {vm.k}, "
+        echo(f"{m.name}: vehicle {m.vehicle.name} (Case {case}, k = {vm.k}, "
                    f"m_t = {vm.m_t:.3f} kg)")
         try:
             cfg = _start_config(vm, m)
@@ -226,11 +262,11 @@ def check(missions):
                     fixed[vm.desc.gripper.joint] = cfg.eta[vm.desc.gripper.joint]
                 cfg = ik.solve(vm, wp.name, wp.position, wp.quat, cfg.psi, cfg.eta, fixed,
                                _ik_weights(m))
-                click.echo(f"  {wp.name:20s} yaw {cfg.psi:+.3f}  joints {np.round(cfg.eta, 3).tolist()}  "
+                echo(f"  {wp.name:20s} yaw {cfg.psi:+.3f}  joints {np.round(cfg.eta, 3).tolist()}  "
                            f"base {np.round(cfg.p_eb, 3).tolist()}  tool error "
                            f"{cfg.position_error_m:.1e} m / {cfg.orientation_error_rad:.1e} rad")
         except AmplanError as e:
-            click.echo(f"  infeasible: {e}", err=True)
+            echo(f"  infeasible: {e}", err=True)
             worst = 1
     sys.exit(worst)
 
@@ -252,7 +288,7 @@ def vehicle(vehicle):
     s = hover_summary(vm)
     s["thrust_bounds_lemma2_N"] = list(vm.thrust_bounds_tightened)
     s["d_com_m"] = vm.d_com.tolist()
-    click.echo(json.dumps(s, indent=2))
+    echo(json.dumps(s, indent=2))
 
 
 def _register_optional():

@@ -14,7 +14,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from .errors import InputError, Problem
-from .yamlio import Doc, Path_, describe
+from .yamlio import Doc, Path_, describe, describe_document
 
 MISSING = object()
 
@@ -58,7 +58,7 @@ class Checker:
                 required: Iterable[str] = ()) -> dict | None:
         """Check a mapping: known keys only (with a did-you-mean hint), required keys present."""
         if not isinstance(value, dict):
-            self.add(path, "a mapping", describe(value))
+            self.add(path, "a mapping", describe(value) if path else describe_document(value))
             return None
         allowed = list(allowed)
         for key in value:

@@ -8,6 +8,7 @@
 - `xml_text(s)`: s with the characters XML 1.0 cannot hold at all (most C0 controls, U+FFFE,
   U+FFFF, lone surrogates) replaced by U+FFFD; the markup characters are escaped by the XML
   writer itself (ElementTree), this only makes the text representable.
+- `fixed(x)`: a number for a message, never hundreds of digits.
 - `c_string_literal(s)`: a C string literal with the UTF-8 bytes of s: printable ASCII other
   than `"`, `\\` and `?` (trigraphs) as is, every other byte as a three-digit octal escape
   (octal escapes end after three digits, unlike hex ones), so no input can end the literal.
@@ -47,3 +48,10 @@ def c_string_literal(s: str) -> str:
         out.append(chr(b) if b in _C_PLAIN else f"\\{b:03o}")
     out.append('"')
     return "".join(out)
+
+
+def fixed(x: float, decimals: int = 2) -> str:
+    """x with `decimals` decimals for a message, or in exponent form (4 significant digits) when
+    |x| ≥ 1e6 or it is not finite: a 1e300 kg vehicle prints 1.634e+300, not 300 digits."""
+    x = float(x)
+    return f"{x:.{decimals}f}" if abs(x) < 1e6 else f"{x:.4g}"

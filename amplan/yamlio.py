@@ -28,17 +28,28 @@ _STD_TAGS = {
 Path_ = tuple  # a field path: ("arm", "joints", 2, "limits")
 
 
+_INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+#: Plain numbers only (YAML 1.2 core schema, decimal): PyYAML's YAML 1.1 rules also read
+#: `1:20` as 80 (sexagesimal), `010` as 8 (octal), `0x1f`, `0b101` and `1_000`, and miss 1e-4
+#: (no dot) — all of those stay strings here, so a schema check reports them.
+_PLAIN_INT = re.compile(r"^[-+]?(?:0|[1-9][0-9]*)$")
+_PLAIN_FLOAT = re.compile(r"^(?:[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+(?=[eE]))(?:[eE][-+]?[0-9]+)?"
+                          r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$")
+
+
 def _loader_class(base: type) -> type:
-    """`base` (a SafeLoader) that also reads YAML 1.2 floats: PyYAML (YAML 1.1) turns 1e-4,
-    1.0e4 and 1E5 into strings because it wants a dot and a signed exponent."""
+    """`base` (a SafeLoader) whose implicit int and float resolvers accept plain decimal
+    numbers only (see _PLAIN_INT, _PLAIN_FLOAT); .inf and .nan stay floats, so the schema
+    checker reports them as non-finite rather than as strings."""
 
     class Loader(base):
         pass
 
-    Loader.add_implicit_resolver(
-        "tag:yaml.org,2002:float",
-        re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-        list("-+0123456789."))
+    Loader.yaml_implicit_resolvers = {
+        ch: [(tag, rx) for tag, rx in rs if tag not in (_INT_TAG, _FLOAT_TAG)]
+        for ch, rs in base.yaml_implicit_resolvers.items()}
+    Loader.add_implicit_resolver(_INT_TAG, _PLAIN_INT, list("-+0123456789"))
+    Loader.add_implicit_resolver(_FLOAT_TAG, _PLAIN_FLOAT, list("-+0123456789."))
     return Loader
 
 
@@ -95,6 +106,16 @@ def describe(value: Any) -> str:
     if isinstance(value, list):
         return f"a list of {len(value)}"
     return type(value).__name__
+
+
+def describe_document(value: Any) -> str:
+    """describe() for a whole document: a text file that is not YAML data (say /etc/passwd
+    given as a vehicle) is described by its size, never quoted."""
+    if isinstance(value, str):
+        return f"plain text ({len(value)} characters), not YAML data"
+    if isinstance(value, (int, float, bool)) or value is None:
+        return f"a single value ({describe(value)})"
+    return describe(value)
 
 
 class _Walker:

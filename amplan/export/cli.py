@@ -9,6 +9,9 @@ from pathlib import Path
 
 import click
 
+from ..console import echo
+from ..text import printable
+
 
 def _qos_words(qos: str) -> str:
     if not qos:
@@ -49,51 +52,53 @@ def _report(info) -> dict:
 
 
 def _print(r: dict) -> None:
-    echo = click.echo
+    def line(text: str) -> None:  # one line each: newlines in values are escaped too
+        echo(printable(text))
+
     md = r["metadata"]
-    echo(f"{r['file']}")
+    line(f"{r['file']}")
     if md:
-        echo(f"  mission '{md.get('mission_name', '?')}', vehicle '{md.get('vehicle_name', '?')}', "
+        line(f"  mission '{md.get('mission_name', '?')}', vehicle '{md.get('vehicle_name', '?')}', "
              f"planner {md.get('planner', '?')}, feedforward "
              f"{'yes' if md.get('has_feedforward') == 'true' else 'no'}")
     else:
-        echo("  (no 'amplan' metadata record: not written by amplan)")
-    echo(f"  profile {r['profile'] or '(none)'}, library {r['library']}")
-    echo(f"  {r['message_count']} messages in {r['chunk_count']} chunks, compression "
+        line("  (no 'amplan' metadata record: not written by amplan)")
+    line(f"  profile {r['profile'] or '(none)'}, library {r['library']}")
+    line(f"  {r['message_count']} messages in {r['chunk_count']} chunks, compression "
          f"{', '.join(r['compression'])}, statistics {'yes' if r['statistics'] else 'no'}, CRCs ok")
     rate = f"{r['rate_hz']:g} Hz" if r["rate_hz"] is not None else "unknown"
     meas = f" (measured {r['measured_rate_hz']:.4g} Hz)" if r["measured_rate_hz"] else ""
-    echo(f"  rate {rate}{meas}, {r['samples']} samples, duration {r['duration_s']:.3f} s, "
+    line(f"  rate {rate}{meas}, {r['samples']} samples, duration {r['duration_s']:.3f} s, "
          f"start {r['start_ns'] // 1_000_000_000}.{r['start_ns'] % 1_000_000_000:09d} s")
-    echo("")
-    echo("topics:")
+    line("")
+    line("topics:")
     wt = max([len("topic")] + [len(t["topic"]) for t in r["topics"]])
     wy = max([len("type")] + [len(t["type"]) for t in r["topics"]])
-    echo(f"  {'topic':<{wt}}  {'type':<{wy}}  {'count':>6}  qos")
+    line(f"  {'topic':<{wt}}  {'type':<{wy}}  {'count':>6}  qos")
     for t in r["topics"]:
-        echo(f"  {t['topic']:<{wt}}  {t['type']:<{wy}}  {t['count']:>6}  {t['qos']}")
-    echo("")
-    echo("segments:")
+        line(f"  {t['topic']:<{wt}}  {t['type']:<{wy}}  {t['count']:>6}  {t['qos']}")
+    line("")
+    line("segments:")
     if not r["segments"]:
-        echo("  (none recorded)")
+        line("  (none recorded)")
     else:
         wn = max([len("name")] + [len(s["name"]) for s in r["segments"]])
-        echo(f"  {'index':>5}  {'name':<{wn}}  {'start s':>9}  {'move end s':>10}  "
+        line(f"  {'index':>5}  {'name':<{wn}}  {'start s':>9}  {'move end s':>10}  "
              f"{'end s':>9}  gripper")
         for s in r["segments"]:
-            echo(f"  {s['index']:>5}  {s['name']:<{wn}}  {s['t_start']:>9.3f}  "
+            line(f"  {s['index']:>5}  {s['name']:<{wn}}  {s['t_start']:>9.3f}  "
                  f"{s['t_move_end']:>10.3f}  {s['t_end']:>9.3f}  {s.get('gripper') or '-'}")
-    echo("")
-    echo("metadata (amplan):" if md else "metadata:")
+    line("")
+    line("metadata (amplan):" if md else "metadata:")
     for k, v in md.items():
-        echo(f"  {k}: {v}")
+        line(f"  {k}: {v}")
     for name, rec in r["other_metadata"].items():
-        echo(f"  [{name}] " + ", ".join(f"{k}={v}" for k, v in rec.items()))
+        line(f"  [{name}] " + ", ".join(f"{k}={v}" for k, v in rec.items()))
     if r["attachments"]:
-        echo("")
-        echo("attachments:")
+        line("")
+        line("attachments:")
         for a in r["attachments"]:
-            echo(f"  {a['name']}  {a['media_type']}  {a['size']} bytes")
+            line(f"  {a['name']}  {a['media_type']}  {a['size']} bytes")
 
 
 @click.command("inspect")
@@ -111,16 +116,18 @@ def inspect(plan: Path, as_json: bool) -> None:
     Exit code 2 when the file is unreadable or corrupted.
     """
     from ..errors import AmplanError
-    from .reader import mcap_info
+    from .reader import check_metadata, mcap_info
 
     try:
         info = mcap_info(plan)
+        if "amplan" in info.metadata:  # what the report reads from it must be sound
+            check_metadata(str(plan), info.metadata["amplan"])
     except AmplanError as e:
-        click.echo(f"error: {e}", err=True)
+        echo(f"error: {e}", err=True)
         raise SystemExit(e.exit_code) from None
     r = _report(info)
     if as_json:
-        click.echo(json.dumps(r, indent=2, sort_keys=False))
+        echo(json.dumps(r, indent=2, sort_keys=False))
     else:
         _print(r)
 

@@ -204,6 +204,15 @@ def _info(name: str, s: _Scan) -> McapInfo:
         has_statistics=s.statistics is not None)
 
 
+def check_metadata(name: str, md: dict) -> None:
+    """ExportError listing every problem of an `amplan` metadata record (see metadata_check)."""
+    from .metadata_check import metadata_problems
+
+    problems = metadata_problems(md)
+    if problems:
+        raise ExportError(name, "bad 'amplan' metadata record:\n  - " + "\n  - ".join(problems))
+
+
 def mcap_info(path) -> McapInfo:
     """Scan an MCAP file with every CRC checked; raises ExportError naming the file."""
     return _scan(Path(path))[1]
@@ -309,6 +318,7 @@ class _PlanFile:
         md = s.metadata.get("amplan")
         if md is None:
             raise ExportError(name, "not an amplan plan file: no 'amplan' metadata record")
+        check_metadata(name, md)
         self.md = md
         self.has_ff = has_ff = md.get("has_feedforward") == "true"
         self.by_topic = by_topic = {ch.topic: cid for cid, ch in s.channels.items()}

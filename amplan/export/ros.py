@@ -27,6 +27,9 @@ DURABILITY_TRANSIENT_LOCAL = 1
 DURABILITY_VOLATILE = 2
 LIVELINESS_AUTOMATIC = 1
 _INFINITE = "    sec: 9223372036\n    nsec: 854775807\n"  # RMW_DURATION_INFINITE
+#: The latest time a builtin_interfaces/Time header stamp can hold (int32 sec, uint32 nanosec),
+#: in ns: every message stamp of a plan (start time + sample time) must be at most this.
+MAX_STAMP_NS = (2 ** 31 - 1) * 1_000_000_000 + 999_999_999
 
 
 def qos_profiles_yaml(latched: bool) -> str:

@@ -58,6 +58,11 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
     if not isinstance(start_time_ns, (int, np.integer)) or isinstance(start_time_ns, bool) \
             or start_time_ns < 0:
         problems.append(f"start_time_ns: expected an integer ≥ 0 (ns), found {start_time_ns!r}")
+    elif t.size and np.isfinite(t[-1]) and \
+            int(start_time_ns) + int(round(float(t[-1]) * 1e9)) > ros.MAX_STAMP_NS:
+        problems.append(f"start_time_ns: expected a start time + plan duration within ROS time "
+                        f"(≤ {ros.MAX_STAMP_NS} ns, int32 seconds), found {int(start_time_ns)} ns "
+                        f"+ {float(t[-1]):.4g} s")
     rate = plan.rate_hz
     if not (isinstance(rate, (int, float, np.number)) and np.isfinite(rate) and rate > 0):
         problems.append(f"rate_hz: expected a finite rate > 0 Hz, found {rate!r}")

@@ -93,9 +93,9 @@ import numpy as np
 from ..errors import InputError, MissionError, Problem, VehicleError
 from ..rotations import quat_from_rpy
 from ..schema import Checker
-from ..vehicle.types import VehicleDescription
 from ..vehicle.loader import load_vehicle
-from ..yamlio import Doc, Path_, describe, fmt_path, load_yaml
+from ..vehicle.types import VehicleDescription
+from ..yamlio import Doc, Path_, describe, describe_document, fmt_path, load_yaml
 from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptions, Waypoint
 
 log = logging.getLogger(__name__)
@@ -294,9 +294,8 @@ def _start(c: Checker, value: Any, veh: VehicleDescription | None) -> StartState
     if "joints" not in m:
         if veh is not None and veh.k == 0:
             joints = np.zeros(0)
-        else:
-            names = f" {veh.joint_names}" if veh is not None else ""
-            c.add(jp, f"this required field (one value per joint{names})", "nothing")
+        elif veh is not None:  # (without a vehicle its joint count is unknown: not reported)
+            c.add(jp, f"this required field (one value per joint {veh.joint_names})", "nothing")
     elif veh is None:
         seq = c.sequence(jp, m["joints"])
         if seq is not None:
@@ -619,7 +618,8 @@ def parse_missions(doc: Doc) -> list[Mission]:
                       "defaults in a single-mission file")
         entries.append((data, {(): ()}))
     else:
-        top_c.add((), "a mission (a mapping) or a mapping with a missions: list", describe(data))
+        top_c.add((), "a mission (a mapping) or a mapping with a missions: list",
+                  describe_document(data))
     problems.extend(top_c.problems)
 
     plants = _Plants()

@@ -252,15 +252,21 @@ def _root_fast(ori: _Orientation, x0: np.ndarray, x_prev: np.ndarray, d2: np.nda
     Returns the polished x, or None when the iterates keep leaving the joint limits (a bound
     would become active), a stage does not converge, or the orientation residual stays above
     ORIENTATION_TOL (then the caller runs the bounded SciPy path, which handles all of these)."""
-    from scipy.linalg.lapack import dposv
+    x = _regularized_descent(ori, x0, x_prev, d2, lo, hi)
+    return None if x is None else _polish(ori, x, lo, hi)
 
+
+def _regularized_descent(ori: _Orientation, x0: np.ndarray, x_prev: np.ndarray,
+                         d2: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Stage 1 of _root_fast: trust-region Gauss–Newton on [c(x); √d2·(x − x_prev)] from x0,
+    strictly within the limits; None when it keeps leaving them or does not converge."""
     x = x0.copy()
     c, _, Jc = ori(x)
     dx = x - x_prev
     F = float(c @ c + d2 @ (dx * dx))
     delta = _DELTA0
     exits = 0
-    for _ in range(_MAX_STEPS):  # 1. regularized trust-region Gauss–Newton
+    for _ in range(_MAX_STEPS):
         g = Jc.T @ c + d2 * dx  # ½ ∇F
         A = Jc.T @ Jc
         A.flat[::len(x) + 1] += d2
@@ -291,14 +297,21 @@ def _root_fast(ori: _Orientation, x0: np.ndarray, x_prev: np.ndarray, d2: np.nda
             x, c, Jc, dx, F_prev, F = xn, cn, Jcn, dxn, F, Fn
             if step <= 1e-10 * (1.0 + float(np.abs(x).max())) or \
                     (F_prev - F < 1e-12 * F_prev and ratio > 0.25):
-                break
+                return x
         elif step <= 1e-10 * (1.0 + float(np.abs(x).max())) or pred <= 1e-15 * F:
-            break  # no decrease left at rounding level: converged
-    else:
-        return None
+            return x  # no decrease left at rounding level: converged
+    return None
+
+
+def _polish(ori: _Orientation, x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Stage 2 of _root_fast: minimum-norm Gauss–Newton on c(x) = 0 within the limits; x when
+    it converges to ORIENTATION_TOL, else None."""
+    from scipy.linalg.lapack import dposv
+
     n = len(x)
+    c, _, Jc = ori(x)
     norm_c = float(np.sqrt(c @ c))
-    for _ in range(_MAX_STEPS):  # 2. polish: minimum-norm Gauss–Newton on c(x) = 0
+    for _ in range(_MAX_STEPS):
         if n >= 3:  # d = −Jcᵀ (Jc Jcᵀ)⁻¹ c
             _, y, info = dposv(Jc @ Jc.T, c)
             d = -(Jc.T @ y)
@@ -404,103 +417,160 @@ def _closest_on_manifold(x, x_prev, w, lo, hi, resid, jac=None):
     return x
 
 
+class _Problem:
+    """One hover-IK problem in the unknowns x = [ψ, η_free] (see `solve`): the orientation
+    residual, the bounds, the weights and the previous configuration."""
+
+    REG = 1e-3  # weight of the distance to x_prev in the first (regularized) stage
+
+    def __init__(self, vm: VehicleModel, quat, prev_psi: float, prev_eta, fixed, weights):
+        self.vm, self.R_target = vm, _quat_matrix(quat)
+        k = vm.k
+        fixed = dict(fixed or {})
+        last = vm.desc.tool.parent
+        # joints that cannot change the tool orientation keep their previous value
+        self.free = free = [i for i in range(k) if i not in fixed and i <= last
+                            and vm.desc.joints[i].kind == "revolute"]
+        self.base_eta = np.array(prev_eta, dtype=float)
+        for i, v in fixed.items():
+            self.base_eta[i] = v
+        w = np.ones(1 + k) if weights is None else np.asarray(weights, dtype=float)
+        self.w_free = np.sqrt(np.concatenate([[w[0]], w[1:][free]]))
+        self.lo = np.concatenate([[-np.inf], vm.eta_lower[free]])
+        self.hi = np.concatenate([[np.inf], vm.eta_upper[free]])
+        self.lo_c = np.where(np.isfinite(self.lo), self.lo, -1e9)
+        self.hi_c = np.where(np.isfinite(self.hi), self.hi, 1e9)
+        self.ori = _Orientation(vm, self.R_target, self.base_eta, free)
+        self.prev_psi = float(prev_psi)
+        self.x_prev = np.concatenate([[prev_psi], self.base_eta[free]])
+        self.d2 = (self.REG * self.w_free) ** 2
+
+    def unpack(self, x) -> tuple[float, np.ndarray]:
+        eta = self.base_eta.copy()
+        eta[self.free] = x[1:]
+        return float(x[0]), eta
+
+    def resid(self, x, reg):
+        return np.concatenate([self.ori(x)[0], reg * self.w_free * (x - self.x_prev)])
+
+    def jac(self, x, reg):
+        """∂resid/∂x: the orientation rows are Jr⁻¹(r)·R_btᵀ [e3, J_ω(free joints)] (the tool's
+        angular velocity in its own frame per unit rate, through SO(3)'s inverse right
+        Jacobian), the regularization rows reg·diag(w)."""
+        J = np.empty((3 + len(x), len(x)))
+        J[:3] = self.ori(x)[2]
+        J[3:] = np.diag(reg * self.w_free)
+        return J
+
+    def error(self, x) -> float:
+        return float(np.linalg.norm(self.ori(x)[0]))
+
+    def starts(self):
+        """Seeds, tried in order until one converges: the previous configuration; yaws facing
+        the target's heading and its opposite/perpendiculars, each from the previous joints and
+        the mid-range ones; then, only when all of those failed, the nominal configuration
+        (η = 0 within the limits) and joints spread over their ranges, at each of those yaws
+        (a previous configuration far from the target, e.g. a large roll, can leave every local
+        solve near a singular configuration)."""
+        lo_j, hi_j = self.lo[1:], self.hi[1:]
+        x_prev_c = np.clip(self.x_prev, self.lo, self.hi)
+        yield x_prev_c
+        yaw_t = float(Rotation.from_matrix(self.R_target).as_euler("ZYX")[0])
+        yaws = [_wrap_near(y, self.prev_psi)
+                for y in (yaw_t, yaw_t + np.pi, yaw_t - np.pi / 2, yaw_t + np.pi / 2)]
+        mid = np.concatenate([[0.0], (lo_j + hi_j) / 2])
+        for yaw in yaws:
+            for base in (x_prev_c, mid):
+                yield np.concatenate([[yaw], base[1:]])
+        nominal = np.clip(np.zeros(len(lo_j)), lo_j, hi_j)
+        spread = [nominal] + [lo_j + f * (hi_j - lo_j) for f in _spread(4, len(lo_j))]
+        for eta in spread:
+            for yaw in yaws + [self.prev_psi]:
+                yield np.concatenate([[yaw], eta])
+
+    def root(self, x0: np.ndarray) -> np.ndarray:
+        """A zero of the orientation residual near x0 (the fast path, else SciPy's TRF)."""
+        x0 = np.clip(x0, self.lo_c, self.hi_c)
+        x = _root_fast(self.ori, x0, self.x_prev, self.d2, self.lo, self.hi)
+        if x is None:  # a bound is active or the fast path failed: SciPy's TRF with bounds
+            r1 = least_squares(self.resid, x0, jac=self.jac, bounds=(self.lo, self.hi),
+                               args=(self.REG,), xtol=1e-12, ftol=1e-12)
+            r2 = least_squares(self.resid, r1.x, jac=self.jac, bounds=(self.lo, self.hi),
+                               args=(0.0,), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+            x = r2.x.copy()
+        x[0] = _wrap_near(x[0], self.prev_psi)
+        return x
+
+    def closest(self, x: np.ndarray) -> np.ndarray:
+        """Redundancy resolution: the solution with the same orientation nearest x_prev."""
+        if len(x) <= 3:
+            return x
+        xc = _closest_newton(self.ori, x, self.x_prev, self.w_free ** 2, self.lo, self.hi)
+        return xc if xc is not None else _closest_on_manifold(
+            x, self.x_prev, self.w_free, self.lo, self.hi, self.resid, self.jac)
+
+
+def _spread(n_seeds: int, n: int) -> np.ndarray:
+    """(n_seeds, n) joint-range fractions in [0.1, 0.9], spread evenly and deterministically
+    (a Kronecker sequence: seed i, joint j → frac(i·√p_j), p_j the j-th prime)."""
+    primes = [p for p in range(2, 200) if all(p % q for q in range(2, int(p ** 0.5) + 1))]
+    alpha = np.sqrt(np.array((primes * (n // len(primes) + 1))[:n], dtype=float)) % 1.0
+    return 0.1 + 0.8 * ((np.arange(1, n_seeds + 1)[:, None] * alpha[None, :]) % 1.0)
+
+
+def _best_root(pb: _Problem) -> tuple[np.ndarray, float, int]:
+    """(x, orientation error, seeds tried): the first seed's root within ORIENTATION_TOL, else
+    the root with the smallest error over every seed."""
+    best = None
+    n = 0
+    for n, x0 in enumerate(pb.starts(), start=1):
+        x = pb.root(x0)
+        err = pb.error(x)
+        dist = float(np.sum((pb.w_free * (x - pb.x_prev)) ** 2))
+        key = (err > ORIENTATION_TOL, dist if err <= ORIENTATION_TOL else err)
+        if best is None or key < best[0]:
+            best = (key, x, err)
+        if err <= ORIENTATION_TOL:
+            break  # the local solution from the earliest seed is the closest one
+    return best[1], best[2], n
+
+
+def _unreachable(vm: VehicleModel, waypoint: str, err: float, seeds: int) -> InfeasibleError:
+    case, dirs = classify(vm)
+    realize = {1: "Rz(ψ)·R_bt (roll and pitch fixed by the base/boom)",
+               2: f"Rz(ψ)·R(γ, η) about the single axis γ = "
+                  f"{np.round(dirs[0], 3).tolist() if dirs else []}",
+               3: "orientations within the joint limits"}[case]
+    amount = f"{err:.4f}" if err >= 1e-3 else f"{err:.2e}"  # never "0.0000"
+    return InfeasibleError(waypoint, "orientation",
+                           f"tool orientation unreachable at hover (Case {case}): best remaining "
+                           f"error {amount} rad ({np.degrees(err):.3g}°) over {seeds} seeds, "
+                           f"tolerance {ORIENTATION_TOL:g} rad; this arm realizes {realize}")
+
+
 def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarray,
           prev_psi: float, prev_eta: np.ndarray, fixed: dict[int, float] | None = None,
           weights: np.ndarray | None = None) -> HoverConfig:
     """Hover IK for a tool pose. fixed: joint index → value (e.g. the gripper opening).
 
     weights: (1 + k,) weights of ψ and η in the distance to the previous configuration.
-    Raises InfeasibleError naming the waypoint, the Case and the remaining orientation error.
+    Raises InfeasibleError naming the waypoint, the Case and the best remaining orientation
+    error over every seed (`_Problem.starts`).
 
     Each start first runs a fast path (_root_fast: trust-region Gauss–Newton then a Gauss–Newton
     polish, with the analytic Jacobian, no bounds) and falls back to SciPy's bounded TRF when a
     joint limit would become active or that path does not converge; likewise _closest_newton
     (Newton on the KKT conditions) before SLSQP for the redundancy resolution.
     """
-    R_target = _quat_matrix(quat)
-    k = vm.k
-    fixed = dict(fixed or {})
-    last = vm.desc.tool.parent
-    free = [i for i in range(k) if i not in fixed and i <= last and vm.desc.joints[i].kind == "revolute"]
-    # joints that cannot change the tool orientation keep their previous value
-    base_eta = np.array(prev_eta, dtype=float)
-    for i, v in fixed.items():
-        base_eta[i] = v
-    w = np.ones(1 + k) if weights is None else np.asarray(weights, dtype=float)
-    w_free = np.sqrt(np.concatenate([[w[0]], w[1:][free]]))
-    lo = np.concatenate([[-np.inf], vm.eta_lower[free]])
-    hi = np.concatenate([[np.inf], vm.eta_upper[free]])
-    ori = _Orientation(vm, R_target, base_eta, free)
-
-    def unpack(x):
-        eta = base_eta.copy()
-        eta[free] = x[1:]
-        return x[0], eta
-
-    def resid(x, reg):
-        return np.concatenate([ori(x)[0], reg * w_free * (x - x_prev)])
-
-    def jac(x, reg):
-        """∂resid/∂x: the orientation rows are Jr⁻¹(r)·R_btᵀ [e3, J_ω(free joints)] (the tool's
-        angular velocity in its own frame per unit rate, through SO(3)'s inverse right
-        Jacobian), the regularization rows reg·diag(w)."""
-        J = np.empty((3 + len(x), len(x)))
-        J[:3] = ori(x)[2]
-        J[3:] = np.diag(reg * w_free)
-        return J
-
-    x_prev = np.concatenate([[prev_psi], base_eta[free]])
-    x_prev_c = np.clip(x_prev, lo, hi)
-
-    def starts():
-        """The previous configuration, then (only if needed) yaws facing the target's heading
-        and its opposite/perpendiculars, each from the previous joints and the mid-range ones."""
-        yield x_prev_c
-        yaw_t = float(Rotation.from_matrix(R_target).as_euler("ZYX")[0])
-        mid = np.concatenate([[0.0], (vm.eta_lower[free] + vm.eta_upper[free]) / 2])
-        for yaw in (yaw_t, yaw_t + np.pi, yaw_t - np.pi / 2, yaw_t + np.pi / 2):
-            for base in (x_prev_c, mid):
-                s = base.copy()
-                s[0] = _wrap_near(yaw, prev_psi)
-                yield s
-
-    reg = 1e-3
-    d2 = (reg * w_free) ** 2
-    lo_c, hi_c = np.where(np.isfinite(lo), lo, -1e9), np.where(np.isfinite(hi), hi, 1e9)
-    best = None
-    for x0 in starts():
-        x0 = np.clip(x0, lo_c, hi_c)
-        x = _root_fast(ori, x0, x_prev, d2, lo, hi)
-        if x is None:  # a bound is active or the fast path failed: SciPy's TRF with bounds
-            r1 = least_squares(resid, x0, jac=jac, bounds=(lo, hi), args=(reg,), xtol=1e-12,
-                               ftol=1e-12)
-            r2 = least_squares(resid, r1.x, jac=jac, bounds=(lo, hi), args=(0.0,), xtol=1e-14,
-                               ftol=1e-14, gtol=1e-14)
-            x = r2.x.copy()
-        err = float(np.linalg.norm(ori(x)[0]))
-        x[0] = _wrap_near(x[0], prev_psi)
-        dist = float(np.sum((w_free * (x - x_prev)) ** 2))
-        key = (err > ORIENTATION_TOL, dist if err <= ORIENTATION_TOL else err)
-        if best is None or key < best[0]:
-            best = (key, x, err)
-        if best[2] <= ORIENTATION_TOL:
-            break  # the local solution from the previous configuration is the closest one
-    _, x, err = best
-    if err <= ORIENTATION_TOL and len(x) > 3:
-        xc = _closest_newton(ori, x, x_prev, w_free ** 2, lo, hi)
-        x = xc if xc is not None else _closest_on_manifold(x, x_prev, w_free, lo, hi, resid, jac)
-        err = float(np.linalg.norm(ori(x)[0]))
+    pb = _Problem(vm, quat, prev_psi, prev_eta, fixed, weights)
+    x, err, seeds = _best_root(pb)
+    if err <= ORIENTATION_TOL:
+        x = pb.closest(x)
+        err = pb.error(x)
     if err > ORIENTATION_TOL:
-        case, dirs = classify(vm)
-        realize = {1: "Rz(ψ)·R_bt (roll and pitch fixed by the base/boom)",
-                   2: f"Rz(ψ)·R(γ, η) about the single axis γ = {np.round(dirs[0], 3).tolist() if dirs else []}",
-                   3: "orientations within the joint limits"}[case]
-        raise InfeasibleError(waypoint, "orientation",
-                              f"tool orientation unreachable at hover (Case {case}): "
-                              f"remaining error {err:.4f} rad ({np.degrees(err):.2f}°); "
-                              f"this arm realizes {realize}")
-    psi, eta = unpack(x)
+        raise _unreachable(vm, waypoint, err, seeds)
+    psi, eta = pb.unpack(x)
     cfg = config_from(vm, psi, eta, np.asarray(position, dtype=float))
     return HoverConfig(cfg.p_ec, cfg.psi, cfg.eta, cfg.p_eb, cfg.tool_position, cfg.tool_R,
                        float(np.linalg.norm(cfg.tool_position - position)),
-                       orientation_error(cfg.tool_R, R_target))
+                       orientation_error(cfg.tool_R, pb.R_target))

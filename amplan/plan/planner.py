@@ -77,8 +77,8 @@ def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray
     """p_ec boxes for the QP: tightened by d_am + d_CoM (eq. 11, d_CoM rotated into E, see
     com_margin_world); a box is widened just enough to contain a hover end point that the
     conservative margin excludes (the exact corridor check on the base decides)."""
-    if boxes is None:
-        return (Box(np.full(3, -spatial.BIG), np.full(3, spatial.BIG)),)
+    if boxes is None:  # no corridor: a box around both ends (a 10,000 km move stays inside)
+        return (Box(np.minimum(start, end) - spatial.BIG, np.maximum(start, end) + spatial.BIG),)
     margin = vm.desc.d_am + com_margin_world(vm, tilt)
     out = []
     for j, b in enumerate(boxes):
@@ -136,26 +136,27 @@ def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str
     Raises InfeasibleError with a hint, e.g. "shoulder_pitch needs 3.10 N·m at hover, limit 2.50 N·m".
     """
     from ..dynamics.flatness import hover_inputs
+    from ..text import fixed
 
     h = hover_inputs(vm, cfg.eta, cfg.psi)
     for j, (tau, lim) in enumerate(zip(h.tau_eta[0], vm.eta_effort)):
         if abs(tau) > lim:
             unit = "N·m" if vm.desc.joints[j].kind == "revolute" else "N"
             raise InfeasibleError(waypoint, "joint_torque",
-                                  f"{vm.desc.joints[j].name} needs {abs(tau):.2f} {unit} {where}, "
-                                  f"limit {lim:.2f} {unit} (joints {np.round(cfg.eta, 3).tolist()})")
+                                  f"{vm.desc.joints[j].name} needs {fixed(abs(tau))} {unit} {where}, "
+                                  f"limit {fixed(lim)} {unit} (joints {np.round(cfg.eta, 3).tolist()})")
     f = h.rotor_thrust[0]
     for i, fi in enumerate(f):
         if fi < 0 or fi > vm.f_max[i]:
             raise InfeasibleError(waypoint, "rotor_thrust",
-                                  f"rotor {i + 1} needs {fi:.2f} N {where}, allowed [0, {vm.f_max[i]:.2f}] N "
+                                  f"rotor {i + 1} needs {fixed(fi)} N {where}, allowed [0, {fixed(vm.f_max[i])}] N "
                                   f"(CoM offset {np.round(vm.com_offset(cfg.eta), 3).tolist()} m)")
     tmax = vm.desc.body_torque_max
     for a, (tau, lim) in enumerate(zip(h.tau_b[0], tmax)):
         if abs(tau) > lim:
             raise InfeasibleError(waypoint, "body_torque",
-                                  f"the base needs {abs(tau):.2f} N·m about {'xyz'[a]}_b {where} to "
-                                  f"hold the arm's CoM offset, limit {lim:.2f} N·m")
+                                  f"the base needs {fixed(abs(tau))} N·m about {'xyz'[a]}_b {where} to "
+                                  f"hold the arm's CoM offset, limit {fixed(lim)} N·m")
 
 
 def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, start: ik.HoverConfig,

@@ -35,7 +35,11 @@ from ..vehicle.model import VehicleModel
 log = logging.getLogger(__name__)
 MS = 1e-3
 DENSE = 10
-T_MAX = 600.0  # s: a segment slower than this is treated as infeasible
+T_MAX = 600.0  # s: the slowest duration considered for any segment, at least
+#: The slowest duration considered grows with the move: CAP_FACTOR × the velocity-limit estimate
+#: (a long, slow move needs more than T_MAX), up to MAX_SEGMENT_SAMPLES control-rate samples.
+CAP_FACTOR = 4.0
+MAX_SEGMENT_SAMPLES = 100_000
 MIN_DENSE_SAMPLES = 41  # the dense check samples at least this many points per segment
 REFINE_MIN_PERIODS = 40  # shorter segments: the dense check evaluates every dense sample
 REFINE_ABS = 1e-3        # margin band added to the curvature bound
@@ -185,8 +189,10 @@ class _Search:
     for. The answer is a boundary like bisection's: lo infeasible, hi = lo + 1 ms feasible.
     """
 
-    def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float):
+    def __init__(self, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float,
+                 t_max: float = T_MAX):
         self.sc, self.path, self.rate, self.count = sc, path, rate_hz, 0
+        self.t_max = t_max  # s, the slowest duration the searches try (see slowest_duration)
         self.cache: dict[tuple, Evaluation] = {}
         self.partial: dict[tuple, object] = {}  # control-rate stage-1 states awaiting completion
         # control samples screened together with dense ones (`_dense`): T → (ev, base, pk)
@@ -462,12 +468,12 @@ class _Search:
         if first is not None and math.isfinite(first) and math.floor(first / MS) > ms:
             # a first trial above T (an estimate of where the limits bind): feasible there, the
             # boundary is searched in (T − 1 ms, first]; infeasible, the growth goes on from it
-            start = min(int(math.floor(first / MS)), int(T_MAX / MS))
+            start = min(int(math.floor(first / MS)), int(self.t_max / MS))
             if self.ok(start * MS, density, with_inputs):
                 return found(ms - 1, start)
         elif self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        lo, step, top, n = start, 1, int(T_MAX / MS), 0
+        lo, step, top, n = start, 1, int(self.t_max / MS), 0
         pts = [self._point(lo, density, with_inputs)]
         while lo < top:
             g = None
@@ -553,17 +559,35 @@ _HINTS = {
 }
 
 
+def slowest_duration(T_estimate: float, rate_hz: float) -> tuple[float, str]:
+    """The slowest duration the search considers for a segment (s), and how it was chosen:
+    max(T_MAX, CAP_FACTOR × T_estimate), at most MAX_SEGMENT_SAMPLES samples at rate_hz."""
+    derived = CAP_FACTOR * T_estimate
+    by_samples = MAX_SEGMENT_SAMPLES / rate_hz
+    if derived <= T_MAX:
+        return T_MAX, f"the slowest considered: at least {T_MAX:.0f} s"
+    if derived <= by_samples:
+        return derived, (f"the slowest considered: {CAP_FACTOR:g} × the velocity-limit estimate "
+                         f"{T_estimate:.4g} s")
+    T = max(T_MAX, by_samples)
+    return T, f"the slowest considered: {MAX_SEGMENT_SAMPLES} samples at {rate_hz:g} Hz"
+
+
 def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = None,
-                path: PiecewisePath | None = None) -> InfeasibleError:
+                path: PiecewisePath | None = None, cap: str = "slowest considered"
+                ) -> InfeasibleError:
     """The binding constraint at the slowest duration considered: which, where, by how much, and
     a hint (slowing down does not help, so the violation is static)."""
     name = ev.binding
     mg = ev.margins[name]
     t = float(ev.t[mg.sample]) if len(ev.t) else 0.0
     amount = f"{_violation(sc, path, ev, name, mg)} " if sc is not None else ""
-    hint = _HINTS.get(name, "slowing down does not help")
+    if "samples at" in cap:  # the sample budget, not the physics, ended the search
+        hint = "split the move with intermediate waypoints, or lower rate_hz, to fly it slower"
+    else:
+        hint = _HINTS.get(name, "slowing down does not help")
     return InfeasibleError(waypoint, name,
-                           f"violated even at T = {ev.T:.0f} s (slowest considered): "
+                           f"violated even at T = {ev.T:.0f} s ({cap}): "
                            f"{amount}({mg.detail} margin {mg.value:+.3g}) at t = {t:.2f} s "
                            f"(s = {t / ev.T:.3f} of the segment): {hint}")
 
@@ -571,9 +595,10 @@ def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = N
 def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float,
           mode: str, waypoint: str, T_toppra: float | None = None) -> TemporalResult:
     """Choose T for one segment. Raises InfeasibleError naming the binding constraint."""
-    search = _Search(sc, path, rate_hz)
     T_ps = presolve_bound(vm, sc, path)
     T_rate = rate_estimate(vm, sc, path)
+    t_max, cap = slowest_duration(max(T_ps, T_rate), rate_hz)
+    search = _Search(sc, path, rate_hz, t_max)
     # d: the sampling the searches run on. A short segment (fewer than REFINE_MIN_PERIODS
     # control periods) is searched on the dense samples directly: there they cost about as
     # much as the control-rate ones (call overhead), they include them, and the dense re-check
@@ -585,12 +610,12 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate,
                               inputs_first=d == DENSE)
     if T_kin is None:
-        raise _infeasible(waypoint, search.eval(T_MAX, 1, with_inputs=False), sc, path)
+        raise _infeasible(waypoint, search.eval(t_max, 1, with_inputs=False), sc, path, cap)
     # ... then grown until every constraint holds (dense sampling)
     T_full = search.grow_until(T_kin, d)
     T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
-        raise _infeasible(waypoint, search.eval(T_MAX, DENSE), sc, path)
+        raise _infeasible(waypoint, search.eval(t_max, DENSE), sc, path, cap)
     T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
     if mode == "presolve":
         T = T_ps_ok

@@ -5,6 +5,8 @@ import sys
 
 import click
 
+from ..console import echo
+
 from ..errors import AmplanError
 
 
@@ -37,7 +39,7 @@ def build(vehicle: str, output: str | None, force: bool) -> None:
         else:  # up to date only when it is the file amplan recorded building there
             res = (None if force else current_build(output, desc)) or build_fmu(desc, output)
     except AmplanError as e:
-        click.echo(printable(f"amplan plant build: {e}", keep_newlines=True), err=True)
+        echo(f"amplan plant build: {e}", err=True)
         sys.exit(e.exit_code)
     state = "up to date" if res.cached else f"built in {res.seconds:.1f} s"
-    click.echo(printable(f"{res.path} ({res.model_identifier}, {state}, sha256 {res.sha256})"))
+    echo(f"{res.path} ({res.model_identifier}, {state}, sha256 {res.sha256})")

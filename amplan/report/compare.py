@@ -92,7 +92,63 @@ def _read_json(path: Path, schema: str, problems: list[Problem]) -> dict | None:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         problems.append(Problem(str(path), None, "schema", repr(schema), repr(found)))
         return None
-    return doc
+    bad = (_summary_problems if schema == SUMMARY_SCHEMA else _verify_problems)(doc)
+    problems.extend(Problem(str(path), None, f, e, found) for f, e, found in bad)
+    return None if bad else doc
+
+
+def _is_num(x, nullable: bool) -> bool:
+    if x is None:
+        return nullable
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+
+
+def _found(x) -> str:
+    s = json.dumps(x) if not isinstance(x, float) or math.isfinite(x) else repr(x)
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+def _summary_problems(doc: dict) -> list[tuple[str, str, str]]:
+    """(field, expected, found) for every field compare reads that has the wrong type: a
+    number given as a string or NaN is a schema error, not 'no difference'."""
+    out = []
+    if doc.get("status") not in ("ok", "infeasible"):
+        out.append(("status", "'ok' or 'infeasible'", _found(doc.get("status"))))
+    for key in DURATIONS:
+        if not _is_num(doc.get(key), nullable=True):
+            out.append((key, "a finite number (s) or null", _found(doc.get(key))))
+    segs = doc.get("segments", [])
+    if not isinstance(segs, list):
+        return out + [("segments", "a list of segments", _found(segs))]
+    for i, seg in enumerate(segs):
+        where = f"segments[{i}]"
+        if not isinstance(seg, dict):
+            out.append((where, "a segment object", _found(seg)))
+            continue
+        if not isinstance(seg.get("name"), str):
+            out.append((f"{where}.name", "a string", _found(seg.get("name"))))
+        if not _is_num(seg.get("duration_s"), nullable=True):
+            out.append((f"{where}.duration_s", "a finite number (s) or null",
+                        _found(seg.get("duration_s"))))
+        margins = seg.get("margins") or {}
+        if not isinstance(margins, dict):
+            out.append((f"{where}.margins", "an object of margins", _found(margins)))
+            continue
+        out += [(f"{where}.margins.{k}", "a finite number or null", _found(v))
+                for k, v in margins.items() if not _is_num(v, nullable=True)]
+    return out
+
+
+def _verify_problems(doc: dict) -> list[tuple[str, str, str]]:
+    out = []
+    if not isinstance(doc.get("passed"), bool):
+        out.append(("passed", "true or false", _found(doc.get("passed"))))
+    for key in TRACKING_METRICS:
+        if not _is_num(doc.get(key), nullable=False):
+            out.append((key, "a finite number (m)", _found(doc.get(key))))
+    if not isinstance(doc.get("failures", []), list):
+        out.append(("failures", "a list", _found(doc.get("failures"))))
+    return out
 
 
 def read_runs(folder: str | Path) -> dict[str, MissionRun]:

@@ -6,14 +6,9 @@ from pathlib import Path
 
 import click
 
+from ..console import echo
 from ..errors import AmplanError, InputError
 from ..inputfile import describe_oserror, kind_of
-from ..text import printable
-
-
-def echo(message: str, err: bool = False) -> None:
-    """click.echo of text that may hold names from files: non-printable characters escaped."""
-    click.echo(printable(message, keep_newlines=True), err=err)
 
 
 def _file_problem(path: Path, what: str) -> str | None:
