@@ -205,3 +205,28 @@ def test_compare_through_the_command_line(baseline, new):
                        capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 1, (r.stdout, r.stderr)
     assert "hop_a" in r.stdout and "total_duration_s" in r.stdout
+
+
+@pytest.mark.parametrize("where,field,value", [
+    ("summary", "total_duration_s", "9999"), ("summary", "total_duration_s", float("nan")),
+    ("summary", "segments[0].margins.body_rate", "abc"),
+    ("summary", "segments[0].margins.body_rate", float("nan")),
+    ("summary", "segments[0].duration_s", True), ("verify", "tool_rms_m", "0.01"),
+    ("verify", "tool_max_m", float("inf")), ("verify", "passed", "yes"),
+])
+def test_wrongly_typed_values_are_schema_errors_not_no_difference(baseline, new, where, field,
+                                                                  value):
+    """Issue 14: a duration written as a string or NaN (json.dumps writes NaN) compared as
+    'no differences, OK'. It is bad input: exit 2 naming the file and the field."""
+    path = new / "hop_a" / f"{where}.json"
+
+    def put(d):
+        keys = field.replace("[0]", ".0").split(".")
+        for k in keys[:-1]:
+            d = d[int(k)] if k.isdigit() else d[k]
+        d[keys[-1]] = value
+
+    edit(path, put)
+    r = compare(baseline, new)
+    assert r.exit_code == 2, r.output
+    assert f"{path}: {field}: expected" in r.output, r.output

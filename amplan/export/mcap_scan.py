@@ -91,7 +91,8 @@ def _read_file(path: Path) -> bytes:
     try:  # a regular file only: a FIFO or a device would block forever
         data = read_regular(path)
     except OSError as e:
-        raise ExportError(name, f"cannot read the file: {describe_oserror(e)}") from None
+        raise ExportError(name, f"cannot read the file: expected an MCAP file, found "
+                                f"{describe_oserror(e)}") from None
     if len(data) < 2 * len(MAGIC) + FOOTER_SIZE or not data.startswith(MAGIC):
         raise ExportError(name, "not an MCAP file (no MCAP magic at the start)")
     if not data.endswith(MAGIC):
