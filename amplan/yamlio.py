@@ -113,8 +113,6 @@ def describe_document(value: Any) -> str:
     given as a vehicle) is described by its size, never quoted."""
     if isinstance(value, str):
         return f"plain text ({len(value)} characters), not YAML data"
-    if isinstance(value, (int, float, bool)) or value is None:
-        return f"a single value ({describe(value)})"
     return describe(value)
 
 

@@ -271,7 +271,7 @@ waypoints:
 
 def _plan(tmp: Path, text: str):
     from amplan.mission import load_missions
-    from amplan.planner import plan_mission
+    from amplan.plan.planner import plan_mission
 
     (tmp / "m.yaml").write_text(text)
     return plan_mission(load_missions(tmp / "m.yaml")[0], toppra=False)
@@ -304,8 +304,8 @@ def test_ik_retries_other_seeds_after_a_large_roll():
     """Was: after a waypoint with roll 2.59 rad, rpy [0, 1.5707, 0] "unreachable … remaining
     error 0.0000 rad", though it is reachable on its own. The previous configuration here is
     the solution of that roll waypoint (from a fuzzed start)."""
-    from amplan import ik
-    from amplan.mission.loader import quat_from_rpy
+    from amplan.plan import ik
+    from amplan.rotations import quat_from_rpy
 
     from conftest import model, tool_pose
 
@@ -325,7 +325,7 @@ def test_ik_retries_other_seeds_after_a_large_roll():
 
 
 def test_an_unreachable_pose_reports_its_best_residual_honestly():
-    from amplan import ik
+    from amplan.plan import ik
 
     from conftest import model
 

@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from amplan.errors import PlantError, VehicleError
-from amplan.plant import PlantSim, ensure_fmu
+from amplan.plant import ensure_fmu
+from amplan.verify.cosim import PlantSim
 from amplan.plant import trust
 from amplan.plant.cache import cached_fmu_path
 from amplan.text import c_string_literal, printable, xml_text

@@ -254,7 +254,8 @@ def test_scientific_notation_reads_as_numbers():
                    "n: [12, 1_000, 1.5, 0x10]\ns: [e5, 1e, v1e3, '1e3']\n", "t.yaml").data
     assert d["i"] == [1e-4, 1e4, 1e4, 1e5, 5e-5, -2e-3, 5.0, 1000.0]
     assert all(isinstance(x, float) for x in d["i"])
-    assert d["n"] == [12, 1000, 1.5, 16] and isinstance(d["n"][0], int)
+    # plain decimal numbers only (issue 14): digit separators and hex stay strings
+    assert d["n"] == [12, "1_000", 1.5, "0x10"] and isinstance(d["n"][0], int)
     assert d["s"] == ["e5", "1e", "v1e3", "1e3"]
 
 
