@@ -532,3 +532,147 @@ def test_random_invalid_edit_of_a_random_mission_names_its_field(vehicle, drawin
         line = f"{p.file}:{p.line}: " if p.line else f"{p.file}: "
         assert str(p).startswith(f"{line}{p.field or '(document)'}: expected "), str(p)
         assert ", found " in str(p) and "\n" not in str(p)
+
+
+# ---------------------------------------------------------------------------------- untrusted text
+# (issue 14) Names and numbers from files somebody sent: every generated name either passes the
+# identifier alphabet or is refused naming its field, and the encoders that carry text into C,
+# XML and the terminal are exact for any string.
+
+ANY_TEXT = st.text(st.characters(blacklist_categories=("Cs",)), max_size=80)
+NAME_FIELDS = {  # field path -> (line of am4dof_camera.yaml, template for the new value)
+    "name": ("name: am4dof_camera\n", "name: {}\n"),
+    "arm.joints[1].name": ("- name: elbow_pitch\n", "- name: {}\n"),
+    "arm.joints[1].link.name": ("{name: forearm,", "{{name: {},"),
+    "tool.name": ("  name: camera\n", "  name: {}\n"),
+}
+CAMERA_TEXT = (ROOT / "plants" / "am4dof_camera.yaml").read_text()
+
+
+def _decode_c_literal(lit: str) -> bytes:
+    """Bytes of a literal made of printable ASCII and 3-digit octal escapes (the encoder's
+    output form), or an AssertionError when it holds anything else."""
+    assert lit[0] == lit[-1] == '"'
+    body, out, i = lit[1:-1], bytearray(), 0
+    while i < len(body):
+        ch = body[i]
+        assert 0x20 <= ord(ch) < 0x7F and ch not in '"?', (lit, i)
+        if ch == "\\":
+            digits = body[i + 1:i + 4]
+            assert len(digits) == 3 and all(d in "01234567" for d in digits), (lit, i)
+            out.append(int(digits, 8))
+            i += 4
+        else:
+            out.append(ord(ch))
+            i += 1
+    return bytes(out)
+
+
+@settings(PROFILE)
+@given(ANY_TEXT)
+def test_text_encoders_are_exact_for_any_string(s):
+    import xml.etree.ElementTree as ET
+
+    from amplan.text import c_string_literal, printable, xml_text
+
+    assert _decode_c_literal(c_string_literal(s)) == s.encode("utf-8")
+    attr = xml_text(s)
+    assert ET.fromstring(ET.tostring(ET.Element("a", {"v": attr}))).get("v") == attr
+    assert len(attr) == len(s) and all(a == b or a == "\ufffd" for a, b in zip(attr, s))
+    shown = printable(s)
+    assert shown.isprintable() and (shown == s) == s.isprintable()
+
+
+@settings(PROFILE)
+@given(st.sampled_from(sorted(NAME_FIELDS)), ANY_TEXT)
+def test_generated_names_are_identifiers_or_refused_naming_the_field(field, name):
+    from amplan.errors import VehicleError
+    from amplan.schema import IDENTIFIER
+    from amplan.vehicle.loader import parse_vehicle
+
+    old, template = NAME_FIELDS[field]
+    value = yaml.safe_dump(name, default_style='"', width=10 ** 6).strip()
+    text = CAMERA_TEXT.replace(old, template.format(value), 1)
+    try:
+        desc = parse_vehicle(parse_yaml(text.encode(), "v.yaml"))
+    except VehicleError as e:
+        fields = [p.field for p in e.problems]
+        assert IDENTIFIER.fullmatch(name) is None or fields != [field], fields
+        assert field in fields, [str(p) for p in e.problems]
+        event("refused")
+        return
+    got = {"name": desc.name, "arm.joints[1].name": desc.joints[1].name,
+           "arm.joints[1].link.name": desc.joints[1].link.name, "tool.name": desc.tool.name}
+    assert got[field] == name and IDENTIFIER.fullmatch(name)
+    event("accepted")
+
+
+# ---------------------------------------------------------------------------------- URDF arms
+
+_BROKEN = st.one_of(_num(-1.0, 1.0, 4).map(repr), st.sampled_from(
+    ["0", "-0", "-1e-4", "nan", "inf", "-inf", "1e400", "abc", "", "1 2", "0x1"]))
+
+
+@st.composite
+def _urdf(draw) -> str:
+    """A two-joint arm URDF: each number sane, or (one draw in 15, a middle value so that
+    Hypothesis's preference for bounds does not favour it) drawn from broken values."""
+    def num(sane):
+        return draw(_BROKEN) if draw(st.integers(1, 15)) == 7 else draw(sane)
+
+    pos = _num(4e-4, 6e-4, 6).map(repr)  # principal moments that satisfy the triangle rule
+    zero = st.just("0")
+
+    def inertia():
+        vals = [num(pos) for _ in range(3)] + [num(zero) for _ in range(3)]
+        return " ".join(f'{k}="{v}"' for k, v in zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"),
+                                                      vals))
+
+    links = "".join(
+        f'<link name="{n}"><inertial><origin xyz="0.1 0 0"/>'
+        f'<mass value="{num(_num(0.05, 0.5, 3).map(repr))}"/><inertia {inertia()}/></inertial>'
+        f'</link>' for n in ("r", "a", "b"))
+    joints = ""
+    axes = st.sampled_from(["0 1 0", "1 0 0", "0 0 1", "0.6 0 -0.8", "0 -2 0"])
+    for n, (p, c) in zip(("j1", "j2"), (("r", "a"), ("a", "b"))):
+        axis = draw(st.sampled_from(["0 0 0", "0 0 1e-12", "nan 0 1", "0 1"])) \
+            if draw(st.integers(1, 15)) == 7 else draw(axes)
+        lim = {"lower": num(st.just("-1")), "upper": num(st.just("1")),
+               "velocity": num(st.just("2")), "effort": num(st.just("3"))}
+        limit = " ".join(f'{k}="{v}"' for k, v in lim.items())
+        joints += (f'<joint name="{n}" type="{draw(st.sampled_from(["revolute", "prismatic"]))}">'
+                   f'<parent link="{p}"/><child link="{c}"/><origin xyz="0.1 0 0"/>'
+                   f'<axis xyz="{axis}"/><limit {limit}/></joint>')
+    return f'<?xml version="1.0"?><robot name="arm">{links}{joints}</robot>'
+
+
+@settings(PROFILE)
+@given(_urdf())
+def test_malformed_urdf_arms_load_sound_or_are_refused_naming_the_file(tmp_path_factory, urdf):
+    """Every URDF either gives an arm with finite unit axes, physical inertias and sound limits
+    (and a finite hover: no NaN downstream), or a VehicleError whose every problem names the
+    URDF file; nothing else (no traceback, no NaN)."""
+    from amplan.errors import VehicleError
+    from amplan.schema import inertia_problem
+    from amplan.vehicle.loader import load_vehicle
+
+    d = tmp_path_factory.mktemp("urdf")
+    (d / "arm.urdf").write_text(urdf)
+    (d / "v.yaml").write_text((ROOT / "plants" / "quad_boom.yaml").read_text().replace(
+        "tool:\n", "arm:\n  urdf: arm.urdf\ntool:\n").replace("parent: base", "parent: j2"))
+    try:
+        desc = load_vehicle(d / "v.yaml")
+    except VehicleError as e:
+        assert e.problems and all(p.file == str(d / "arm.urdf") for p in e.problems), str(e)
+        event("refused")
+        return
+    for j in desc.joints:
+        assert np.isfinite(j.axis).all() and abs(np.linalg.norm(j.axis) - 1) < 1e-9
+        assert j.lower < j.upper and j.velocity > 0 and j.effort > 0
+        assert j.link.mass > 0 and inertia_problem(j.link.inertia) is None
+    from amplan.dynamics.flatness import hover_inputs
+
+    vm = VehicleModel(desc)
+    h = hover_inputs(vm, np.clip(np.zeros(vm.k), vm.eta_lower, vm.eta_upper))
+    assert np.isfinite(h.rotor_thrust).all() and np.isfinite(h.tau_eta).all()
+    event("loaded")
