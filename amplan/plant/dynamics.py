@@ -134,30 +134,17 @@ def model_parameters(desc: VehicleDescription) -> tuple[ModelParameter, ...]:
     return tuple(params)
 
 
-def build_functions(desc: VehicleDescription) -> PlantFunctions:
-    """Derive the forward dynamics of `desc` symbolically (see the module docstring)."""
-    import casadi as ca
+def _body_of(ca, P, i: int):
+    """(mass, CoM (3), inertia (3×3)) of rigid body i from the parameter vector P (SX)."""
+    b = P[10 * i:10 * i + 10]
+    I = ca.vertcat(ca.horzcat(b[4], b[7], b[8]), ca.horzcat(b[7], b[5], b[9]),
+                   ca.horzcat(b[8], b[9], b[6]))
+    return b[0], b[1:4], I
 
-    k, nr = desc.k, desc.n_rotors
-    params = model_parameters(desc)
-    P = ca.SX.sym("P", len(params))
-    x = ca.SX.sym("x", 13 + 2 * k)
-    f = ca.SX.sym("f", nr)
-    tau = ca.SX.sym("tau", k)
-    quat = x[3:7]
-    v, w = x[7:10], x[10:13]
-    eta, deta = x[13:13 + k], x[13 + k:13 + 2 * k]
-    nu = ca.vertcat(v, w, deta)
-    Rs = ca.SX.sym("R", 3, 3)  # R_eb as a free matrix; Ṙ = R ω̂ gives the bias terms
-    kappa = P[len(params) - 1]
 
-    def body(i):
-        b = P[10 * i:10 * i + 10]
-        I = ca.vertcat(ca.horzcat(b[4], b[7], b[8]), ca.horzcat(b[7], b[5], b[9]),
-                       ca.horzcat(b[8], b[9], b[6]))
-        return b[0], b[1:4], I
-
-    # Arm forward kinematics in B: frames (R_bi, p_bi) of joint frames after their motion.
+def _arm_frames(ca, desc: VehicleDescription, eta) -> list:
+    """Arm forward kinematics in B: (R_bi, p_bi) of B, then of each joint frame after its
+    motion (SX)."""
     frames = [(ca.SX.eye(3), ca.SX.zeros(3))]
     for i, j in enumerate(desc.joints):
         Rp, pp = frames[i]  # parent: B for the first joint, else the previous joint frame
@@ -169,17 +156,22 @@ def build_functions(desc: VehicleDescription) -> PlantFunctions:
             Ri = Rp @ Ro
             pi = pp + Rp @ (po + Ro @ ca.DM(j.axis) * eta[i])
         frames.append((Ri, pi))
+    return frames
 
+
+def _body_sums(ca, k: int, P, x, Rs, frames):
+    """Σ over the bodies of the mass matrix M, the bias h, the gravity force Q_g and the
+    energies T, V (module docstring), with R_eb the free matrix Rs (SX)."""
+    v, w = x[7:10], x[10:13]
+    eta, deta = x[13:13 + k], x[13 + k:13 + 2 * k]
+    nu = ca.vertcat(v, w, deta)
     gvec = ca.DM([0.0, 0.0, -G])
     n_nu = 6 + k
-    M = ca.SX.zeros(n_nu, n_nu)
-    h = ca.SX.zeros(n_nu)
-    Qg = ca.SX.zeros(n_nu)
-    T = 0
-    V = 0
+    M, h, Qg = ca.SX.zeros(n_nu, n_nu), ca.SX.zeros(n_nu), ca.SX.zeros(n_nu)
+    T = V = 0
     wdot_R = Rs @ _skew(ca, w)
     for a in range(k + 1):
-        m, com, I = body(a)
+        m, com, I = _body_of(ca, P, a)
         Ra, pa = frames[a]
         c = pa + Ra @ com                       # CoM of body a in B
         dc = ca.jtimes(c, eta, deta) if k else ca.SX.zeros(3)
@@ -201,31 +193,52 @@ def build_functions(desc: VehicleDescription) -> PlantFunctions:
         Qg += Jv.T @ (m * gvec)
         T += 0.5 * (m * ca.dot(va, va) + ca.dot(wa, Iw))
         V += m * G * (x[2] + (Rs @ c)[2])
+    return M, h, Qg, T, V
 
-    # Rotors: thrust f_i R e3 at r_i (partial velocity of the point v + R(ω × r_i)), and the
-    # reaction torque −spin_i κ f_i e3 on the rotor body.
-    Qf = ca.SX.zeros(n_nu)
+
+def _rotor_columns(ca, desc: VehicleDescription, k: int, x, Rs, kappa):
+    """Generalized force per newton of each rotor: thrust f_i R e3 at r_i (partial velocity of
+    the point v + R(ω × r_i)) and the reaction torque −spin_i κ f_i e3 on the rotor body.
+    Returns (columns (list of SX), positions (2n, 3), spins (2n,))."""
+    v, w = x[7:10], x[10:13]
+    nu = ca.vertcat(v, w, x[13 + k:13 + 2 * k])
     e3 = ca.DM([0.0, 0.0, 1.0])
     pos = np.array([r.position for r in desc.rotors], float)
     spin = np.array([r.spin for r in desc.rotors], float)
-    rotor_cols = []
-    for i in range(nr):
+    cols = []
+    for i in range(desc.n_rotors):
         Jr = ca.jacobian(v + Rs @ ca.cross(w, ca.DM(pos[i])), nu)
-        col = Jr.T @ (Rs @ e3) + ca.vertcat(ca.DM.zeros(3), -spin[i] * kappa * e3, ca.DM.zeros(k))
-        rotor_cols.append(col)
-        Qf += col * f[i]
-    Q = Qg + Qf + ca.vertcat(ca.DM.zeros(6), tau)
+        cols.append(Jr.T @ (Rs @ e3)
+                    + ca.vertcat(ca.DM.zeros(3), -spin[i] * kappa * e3, ca.DM.zeros(k)))
+    return cols, pos, spin
 
+
+def build_functions(desc: VehicleDescription) -> PlantFunctions:
+    """Derive the forward dynamics of `desc` symbolically (see the module docstring)."""
+    import casadi as ca
+
+    k, nr = desc.k, desc.n_rotors
+    params = model_parameters(desc)
+    P = ca.SX.sym("P", len(params))
+    x = ca.SX.sym("x", 13 + 2 * k)
+    f = ca.SX.sym("f", nr)
+    tau = ca.SX.sym("tau", k)
+    quat, v, w, deta = x[3:7], x[7:10], x[10:13], x[13 + k:13 + 2 * k]
+    Rs = ca.SX.sym("R", 3, 3)  # R_eb as a free matrix; Ṙ = R ω̂ gives the bias terms
+    frames = _arm_frames(ca, desc, x[13:13 + k])
+    M, h, Qg, T, V = _body_sums(ca, k, P, x, Rs, frames)
+    rotor_cols, pos, spin = _rotor_columns(ca, desc, k, x, Rs, P[len(params) - 1])
+    Qf = ca.SX.zeros(6 + k)
+    for i in range(nr):
+        Qf += rotor_cols[i] * f[i]
+    Q = Qg + Qf + ca.vertcat(ca.DM.zeros(6), tau)
     nudot = ca.solve(M, Q - h)
     qdot = 0.5 * ca.vertcat(quat[3] * w + ca.cross(quat[0:3], w), -ca.dot(quat[0:3], w))
     xdot_R = ca.vertcat(v, qdot, nudot[0:6], deta, nudot[6:])
-
-    # Tool pose.
-    t = desc.tool
+    t = desc.tool  # tool pose
     Rp, pp = frames[0] if t.parent < 0 else frames[t.parent + 1]
     R_bt = Rp @ ca.DM(t.origin_R)
     p_bt = pp + Rp @ ca.DM(t.origin_p)
-
     R_of_q = quat_to_rot(ca, quat)
 
     def on_state(*exprs):
@@ -237,16 +250,14 @@ def build_functions(desc: VehicleDescription) -> PlantFunctions:
     dyn = ca.Function("amplan_dyn", [x, f, tau, P], [xdot], ["x", "f", "tau", "P"], ["xdot"], opts)
     out = ca.Function("amplan_out", [x, P], [p_t, ca.vec(R_t), Tq, Vq],
                       ["x", "P"], ["p_tool", "R_tool", "T", "V"], opts)
-    gravity = ca.Function("gravity", [x, P], [Qgq])
-    mass_matrix = ca.Function("mass_matrix", [x, P], [Mq])
-    kinetic = ca.Function("kinetic", [x, P], [Tq])
-
     rotor_fn = ca.Function("rotor_map", [Rs, P], [ca.horzcat(*rotor_cols)])
     rotor_map = np.array(rotor_fn(np.eye(3), [p.default for p in params]))
     log.debug("plant dynamics for %s: %d states, %d rotors, %d parameters, %d SX ops",
               desc.name, 13 + 2 * k, nr, len(params), dyn.n_instructions())
-    return PlantFunctions(k=k, n_rotors=nr, dyn=dyn, out=out, gravity=gravity,
-                          mass_matrix=mass_matrix, kinetic=kinetic, parameters=params,
+    return PlantFunctions(k=k, n_rotors=nr, dyn=dyn, out=out,
+                          gravity=ca.Function("gravity", [x, P], [Qgq]),
+                          mass_matrix=ca.Function("mass_matrix", [x, P], [Mq]),
+                          kinetic=ca.Function("kinetic", [x, P], [Tq]), parameters=params,
                           rotor_positions=pos, rotor_spins=spin, rotor_map=rotor_map)
 
 

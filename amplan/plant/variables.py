@@ -119,89 +119,115 @@ def joint_units(kind: str) -> tuple[str, str, str, str]:
     return ("rad", "rad/s", "rad/s2", "N.m") if kind == "revolute" else ("m", "m/s", "m/s2", "N")
 
 
+class _Builder:
+    """Appends variables in value-reference order and records the block offsets."""
+
+    def __init__(self):
+        self.out: list[Variable] = []
+        self.offsets: dict[str, int] = {}
+
+    def add(self, block, name, kind, unit, start, descr, lo=None, hi=None) -> None:
+        if block is not None:
+            self.offsets[block] = len(self.out)
+        self.out.append(Variable(name, len(self.out), kind, unit,
+                                 None if start is None else float(start), descr, lo, hi))
+
+
+_XYZ = "xyz"
+
+
+def _rotor_labels(desc: VehicleDescription) -> list[str]:
+    spin_name = {1: "CCW", -1: "CW"}
+    return [f"rotor {i + 1} ({spin_name[r.spin]} at "
+            f"[{', '.join(f'{c:.4g}' for c in r.position)}] m in B)"
+            for i, r in enumerate(desc.rotors)]
+
+
+def _states(b: _Builder, desc: VehicleDescription, x0, f0, labels) -> None:
+    k = desc.k
+    for i in range(3):
+        b.add("X" if i == 0 else None, f"base_position[{i + 1}]", STATE, "m", x0[i],
+              f"base-frame origin, {_XYZ[i]} in the world frame (ENU)")
+    for i, c in enumerate("xyzw"):
+        b.add(None, f"base_quaternion[{i + 1}]", STATE, "1", x0[3 + i],
+              f"base attitude R_eb, quaternion {c} component (x, y, z, w order)", -1.0, 1.0)
+    for i in range(3):
+        b.add(None, f"base_velocity[{i + 1}]", STATE, "m/s", x0[7 + i],
+              f"base-frame origin velocity, {_XYZ[i]} in the world frame")
+    for i in range(3):
+        b.add(None, f"body_rate[{i + 1}]", STATE, "rad/s", x0[10 + i],
+              f"base angular velocity about the body {_XYZ[i]} axis (FLU)")
+    for j, jt in enumerate(desc.joints):
+        u = joint_units(jt.kind)
+        b.add(None, f"joint_position[{j + 1}]", STATE, u[0], x0[13 + j],
+              f"joint '{jt.name}' ({jt.kind}) position; limits [{jt.lower:g}, {jt.upper:g}] "
+              f"{u[0]} are not enforced by the plant")
+    for j, jt in enumerate(desc.joints):
+        b.add(None, f"joint_velocity[{j + 1}]", STATE, joint_units(jt.kind)[1], x0[13 + k + j],
+              f"joint '{jt.name}' ({jt.kind}) velocity")
+    for i in range(desc.n_rotors):
+        b.add("F" if i == 0 else None, f"rotor_thrust[{i + 1}]", STATE, "N", f0[i],
+              f"{labels[i]}: actual thrust along +z_b after the first-order lag", 0.0)
+
+
+def _inputs(b: _Builder, desc: VehicleDescription, f0, tau0, labels) -> None:
+    for i in range(desc.n_rotors):
+        b.add("CMD" if i == 0 else None, f"rotor_thrust_cmd[{i + 1}]", INPUT, "N", f0[i],
+              f"{labels[i]}: commanded thrust, saturated to [0, rotor_max_thrust]")
+    b.offsets["TAU"] = len(b.out)
+    for j, jt in enumerate(desc.joints):
+        u = joint_units(jt.kind)
+        b.add(None, f"joint_effort[{j + 1}]", INPUT, u[3], tau0[j],
+              f"joint '{jt.name}' {'torque' if jt.kind == 'revolute' else 'force'} "
+              f"(rating {jt.effort:g} {u[3]}, not enforced)")
+
+
+def _parameters(b: _Builder, desc: VehicleDescription, fns: PlantFunctions, labels) -> None:
+    b.offsets["P"] = len(b.out)
+    for p in fns.parameters:
+        lo = 0.0 if p.name.endswith(".mass") else None
+        b.add(None, p.name, PARAM, p.unit, p.default, p.description, lo)
+    b.add("TAU_LAG", "rotor_time_constant", PARAM, "s", desc.rotor_time_constant,
+          "first-order rotor thrust lag time constant (0 = no lag)", 0.0)
+    for i, r in enumerate(desc.rotors):
+        b.add("FMAX" if i == 0 else None, f"rotor_max_thrust[{i + 1}]", PARAM, "N", r.max_thrust,
+              f"{labels[i]}: maximum thrust", 0.0)
+    b.add("HMAX", "rk4_max_step", PARAM, "s", 1e-3,
+          "largest fixed RK4 sub-step inside one fmi2DoStep", 0.0)
+
+
+def _calculated(b: _Builder, desc: VehicleDescription) -> None:
+    for i in range(3):
+        b.add("ACC" if i == 0 else None, f"base_acceleration[{i + 1}]", CALC, "m/s2", None,
+              f"base-frame origin acceleration, {_XYZ[i]} in the world frame")
+    for i in range(3):
+        b.add(None, f"body_angular_acceleration[{i + 1}]", CALC, "rad/s2", None,
+              f"time derivative of body_rate[{i + 1}]")
+    for j, jt in enumerate(desc.joints):
+        b.add(None, f"joint_acceleration[{j + 1}]", CALC, joint_units(jt.kind)[2], None,
+              f"joint '{jt.name}' acceleration")
+    for i in range(3):
+        b.add("TOOL_P" if i == 0 else None, f"tool_position[{i + 1}]", CALC, "m", None,
+              f"tool '{desc.tool.name}' frame origin, {_XYZ[i]} in the world frame")
+    for i, c in enumerate("xyzw"):
+        b.add("TOOL_Q" if i == 0 else None, f"tool_quaternion[{i + 1}]", CALC, "1", None,
+              f"tool attitude R_et, quaternion {c} component (w >= 0)", -1.0, 1.0)
+    b.add("KE", "kinetic_energy", CALC, "J", None, "kinetic energy of all bodies")
+    b.add("PE", "potential_energy", CALC, "J", None, "gravitational potential energy (z = 0 datum)")
+
+
 def plant_variables(desc: VehicleDescription, fns: PlantFunctions) -> VariableTable:
     """Build the variable table of `desc` (start values: level hover at the origin, η = 0
     clipped to the limits, rotors and joint efforts at the hover values of the plant model)."""
-    k, nr = desc.k, desc.n_rotors
-    eta0 = default_joint_positions(desc)
-    x0, f0, tau0 = hover_start(fns, eta0)
-    out: list[Variable] = []
-    offsets: dict[str, int] = {}
-
-    def add(block, name, kind, unit, start, descr, lo=None, hi=None):
-        if block is not None:
-            offsets[block] = len(out)
-        out.append(Variable(name, len(out), kind, unit,
-                            None if start is None else float(start), descr, lo, hi))
-
-    xyz = "xyz"
-    for i in range(3):
-        add("X" if i == 0 else None, f"base_position[{i + 1}]", STATE, "m", x0[i],
-            f"base-frame origin, {xyz[i]} in the world frame (ENU)")
-    for i, c in enumerate("xyzw"):
-        add(None, f"base_quaternion[{i + 1}]", STATE, "1", x0[3 + i],
-            f"base attitude R_eb, quaternion {c} component (x, y, z, w order)", -1.0, 1.0)
-    for i in range(3):
-        add(None, f"base_velocity[{i + 1}]", STATE, "m/s", x0[7 + i],
-            f"base-frame origin velocity, {xyz[i]} in the world frame")
-    for i in range(3):
-        add(None, f"body_rate[{i + 1}]", STATE, "rad/s", x0[10 + i],
-            f"base angular velocity about the body {xyz[i]} axis (FLU)")
-    for j, jt in enumerate(desc.joints):
-        u = joint_units(jt.kind)
-        add(None, f"joint_position[{j + 1}]", STATE, u[0], x0[13 + j],
-            f"joint '{jt.name}' ({jt.kind}) position; limits [{jt.lower:g}, {jt.upper:g}] {u[0]}"
-            " are not enforced by the plant")
-    for j, jt in enumerate(desc.joints):
-        u = joint_units(jt.kind)
-        add(None, f"joint_velocity[{j + 1}]", STATE, u[1], x0[13 + k + j],
-            f"joint '{jt.name}' ({jt.kind}) velocity")
-    spin_name = {1: "CCW", -1: "CW"}
-    rotor_label = [f"rotor {i + 1} ({spin_name[r.spin]} at "
-                   f"[{', '.join(f'{c:.4g}' for c in r.position)}] m in B)"
-                   for i, r in enumerate(desc.rotors)]
-    for i in range(nr):
-        add("F" if i == 0 else None, f"rotor_thrust[{i + 1}]", STATE, "N", f0[i],
-            f"{rotor_label[i]}: actual thrust along +z_b after the first-order lag", 0.0)
-    for i in range(nr):
-        add("CMD" if i == 0 else None, f"rotor_thrust_cmd[{i + 1}]", INPUT, "N", f0[i],
-            f"{rotor_label[i]}: commanded thrust, saturated to [0, rotor_max_thrust]")
-    offsets["TAU"] = len(out)
-    for j, jt in enumerate(desc.joints):
-        u = joint_units(jt.kind)
-        add(None, f"joint_effort[{j + 1}]", INPUT, u[3], tau0[j],
-            f"joint '{jt.name}' {'torque' if jt.kind == 'revolute' else 'force'} "
-            f"(rating {jt.effort:g} {u[3]}, not enforced)")
-    offsets["P"] = len(out)
-    for p in fns.parameters:
-        lo = 0.0 if p.name.endswith(".mass") else None
-        add(None, p.name, PARAM, p.unit, p.default, p.description, lo)
-    add("TAU_LAG", "rotor_time_constant", PARAM, "s", desc.rotor_time_constant,
-        "first-order rotor thrust lag time constant (0 = no lag)", 0.0)
-    for i, r in enumerate(desc.rotors):
-        add("FMAX" if i == 0 else None, f"rotor_max_thrust[{i + 1}]", PARAM, "N", r.max_thrust,
-            f"{rotor_label[i]}: maximum thrust", 0.0)
-    add("HMAX", "rk4_max_step", PARAM, "s", 1e-3,
-        "largest fixed RK4 sub-step inside one fmi2DoStep", 0.0)
-    for i in range(3):
-        add("ACC" if i == 0 else None, f"base_acceleration[{i + 1}]", CALC, "m/s2", None,
-            f"base-frame origin acceleration, {xyz[i]} in the world frame")
-    for i in range(3):
-        add(None, f"body_angular_acceleration[{i + 1}]", CALC, "rad/s2", None,
-            f"time derivative of body_rate[{i + 1}]")
-    for j, jt in enumerate(desc.joints):
-        add(None, f"joint_acceleration[{j + 1}]", CALC, joint_units(jt.kind)[2], None,
-            f"joint '{jt.name}' acceleration")
-    for i in range(3):
-        add("TOOL_P" if i == 0 else None, f"tool_position[{i + 1}]", CALC, "m", None,
-            f"tool '{desc.tool.name}' frame origin, {xyz[i]} in the world frame")
-    for i, c in enumerate("xyzw"):
-        add("TOOL_Q" if i == 0 else None, f"tool_quaternion[{i + 1}]", CALC, "1", None,
-            f"tool attitude R_et, quaternion {c} component (w >= 0)", -1.0, 1.0)
-    add("KE", "kinetic_energy", CALC, "J", None, "kinetic energy of all bodies")
-    add("PE", "potential_energy", CALC, "J", None, "gravitational potential energy (z = 0 datum)")
-    offsets["NV"] = len(out)
-    return VariableTable(tuple(out), offsets)
+    x0, f0, tau0 = hover_start(fns, default_joint_positions(desc))
+    labels = _rotor_labels(desc)
+    b = _Builder()
+    _states(b, desc, x0, f0, labels)
+    _inputs(b, desc, f0, tau0, labels)
+    _parameters(b, desc, fns, labels)
+    _calculated(b, desc)
+    b.offsets["NV"] = len(b.out)
+    return VariableTable(tuple(b.out), b.offsets)
 
 
 def c_layout_header(table: VariableTable, guid: str, model_name: str, k: int, nr: int,

@@ -141,6 +141,7 @@ def load_vehicle(path: str | Path) -> VehicleDescription:
 
 
 def parse_vehicle(doc: Doc) -> VehicleDescription:
+    """Validate a loaded vehicle document; raises VehicleError listing every problem."""
     c = Checker(doc, VehicleError)
     top = c.mapping((), doc.data, _TOP, ["name", "base", "rotors", "tool", "d_am"])
     if top is None:
@@ -150,91 +151,10 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
     base = _body(c, ("base",), top.get("base"), "base_link") if "base" in top else None
     rotors, ratio, tau = _rotors(c, top.get("rotors")) if "rotors" in top else (None, None, None)
     d_am = c.vector(("d_am",), top.get("d_am"), 3, positive=True) if "d_am" in top else None
-
-    joints: list[Joint] = []
-    # Joint names the file declares, valid or not (None: unknown, e.g. an unreadable URDF), so
-    # that a bad joint is reported once, not again by every tool/gripper field naming it.
-    declared: list | None = []
-    arm = top.get("arm")
-    base_extra: Body | None = None
-    if arm is not None:
-        am = c.mapping(("arm",), arm, ["joints", "urdf"])
-        declared = None if am is None else declared
-        if am is not None:
-            if "urdf" in am and "joints" in am:
-                c.add(("arm",), "either joints or urdf", "both")
-                declared = None
-            elif "urdf" in am:
-                upath = c.string(("arm", "urdf"), am.get("urdf"))
-                declared = None
-                if upath is not None:
-                    from .urdf import arm_from_urdf
-                    full = (Path(doc.file).parent / upath)
-                    if not full.is_file():
-                        c.add(("arm", "urdf"), "a readable URDF file (path relative to the "
-                              "vehicle file)", f"no such file '{full}'")
-                    else:
-                        try:
-                            joints, base_extra = arm_from_urdf(full)
-                            declared = [j.name for j in joints]
-                        except VehicleError as e:
-                            for p in e.problems:
-                                c.problems.append(p)
-                            if not e.problems:
-                                c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
-            else:
-                seq = c.sequence(("arm", "joints"), am.get("joints", []))
-                declared = None if seq is None else [
-                    jv.get("name") for jv in seq if isinstance(jv, dict)]
-                for i, jv in enumerate(seq or []):
-                    j = _joint(c, ("arm", "joints", i), jv, i)
-                    if j is not None:
-                        joints.append(j)
-                names = [j.name for j in joints]
-                for i, n in enumerate(names):
-                    if names.index(n) != i:
-                        c.add(("arm", "joints", i, "name"), "unique joint names", f"duplicate '{n}'")
-
-    names = [j.name for j in joints]
-
-    def joint_ref(path, value, expected: str, base_ok: bool) -> int | None:
-        """Index in `joints` of the joint named `value` (−1 for 'base'); None when unknown."""
-        if base_ok and value == "base":
-            return -1
-        if value in names:
-            return names.index(value)
-        if declared is None or value in declared:
-            return None  # the arm or that joint is invalid: already reported
-        c.add(path, f"{expected} {declared}", repr(value))
-        return None
-
-    tool = None
-    tm = c.mapping(("tool",), top.get("tool"), ["name", "kind", "parent", "origin"]) \
-        if "tool" in top else None
-    if tm is not None:
-        tname = c.identifier(("tool", "name"), tm.get("name", "tool"))
-        kind = c.choice(("tool", "kind"), tm.get("kind", "none"), ["camera", "gripper", "sensor", "none"])
-        parent_name = tm.get("parent", names[-1] if names else "base")
-        parent = joint_ref(("tool", "parent"), parent_name, "'base' or a joint name", True)
-        R, p = _origin(c, ("tool", "origin"), tm.get("origin"))
-        if all(x is not None for x in (tname, kind, parent, R)):
-            tool = Tool(tname, kind, parent, R, p)
-
-    gripper = None
-    if top.get("gripper") is not None:
-        gm = c.mapping(("gripper",), top["gripper"], ["joint", "open", "closed"], ["joint", "open", "closed"])
-        if gm is not None:
-            gi = joint_ref(("gripper", "joint"), gm.get("joint"), "a joint name", False)
-            if gi is not None:
-                jo = joints[gi]
-                op = c.number(("gripper", "open"), gm.get("open"), lo=jo.lower, hi=jo.upper)
-                cl = c.number(("gripper", "closed"), gm.get("closed"), lo=jo.lower, hi=jo.upper)
-                if tool is not None and tool.parent >= gi:
-                    c.add(("tool", "parent"), "a joint before the gripper joint (the tool frame "
-                          "must not move with the fingers)", names[tool.parent])
-                if op is not None and cl is not None:
-                    gripper = Gripper(gi, op, cl)
-
+    joints, declared, base_extra = _arm(c, top.get("arm"), doc.file)
+    refs = _JointRefs(c, joints, declared)
+    tool = _tool(c, top["tool"], refs) if "tool" in top else None
+    gripper = _gripper(c, top["gripper"], refs, tool) if top.get("gripper") is not None else None
     tmax = None
     if top.get("body_torque_max") is not None:
         tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
@@ -247,6 +167,105 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         rotors=tuple(rotors), moment_ratio=ratio, rotor_time_constant=tau,
         body_torque_max=tmax, joints=tuple(joints), tool=tool, gripper=gripper, d_am=d_am,
         description=descr, source_text=doc.text)
+
+
+def _arm(c: Checker, arm, file: str) -> tuple[list[Joint], list | None, Body | None]:
+    """(joints, declared joint names, extra base body) of the `arm` section. declared: the names
+    the file declares, valid or not (None: unknown, e.g. an unreadable URDF), so that a bad joint
+    is reported once, not again by every tool/gripper field naming it."""
+    if arm is None:
+        return [], [], None
+    am = c.mapping(("arm",), arm, ["joints", "urdf"])
+    if am is None:
+        return [], None, None
+    if "urdf" in am and "joints" in am:
+        c.add(("arm",), "either joints or urdf", "both")
+        return [], None, None
+    if "urdf" in am:
+        return _urdf_arm(c, am.get("urdf"), file)
+    return _yaml_arm(c, am.get("joints", []))
+
+
+def _urdf_arm(c: Checker, value, file: str) -> tuple[list[Joint], list | None, Body | None]:
+    upath = c.string(("arm", "urdf"), value)
+    if upath is None:
+        return [], None, None
+    from .urdf import arm_from_urdf
+
+    full = Path(file).parent / upath
+    if not full.is_file():
+        c.add(("arm", "urdf"), "a readable URDF file (path relative to the vehicle file)",
+              f"no such file '{full}'")
+        return [], None, None
+    try:
+        joints, base_extra = arm_from_urdf(full)
+    except VehicleError as e:
+        c.problems.extend(e.problems)
+        if not e.problems:
+            c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
+        return [], None, None
+    return joints, [j.name for j in joints], base_extra
+
+
+def _yaml_arm(c: Checker, value) -> tuple[list[Joint], list | None, None]:
+    seq = c.sequence(("arm", "joints"), value)
+    declared = None if seq is None else [jv.get("name") for jv in seq if isinstance(jv, dict)]
+    joints = [j for i, jv in enumerate(seq or [])
+              if (j := _joint(c, ("arm", "joints", i), jv, i)) is not None]
+    names = [j.name for j in joints]
+    for i, n in enumerate(names):
+        if names.index(n) != i:
+            c.add(("arm", "joints", i, "name"), "unique joint names", f"duplicate '{n}'")
+    return joints, declared, None
+
+
+class _JointRefs:
+    """Fields that name a joint (tool.parent, gripper.joint), resolved against the arm."""
+
+    def __init__(self, c: Checker, joints: list[Joint], declared: list | None):
+        self.c, self.joints, self.declared = c, joints, declared
+        self.names = [j.name for j in joints]
+
+    def index(self, path, value, expected: str, base_ok: bool) -> int | None:
+        """Index in the joints of the joint named `value` (−1 for 'base'); None when unknown."""
+        if base_ok and value == "base":
+            return -1
+        if value in self.names:
+            return self.names.index(value)
+        if self.declared is None or value in self.declared:
+            return None  # the arm or that joint is invalid: already reported
+        self.c.add(path, f"{expected} {self.declared}", repr(value))
+        return None
+
+
+def _tool(c: Checker, value, refs: _JointRefs) -> Tool | None:
+    tm = c.mapping(("tool",), value, ["name", "kind", "parent", "origin"])
+    if tm is None:
+        return None
+    tname = c.identifier(("tool", "name"), tm.get("name", "tool"))
+    kind = c.choice(("tool", "kind"), tm.get("kind", "none"), ["camera", "gripper", "sensor", "none"])
+    parent_name = tm.get("parent", refs.names[-1] if refs.names else "base")
+    parent = refs.index(("tool", "parent"), parent_name, "'base' or a joint name", True)
+    R, p = _origin(c, ("tool", "origin"), tm.get("origin"))
+    if all(x is not None for x in (tname, kind, parent, R)):
+        return Tool(tname, kind, parent, R, p)
+    return None
+
+
+def _gripper(c: Checker, value, refs: _JointRefs, tool: Tool | None) -> Gripper | None:
+    gm = c.mapping(("gripper",), value, ["joint", "open", "closed"], ["joint", "open", "closed"])
+    if gm is None:
+        return None
+    gi = refs.index(("gripper", "joint"), gm.get("joint"), "a joint name", False)
+    if gi is None:
+        return None
+    jo = refs.joints[gi]
+    op = c.number(("gripper", "open"), gm.get("open"), lo=jo.lower, hi=jo.upper)
+    cl = c.number(("gripper", "closed"), gm.get("closed"), lo=jo.lower, hi=jo.upper)
+    if tool is not None and tool.parent >= gi:
+        c.add(("tool", "parent"), "a joint before the gripper joint (the tool frame must not "
+              "move with the fingers)", refs.names[tool.parent])
+    return Gripper(gi, op, cl) if op is not None and cl is not None else None
 
 
 def _default_torque_max(rotors: list[Rotor], ratio: float) -> np.ndarray:
