@@ -57,9 +57,10 @@ def _check_writable(path: str, option: str) -> None:
     if p.is_dir():
         raise InputError(f"{path}: {option}: expected a file path, found a directory")
     folder = p.parent
+    while not folder.exists() and folder != folder.parent:  # made when the report is written
+        folder = folder.parent
     if not folder.is_dir():
-        raise InputError(f"{path}: {option}: expected a file in an existing folder, found "
-                         f"{'no folder' if not folder.exists() else 'a file'} {folder}")
+        raise InputError(f"{path}: {option}: expected a file in a folder, found a file {folder}")
     try:
         fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=folder)
         os.close(fd)
@@ -67,6 +68,21 @@ def _check_writable(path: str, option: str) -> None:
     except OSError as e:
         raise InputError(f"{path}: {option}: expected a writable folder, found {folder} "
                          f"({e.strerror or e})") from None
+
+
+def _plan_inputs(missions, output: str, start_time: int, junit: str | None):
+    """The missions of `amplan plan`, after every argument check (InputError otherwise)."""
+    from .export.ros import MAX_STAMP_NS
+
+    if not 0 <= start_time <= MAX_STAMP_NS:
+        raise InputError(f"--start-time: expected an integer in [0, {MAX_STAMP_NS}] ns (ROS "
+                         f"time: int32 seconds), found {start_time}")
+    if junit:
+        _check_writable(junit, "--junit")
+    loaded = _load_all(missions)
+    if Path(output).exists() and not Path(output).is_dir():
+        raise InputError(f"{output}: -o/--output: expected a folder, found a file")
+    return loaded
 
 
 def _load_all(paths: tuple[str, ...]):
@@ -137,17 +153,8 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
     from .batch import BatchOptions, BatchSetupError, default_jobs, failure_text, outcome_line, \
         outcome_table, run_batch, write_junit
 
-    from .export.ros import MAX_STAMP_NS
-
     try:
-        if not 0 <= start_time <= MAX_STAMP_NS:
-            raise InputError(f"--start-time: expected an integer in [0, {MAX_STAMP_NS}] ns (ROS "
-                             f"time: int32 seconds), found {start_time}")
-        if junit:
-            _check_writable(junit, "--junit")
-        loaded = _load_all(missions)
-        if Path(output).exists() and not Path(output).is_dir():
-            raise InputError(f"{output}: -o/--output: expected a folder, found a file")
+        loaded = _plan_inputs(missions, output, start_time, junit)
     except InputError as e:
         _fail_input(e)
     opts = BatchOptions(output=Path(output), mode=mode, planner=planner, start_time_ns=start_time,

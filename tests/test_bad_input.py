@@ -216,7 +216,7 @@ def test_control_and_bidi_characters_in_names(tmp_path, plan_file):
 def test_junit_on_an_unwritable_path_is_refused_before_planning(tmp_path):
     (tmp_path / "m.yaml").write_text(HOP)
     (tmp_path / "file").write_text("")
-    for target, needle in ((tmp_path / "file" / "j.xml", "expected a file in an existing folder"),
+    for target, needle in ((tmp_path / "file" / "j.xml", "expected a file in a folder, found a file"),
                            (tmp_path, "is a directory"),
                            (Path("/proc/amplan-junit.xml"), "expected a writable folder")):
         r = amplan("plan", tmp_path / "m.yaml", "-o", tmp_path / "out", "--junit", target)

@@ -18,6 +18,7 @@ PKG = Path(__file__).resolve().parents[1] / "amplan"
 MAX_LINES = 80
 LAYERS = {  # top-level part of a module name → rank (equal rank, different part: no imports)
     "__init__": 0, "errors": 0, "atomic": 0, "yamlio": 0, "schema": 0, "rotations": 0,
+    "text": 0, "inputfile": 0, "console": 0,
     "vehicle": 1, "mission": 2, "dynamics": 3, "plan": 4, "export": 5, "plant": 5,
     "verify": 6, "report": 7, "batch": 8, "cli": 9,
 }
@@ -133,11 +134,11 @@ def test_no_function_longer_than_the_limit():
 #: only shrinks (a name here that is no longer long fails the test below).
 PENDING_SPLITS = {
     "amplan.verify.run.run_verify", "amplan.export.mcap_scan._scan_fast",
-    "amplan.plan.spatial._solve_exact", "amplan.plant.dynamics.build_functions",
-    "amplan.vehicle.loader.parse_vehicle", "amplan.plan.ik.solve", "amplan.export.writer._validate",
+    "amplan.plan.spatial._solve_exact",
+    "amplan.export.writer._validate",
     "amplan.export.reader._read_bulk", "amplan.export.cdr_bulk._layout",
-    "amplan.export.writer._per_sample", "amplan.plant.variables.plant_variables",
-    "amplan.plan.ik._root_fast",
+    "amplan.export.writer._per_sample",
+   
 }
 
 
