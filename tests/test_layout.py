@@ -133,12 +133,8 @@ def test_no_function_longer_than_the_limit():
 #: Functions still over the limit, each being split by the work that owns its module; this set
 #: only shrinks (a name here that is no longer long fails the test below).
 PENDING_SPLITS = {
-    "amplan.verify.run.run_verify", "amplan.export.mcap_scan._scan_fast",
+    "amplan.verify.run.run_verify",
     "amplan.plan.spatial._solve_exact",
-    "amplan.export.writer._validate",
-    "amplan.export.reader._read_bulk", "amplan.export.cdr_bulk._layout",
-    "amplan.export.writer._per_sample",
-   
 }
 
 

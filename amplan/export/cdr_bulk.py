@@ -71,94 +71,102 @@ class _Layout:
 def _layout(msgdefs: dict, msgdef, d: bytes) -> _Layout:
     """Walk message `d` as mcap_ros2's `_read_complex_type` would, recording offsets instead of
     values; raises _Fallback where that reader would fail or read past the end of `d`."""
-    size = len(d)
-    if size < 4 or not d[1] & 1:
+    if len(d) < 4 or not d[1] & 1:
         raise _Fallback("no little-endian CDR header")
-    lay = _Layout()
-    off = 4
+    w = _Walk(msgdefs, d)
+    w.message(msgdef, "")
+    return w.lay
 
-    def align(n: int) -> None:
-        nonlocal off
-        r = (off - 4) % n
+
+class _Walk:
+    """The state of one _layout walk: the message bytes, the read offset and the layout so far."""
+
+    def __init__(self, msgdefs: dict, d: bytes):
+        self.msgdefs, self.d, self.size = msgdefs, d, len(d)
+        self.off = 4   # after the encapsulation header; alignment is relative to it
+        self.lay = _Layout()
+
+    def align(self, n: int) -> None:
+        r = (self.off - 4) % n
         if r:
-            off += n - r
+            self.off += n - r
 
-    def need(n: int) -> None:
-        if off + n > size:
+    def need(self, n: int) -> None:
+        if self.off + n > self.size:
             raise _Fallback("read past the end of the message")
 
-    def count() -> int:
-        nonlocal off
-        align(4)
-        need(4)
-        (v,) = struct.unpack_from("<I", d, off)
-        lay.prefixes.append(off)
-        off += 4
-        if v > size:
+    def count(self) -> int:
+        """A uint32 length or element count."""
+        self.align(4)
+        self.need(4)
+        (v,) = struct.unpack_from("<I", self.d, self.off)
+        self.lay.prefixes.append(self.off)
+        self.off += 4
+        if v > self.size:
             raise _Fallback("sequence longer than the message")
         return v
 
-    def string(path: str) -> None:
-        nonlocal off
-        n = count()
+    def string(self, path: str) -> None:
+        n = self.count()
         if n <= 1:
-            lay.text[path] = (off, 0)
-            off += n
+            self.lay.text[path] = (self.off, 0)
+            self.off += n
             return
-        need(n - 1)
-        lay.text[path] = (off, n - 1)
-        off += n
+        self.need(n - 1)
+        self.lay.text[path] = (self.off, n - 1)
+        self.off += n
 
-    def walk(md, prefix: str) -> None:
-        nonlocal off
-        if len(md.fields) == 0:
-            need(1)
-            off += 1
+    def message(self, md, prefix: str) -> None:
+        if len(md.fields) == 0:   # an empty message is one uint8
+            self.need(1)
+            self.off += 1
         for f in md.fields:
-            t = f.type
-            path = prefix + f.name
-            fixed = t.array_size if t.is_fixed_size_array() and t.array_size is not None else None
-            if not t.is_primitive_type():
-                nested = msgdefs.get(f"{t.pkg_name}/{t.type}")
-                if nested is None:
-                    raise _Fallback(f"no definition of {t.pkg_name}/{t.type}")
-                if t.is_array:
-                    n = fixed if fixed is not None else count()
-                    lay.seqlen[path] = n
-                    for i in range(n):
-                        walk(nested, f"{path}[{i}].")
-                else:
-                    walk(nested, path + ".")
-            elif t.type == "string":
-                if t.is_array:
-                    n = fixed if fixed is not None else count()
-                    lay.seqlen[path] = n
-                    for i in range(n):
-                        string(f"{path}[{i}]")
-                else:
-                    string(path)
-            elif t.type in _PRIMITIVES:
-                dt = _PRIMITIVES[t.type]
-                item = int(dt[-1])
-                if t.is_array:
-                    n = fixed if fixed is not None else count()
-                    lay.seqlen[path] = n
-                    if n and item > 1:
-                        align(item)
-                    need(n * item)
-                    lay.num[path] = (off, dt, n)
-                    off += n * item
-                else:
-                    if item > 1:
-                        align(item)
-                    need(item)
-                    lay.num[path] = (off, dt, None)
-                    off += item
-            else:  # wstring, time, duration: the reference reader raises NotImplementedError
-                raise _Fallback(f"type {t.type} not handled")
+            self.field(f.type, prefix + f.name)
 
-    walk(msgdef, "")
-    return lay
+    def field(self, t, path: str) -> None:
+        fixed = t.array_size if t.is_fixed_size_array() and t.array_size is not None else None
+        if not t.is_primitive_type():
+            nested = self.msgdefs.get(f"{t.pkg_name}/{t.type}")
+            if nested is None:
+                raise _Fallback(f"no definition of {t.pkg_name}/{t.type}")
+            if t.is_array:
+                n = self.elements(path, fixed)
+                for i in range(n):
+                    self.message(nested, f"{path}[{i}].")
+            else:
+                self.message(nested, path + ".")
+        elif t.type == "string":
+            if t.is_array:
+                for i in range(self.elements(path, fixed)):
+                    self.string(f"{path}[{i}]")
+            else:
+                self.string(path)
+        elif t.type in _PRIMITIVES:
+            self.number(t, path, fixed)
+        else:  # wstring, time, duration: the reference reader raises NotImplementedError
+            raise _Fallback(f"type {t.type} not handled")
+
+    def elements(self, path: str, fixed: int | None) -> int:
+        n = fixed if fixed is not None else self.count()
+        self.lay.seqlen[path] = n
+        return n
+
+    def number(self, t, path: str, fixed: int | None) -> None:
+        dt = _PRIMITIVES[t.type]
+        item = int(dt[-1])
+        if t.is_array:
+            n = self.elements(path, fixed)
+            if n and item > 1:
+                self.align(item)
+            self.need(n * item)
+            self.lay.num[path] = (self.off, dt, n)
+            self.off += n * item
+        else:
+            if item > 1:
+                self.align(item)
+            self.need(item)
+            self.lay.num[path] = (self.off, dt, None)
+            self.off += item
 
 
 class _Table:

@@ -190,28 +190,59 @@ _OP_METADATA, _OP_DATA_END = 12, 15
 def _scan_fast(data: bytes) -> _Scan:
     """The library scan's result, read with struct/numpy; raises (anything) where the library
     might read the file differently or fail: corruption, compressed chunks, odd records."""
-    from mcap.data_stream import ReadDataStream
+    records = _top_records(data)
+    parse = _parser(data)
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    s = _Scan()
+    att_index: list = []
+    message_at: list = []   # file offsets of the Message records, in file order (ints, arrays)
+    for i, (op, pos, length) in enumerate(records):
+        if op == _OP_CHUNK:
+            _scan_chunk(data, u8, s, records, i, parse, message_at)
+        else:
+            _scan_record(data, s, op, pos, length, parse, message_at, att_index)
+    _check_summary_crc(data)
+    for ai in att_index:
+        _check_attachment_crc(data, ai)
+    if s.header is None:
+        raise _Fallback("no Header record")
+    _group_messages(data, u8, s, message_at)
+    return s
+
+
+def _parsers() -> dict:
     from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer,
                               Header, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
 
-    parsers = {_OP_HEADER: Header, _OP_FOOTER: Footer, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel,
-               8: ChunkIndex, _OP_ATTACHMENT: Attachment, _OP_ATTACHMENT_INDEX: AttachmentIndex,
-               _OP_STATISTICS: Statistics, _OP_METADATA: Metadata, 13: MetadataIndex,
-               14: SummaryOffset, _OP_DATA_END: DataEnd}
-    head = _RECORD_HEAD.unpack_from
-    size = len(data)
+    return {_OP_HEADER: Header, _OP_FOOTER: Footer, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel,
+            8: ChunkIndex, _OP_ATTACHMENT: Attachment, _OP_ATTACHMENT_INDEX: AttachmentIndex,
+            _OP_STATISTICS: Statistics, _OP_METADATA: Metadata, 13: MetadataIndex,
+            14: SummaryOffset, _OP_DATA_END: DataEnd}
+
+
+def _parser(data: bytes):
+    """parse(op, body, length, exact): the record at `body` parsed by the library's own reader;
+    it must stay within its length (exact: use all of it, as inside a chunk, where the library
+    does not skip padding)."""
+    from mcap.data_stream import ReadDataStream
+
+    parsers = _parsers()
 
     def parse(op: int, body: int, length: int, exact: bool):
-        """A record parsed by the library's own reader from the bytes at `body`; it must stay
-        within its length (exact: use all of it, as inside a chunk, where the library does not
-        skip padding)."""
         stream = ReadDataStream(_View(data, body))
         r = parsers[op].read(stream)
         if stream.count > length or (exact and stream.count != length):
             raise _Fallback(f"record {op:#x} at {body - 9} is not {length} bytes")
         return r
 
-    # top-level records up to the first Footer: (opcode, offset, length), bounds checked
+    parse.known = parsers   # the opcodes it parses
+    return parse
+
+
+def _top_records(data: bytes) -> list[tuple[int, int, int]]:
+    """Top-level records up to the first Footer: (opcode, offset, length), bounds checked."""
+    head = _RECORD_HEAD.unpack_from
+    size = len(data)
     records = []
     pos = len(MAGIC)
     while True:
@@ -226,84 +257,87 @@ def _scan_fast(data: bytes) -> _Scan:
             break
     if data[pos:pos + len(MAGIC)] != MAGIC:
         raise _Fallback("no magic after the footer")
+    return records
 
-    u8 = np.frombuffer(data, dtype=np.uint8)
-    s = _Scan()
-    att_index = []
-    message_at: list = []   # file offsets of the Message records, in file order (ints, arrays)
-    for i, (op, pos, length) in enumerate(records):
-        body = pos + 9
-        end = body + length
-        if op == _OP_CHUNK:
-            _, _, _, c_crc, c_len = _CHUNK_HEAD.unpack_from(data, body)
-            at = body + 32 + c_len
-            compression = str(data[body + 32:at], "utf-8")
-            if compression in ("zstd", "lz4"):
-                raise _Fallback("compressed chunk")
-            (d_len,) = struct.unpack_from("<Q", data, at)
-            d0 = at + 8
-            d1 = d0 + d_len
-            if d1 > end:
-                raise _Fallback("chunk data past the chunk record")
-            if c_crc != 0 and zlib.crc32(memoryview(data)[d0:d1]) != c_crc:
-                raise _Fallback("chunk CRC")
-            s.chunk_count += 1
-            s.compressions.add(compression)
-            # the chunk's message indexes: the records between it and the next chunk
-            hints = []
-            for op2, pos2, _ in records[i + 1:]:
-                if op2 == _OP_CHUNK:
-                    break
-                if op2 == _OP_MESSAGE_INDEX:
-                    (n,) = struct.unpack_from("<I", data, pos2 + 11)
-                    hints.append(np.frombuffer(data, "<u8", n // 8, pos2 + 15)[1::2])
-            for kind, r in _walk_chunk(data, u8, d0, d1, hints, parse):
-                if kind == _OP_MESSAGE:
-                    message_at.append(r)
-                elif kind == _OP_SCHEMA:
-                    s.schemas[r.id] = r
-                else:
-                    s.channels[r.id] = r
-        elif op == _OP_MESSAGE:
-            if length < 22:
-                raise _Fallback("short message record")
-            message_at.append(pos)
-        elif op == _OP_MESSAGE_INDEX:
-            # the library reads every (time, offset) entry; all that can go wrong is the size
-            if length < 6:
-                raise _Fallback("short message index")
-            (n,) = struct.unpack_from("<I", data, body + 2)
-            if n % 16 or 6 + n > length:
-                raise _Fallback("message index size")
-        elif op in parsers:
-            r = parse(op, body, length, False)
-            if op == _OP_DATA_END:
-                if r.data_section_crc != 0 \
-                        and zlib.crc32(memoryview(data)[:pos]) != r.data_section_crc:
-                    raise _Fallback("data section CRC")
-            elif op == _OP_HEADER:
-                s.header = r
-            elif op == _OP_SCHEMA:
-                s.schemas[r.id] = r
-            elif op == _OP_CHANNEL:
-                s.channels[r.id] = r
-            elif op == _OP_ATTACHMENT:
-                s.attachments.append(r)
-            elif op == _OP_ATTACHMENT_INDEX:
-                att_index.append(r)
-            elif op == _OP_METADATA:
-                s.metadata[r.name] = dict(r.metadata)
-            elif op == _OP_STATISTICS:
-                s.statistics = r
-    _check_summary_crc(data)
-    for ai in att_index:
-        _check_attachment_crc(data, ai)
-    if s.header is None:
-        raise _Fallback("no Header record")
 
+def _scan_chunk(data: bytes, u8: np.ndarray, s: _Scan, records: list, i: int, parse,
+                message_at: list) -> None:
+    """Chunk records[i]: CRC, then its records (messages by offset, schemas, channels)."""
+    _, pos, length = records[i]
+    body = pos + 9
+    end = body + length
+    _, _, _, c_crc, c_len = _CHUNK_HEAD.unpack_from(data, body)
+    at = body + 32 + c_len
+    compression = str(data[body + 32:at], "utf-8")
+    if compression in ("zstd", "lz4"):
+        raise _Fallback("compressed chunk")
+    (d_len,) = struct.unpack_from("<Q", data, at)
+    d0 = at + 8
+    d1 = d0 + d_len
+    if d1 > end:
+        raise _Fallback("chunk data past the chunk record")
+    if c_crc != 0 and zlib.crc32(memoryview(data)[d0:d1]) != c_crc:
+        raise _Fallback("chunk CRC")
+    s.chunk_count += 1
+    s.compressions.add(compression)
+    # the chunk's message indexes: the records between it and the next chunk
+    hints = []
+    for op2, pos2, _ in records[i + 1:]:
+        if op2 == _OP_CHUNK:
+            break
+        if op2 == _OP_MESSAGE_INDEX:
+            (n,) = struct.unpack_from("<I", data, pos2 + 11)
+            hints.append(np.frombuffer(data, "<u8", n // 8, pos2 + 15)[1::2])
+    for kind, r in _walk_chunk(data, u8, d0, d1, hints, parse):
+        if kind == _OP_MESSAGE:
+            message_at.append(r)
+        elif kind == _OP_SCHEMA:
+            s.schemas[r.id] = r
+        else:
+            s.channels[r.id] = r
+
+
+def _scan_record(data: bytes, s: _Scan, op: int, pos: int, length: int, parse,
+                 message_at: list, att_index: list) -> None:
+    """One top-level record other than a chunk."""
+    body = pos + 9
+    if op == _OP_MESSAGE:
+        if length < 22:
+            raise _Fallback("short message record")
+        message_at.append(pos)
+    elif op == _OP_MESSAGE_INDEX:
+        # the library reads every (time, offset) entry; all that can go wrong is the size
+        if length < 6:
+            raise _Fallback("short message index")
+        (n,) = struct.unpack_from("<I", data, body + 2)
+        if n % 16 or 6 + n > length:
+            raise _Fallback("message index size")
+    elif op in parse.known:
+        r = parse(op, body, length, False)
+        if op == _OP_DATA_END:
+            if r.data_section_crc != 0 \
+                    and zlib.crc32(memoryview(data)[:pos]) != r.data_section_crc:
+                raise _Fallback("data section CRC")
+        elif op == _OP_HEADER:
+            s.header = r
+        elif op == _OP_SCHEMA:
+            s.schemas[r.id] = r
+        elif op == _OP_CHANNEL:
+            s.channels[r.id] = r
+        elif op == _OP_ATTACHMENT:
+            s.attachments.append(r)
+        elif op == _OP_ATTACHMENT_INDEX:
+            att_index.append(r)
+        elif op == _OP_METADATA:
+            s.metadata[r.name] = dict(r.metadata)
+        elif op == _OP_STATISTICS:
+            s.statistics = r
+
+
+def _group_messages(data: bytes, u8: np.ndarray, s: _Scan, message_at: list) -> None:
+    """s.messages: the Message records at `message_at`, per channel, in file order."""
     at = np.concatenate([np.atleast_1d(np.asarray(a, dtype=np.int64)) for a in message_at]) \
         if message_at else np.zeros(0, dtype=np.int64)
-    u8 = np.frombuffer(data, dtype=np.uint8)
     heads = u8[at[:, None] + np.arange(_MESSAGE_HEAD.itemsize)].view(_MESSAGE_HEAD)[:, 0]
     channel = heads["channel_id"]
     start = at + 31
@@ -314,7 +348,6 @@ def _scan_fast(data: bytes) -> _Scan:
         h = heads[k]
         s.messages[cid] = _Msgs(data, h["log_time"].copy(), h["publish_time"].copy(),
                                 h["sequence"].astype(np.uint64), start[k].copy(), length[k].copy())
-    return s
 
 
 def _walk_chunk(data: bytes, u8: np.ndarray, d0: int, d1: int, hints: list, parse):

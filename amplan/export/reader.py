@@ -441,24 +441,7 @@ def _segment_columns(seg_json: list) -> dict:
 def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
     """read_mcap; trace (optional): filled with topic → 'bulk' or 'decoder' (how it was read)."""
     plan = _PlanFile(path, True, trace)
-    pose = plan.bulk(ros.BASE_POSE, _POSE, lambda t: t.text_is("header.frame_id", ros.WORLD_FRAME)
-                     and np.array_equal(t.stamp_ns(), t.log_ns))
-    if pose is not None:
-        N, log_ns = pose.n, pose.log_ns
-    else:
-        log_ns, msgs = plan.base_pose()
-        N = len(log_ns)
-        pose = _Objects(msgs)
-
-    def rows(topic: str, frame: str | None, fields):
-        """plan.per_sample's checks, on the bulk table when there is one."""
-        def check(t) -> bool:
-            return (t.n == N and np.array_equal(t.log_ns, log_ns)
-                    and (frame is None or (t.text_is("header.frame_id", frame)
-                                           and np.array_equal(t.stamp_ns(), log_ns))))
-        t = plan.bulk(topic, fields, check)
-        return t if t is not None else _Objects(plan.per_sample(topic, frame, log_ns))
-
+    rows = _Rows(plan)
     sp = rows(ros.TRAJECTORY_SETPOINT, None, _SETPOINT)
     twist = rows(ros.BASE_TWIST, ros.WORLD_FRAME, _TWIST)
     accel = rows(ros.BASE_ACCEL, ros.WORLD_FRAME, _ACCEL)
@@ -466,28 +449,100 @@ def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
     tool = rows(ros.TOOL_POSE, ros.WORLD_FRAME, _POSE)
     segs = rows(ros.SEGMENT, None, _TEXT)
     rows(ros.OFFBOARD_CONTROL_MODE, None, ())
+    N, log_ns, pose = rows.n, rows.log_ns, rows.pose
+    joint_names = joints.names0("name")
+    k = len(joint_names)
+    ff = _feedforward_columns(plan, rows, joints, N, k)
+    seg_json, seg_rows, start = plan.segments(segs.strings("data"))
+    return PlanRecording(
+        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
+        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
+        **_base_columns(pose.vec("pose.position"), pose.quat("pose.orientation"),
+                        twist, accel),
+        **_setpoint_columns(sp),
+        joint_names=joint_names,
+        joint_position=joints.seq("position").reshape(N, k),
+        joint_velocity=joints.seq("velocity").reshape(N, k),
+        **ff,
+        tool_position=tool.vec("pose.position"),
+        tool_quat=tool.quat("pose.orientation"),
+        **_segment_columns(seg_json),
+        segments=seg_rows,
+        **_latched_fields(plan),
+        mission_yaml=plan.attachment("mission"),
+        vehicle_yaml=plan.attachment("vehicle"))
 
-    base_p = pose.vec("pose.position")
-    base_q = pose.quat("pose.orientation")
+
+class _Rows:
+    """The per-sample topics of a plan file as bulk tables where they decode in bulk, else as
+    _Objects; the base pose sets the samples (n, log_ns) and every other topic is checked
+    against it (plan.per_sample's checks)."""
+
+    def __init__(self, plan: _PlanFile):
+        self.plan = plan
+        pose = plan.bulk(ros.BASE_POSE, _POSE,
+                         lambda t: t.text_is("header.frame_id", ros.WORLD_FRAME)
+                         and np.array_equal(t.stamp_ns(), t.log_ns))
+        if pose is not None:
+            self.n, self.log_ns = pose.n, pose.log_ns
+        else:
+            self.log_ns, msgs = plan.base_pose()
+            self.n = len(self.log_ns)
+            pose = _Objects(msgs)
+        self.pose = pose
+
+    def __call__(self, topic: str, frame: str | None, fields):
+        N, log_ns = self.n, self.log_ns
+
+        def check(t) -> bool:
+            return (t.n == N and np.array_equal(t.log_ns, log_ns)
+                    and (frame is None or (t.text_is("header.frame_id", frame)
+                                           and np.array_equal(t.stamp_ns(), log_ns))))
+        t = self.plan.bulk(topic, fields, check)
+        return t if t is not None else _Objects(self.plan.per_sample(topic, frame, log_ns))
+
+
+def _base_columns(base_p, base_q, twist, accel) -> dict:
+    """PlanRecording's base state fields (world, and body rates in base_link)."""
     Rm = quat_to_matrix(base_q, normalize=True)
     w_world = twist.vec("twist.angular")
     dw_world = accel.vec("accel.angular")
+    return dict(base_position=base_p, base_quat=base_q,
+                base_velocity=twist.vec("twist.linear"),
+                base_angular_velocity=w_world,
+                body_rates=np.einsum("nji,nj->ni", Rm, w_world),
+                base_acceleration=accel.vec("accel.linear"),
+                base_angular_acceleration=dw_world,
+                body_angular_acceleration=np.einsum("nji,nj->ni", Rm, dw_world))
+
+
+def _setpoint_columns(sp) -> dict:
+    """PlanRecording's px4_* fields (as written: NED, float32) and the ENU base jerk."""
     f32 = np.float32
-    px4_pos = sp.arr("position", f32)
     px4_jerk = sp.arr("jerk", f32)
-    joint_names = joints.names0("name")
-    k = len(joint_names)
-    j_eff = None
-    if plan.has_ff:
-        j_eff = joints.seq("effort").reshape(N, k)
-        wrench = rows(ros.FEEDFORWARD, ros.BODY_FRAME, _WRENCH)
-        rotor = rows(ros.ROTOR_THRUST, None, _FLOATS)
-        thrust = wrench.scalar("wrench.force.z")
-        torque = wrench.vec("wrench.torque")
-        rotor_thrust = rotor.seq("data")
-    else:
-        thrust = torque = rotor_thrust = None
-    seg_json, seg_rows, start = plan.segments(segs.strings("data"))
+    return dict(base_jerk=ros.ned_to_enu(px4_jerk.astype(float)),
+                px4_timestamp_us=sp.arr("timestamp", np.int64),
+                px4_position=sp.arr("position", f32),
+                px4_velocity=sp.arr("velocity", f32),
+                px4_acceleration=sp.arr("acceleration", f32),
+                px4_jerk=px4_jerk,
+                px4_yaw=sp.arr("yaw", f32),
+                px4_yawspeed=sp.arr("yawspeed", f32))
+
+
+def _feedforward_columns(plan: _PlanFile, rows: _Rows, joints, N: int, k: int) -> dict:
+    """Joint efforts, thrust, torque and rotor thrusts; None without feedforward."""
+    if not plan.has_ff:
+        return dict(joint_effort=None, thrust=None, torque=None, rotor_thrust=None)
+    wrench = rows(ros.FEEDFORWARD, ros.BODY_FRAME, _WRENCH)
+    rotor = rows(ros.ROTOR_THRUST, None, _FLOATS)
+    return dict(joint_effort=joints.seq("effort").reshape(N, k),
+                thrust=wrench.scalar("wrench.force.z"), torque=wrench.vec("wrench.torque"),
+                rotor_thrust=rotor.seq("data"))
+
+
+def _latched_fields(plan: _PlanFile) -> dict:
+    """The URDF of /robot_description and the marker count of /amplan/markers."""
     urdf = plan.bulk(ros.ROBOT_DESCRIPTION, _TEXT)
     if urdf is not None:
         urdf = urdf.strings("data")[0]
@@ -501,36 +556,7 @@ def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
     else:
         marker_msgs = plan.decoded(ros.MARKERS)
         marker_count = len(marker_msgs[0][1].markers) if marker_msgs else 0
-    return PlanRecording(
-        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
-        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
-        base_position=base_p, base_quat=base_q,
-        base_velocity=twist.vec("twist.linear"),
-        base_angular_velocity=w_world,
-        body_rates=np.einsum("nji,nj->ni", Rm, w_world),
-        base_acceleration=accel.vec("accel.linear"),
-        base_angular_acceleration=dw_world,
-        body_angular_acceleration=np.einsum("nji,nj->ni", Rm, dw_world),
-        base_jerk=ros.ned_to_enu(px4_jerk.astype(float)),
-        px4_timestamp_us=sp.arr("timestamp", np.int64),
-        px4_position=px4_pos,
-        px4_velocity=sp.arr("velocity", f32),
-        px4_acceleration=sp.arr("acceleration", f32),
-        px4_jerk=px4_jerk,
-        px4_yaw=sp.arr("yaw", f32),
-        px4_yawspeed=sp.arr("yawspeed", f32),
-        joint_names=joint_names,
-        joint_position=joints.seq("position").reshape(N, k),
-        joint_velocity=joints.seq("velocity").reshape(N, k),
-        joint_effort=j_eff, thrust=thrust, torque=torque, rotor_thrust=rotor_thrust,
-        tool_position=tool.vec("pose.position"),
-        tool_quat=tool.quat("pose.orientation"),
-        **_segment_columns(seg_json),
-        segments=seg_rows,
-        urdf=urdf,
-        marker_count=marker_count,
-        mission_yaml=plan.attachment("mission"),
-        vehicle_yaml=plan.attachment("vehicle"))
+    return dict(urdf=urdf, marker_count=marker_count)
 
 
 # -------------------------------------------------------------- reference path (generic decoder)

@@ -54,7 +54,6 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
     """Collect every problem of the plan; raise one ExportError listing them (nothing written)."""
     problems: list[str] = []
     t = np.asarray(plan.t)
-
     if not isinstance(start_time_ns, (int, np.integer)) or isinstance(start_time_ns, bool) \
             or start_time_ns < 0:
         problems.append(f"start_time_ns: expected an integer ≥ 0 (ns), found {start_time_ns!r}")
@@ -69,13 +68,29 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
     if t.ndim != 1 or t.shape[0] < 1:
         problems.append(f"t: expected shape (N,) with N ≥ 1, found {t.shape}")
         raise ExportError(str(path), _summary(plan, problems))
-    N = t.shape[0]
+    check = _Checker(t, problems)
+    _check_times(check)
+    _check_arrays(check, plan, vm)
+    _check_segments(check, plan)
+    if len(vm.desc.joint_names) != vm.k:
+        problems.append(f"vehicle: {len(vm.desc.joint_names)} joint names for k = {vm.k}")
+    if problems:
+        raise ExportError(str(path), _summary(plan, problems))
 
-    def when(i: int) -> str:
-        ti = t[i] if np.isfinite(t[i]) else float("nan")
+
+class _Checker:
+    """Problems of per-sample arrays of N samples at times t, worded with the sample and time."""
+
+    def __init__(self, t: np.ndarray, problems: list[str]):
+        self.t, self.N, self.problems = t, t.shape[0], problems
+
+    def when(self, i: int) -> str:
+        ti = self.t[i] if np.isfinite(self.t[i]) else float("nan")
         return f"sample {i} (t = {ti:.6g} s)"
 
-    def check(name: str, value, shape: tuple) -> None:
+    def __call__(self, name: str, value, shape: tuple) -> None:
+        """`value` must be a finite number array of `shape`."""
+        problems = self.problems
         if value is None:
             problems.append(f"{name}: missing")
             return
@@ -86,19 +101,28 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
         if a.dtype == object or not np.issubdtype(a.dtype, np.number):
             problems.append(f"{name}: expected numbers, found dtype {a.dtype}")
             return
+        N = self.N
         bad = ~np.isfinite(a.reshape(N, -1)).all(axis=1) if a.size else np.zeros(N, bool)
         if bad.any():
             i = int(np.argmax(bad))
-            problems.append(f"{name}: NaN or inf at {when(i)} ({int(bad.sum())} samples)")
+            problems.append(f"{name}: NaN or inf at {self.when(i)} ({int(bad.sum())} samples)")
 
+
+def _check_times(check: _Checker) -> None:
+    """t: finite, strictly increasing, from mission time ≥ 0."""
+    t, N = check.t, check.N
     check("t", t, (N,))
     if np.isfinite(t).all():
         if N > 1 and not np.all(np.diff(t) > 0):
             i = int(np.argmax(~(np.diff(t) > 0))) + 1
-            problems.append(f"t: expected strictly increasing times, not at {when(i)}")
+            check.problems.append(f"t: expected strictly increasing times, not at {check.when(i)}")
         if t[0] < 0:
-            problems.append(f"t: expected mission time ≥ 0, found t[0] = {t[0]:.6g} s")
-    k, n_rot = vm.k, len(vm.desc.rotors)
+            check.problems.append(f"t: expected mission time ≥ 0, found t[0] = {t[0]:.6g} s")
+
+
+def _check_arrays(check: _Checker, plan: SampledPlan, vm) -> None:
+    """Every per-sample state and input array: its shape, finite numbers."""
+    N, k, n_rot = check.N, vm.k, len(vm.desc.rotors)
     kin = plan.kin
     for name, shape in (("p", (N, 3)), ("v", (N, 3)), ("a", (N, 3)), ("R", (N, 3, 3)),
                         ("quat", (N, 4)), ("omega", (N, 3)), ("alpha", (N, 3)),
@@ -110,12 +134,16 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
     if plan.has_feedforward:
         inp = plan.inp
         if inp is None:
-            problems.append("inp: missing although has_feedforward is true")
+            check.problems.append("inp: missing although has_feedforward is true")
         else:
             for name, shape in (("f_t", (N,)), ("tau_b", (N, 3)), ("tau_eta", (N, k)),
                                 ("rotor_thrust", (N, n_rot))):
                 check(f"inp.{name}", getattr(inp, name, None), shape)
 
+
+def _check_segments(check: _Checker, plan: SampledPlan) -> None:
+    """The segment table and the per-sample segment, moving and gripper columns."""
+    problems, N, when = check.problems, check.N, check.when
     indices = [s.index for s in plan.segments]
     if not plan.segments:
         problems.append("segments: expected at least one segment, found none")
@@ -147,10 +175,6 @@ def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
                             f"t_end, found {s.t_start!r}, {s.t_move_end!r}, {s.t_end!r}")
         if s.gripper not in (None, "open", "closed"):
             problems.append(f"segments[{s.index}] '{s.name}': gripper {s.gripper!r}")
-    if len(vm.desc.joint_names) != k:
-        problems.append(f"vehicle: {len(vm.desc.joint_names)} joint names for k = {k}")
-    if problems:
-        raise ExportError(str(path), _summary(plan, problems))
 
 
 def _summary(plan: SampledPlan, problems: list[str]) -> str:
@@ -361,90 +385,133 @@ def _per_sample(plan: SampledPlan, vm, start_time_ns: int):
     (cdr_encode.take(message, i) is sample i's message)."""
     M = _types()
     t = np.asarray(plan.t, float)
-    N = t.shape[0]
     ns = int(start_time_ns) + np.rint(t * 1e9).astype(np.int64)
-    kin = plan.kin
-    R = np.asarray(kin.R, float)
-    p, quat = np.asarray(kin.p, float), np.asarray(kin.quat, float)
-    v, a = np.asarray(kin.v, float), np.asarray(kin.a, float)
-    w_world = np.einsum("nij,nj->ni", R, np.asarray(kin.omega, float))
-    dw_world = np.einsum("nij,nj->ni", R, np.asarray(kin.alpha, float))
-    psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    f32 = np.float32
     S = PerSample
-    eta = np.asarray(kin.eta, float).reshape(N, vm.k)
-    deta = np.asarray(kin.deta, float).reshape(N, vm.k)
-    tool_p, tool_q = np.asarray(plan.tool_position, float), np.asarray(plan.tool_quat, float)
-    ff = plan.has_feedforward
-    edges = _relative_frames(vm, eta)
-    edge_quats = [rotation_to_quat(Rr) for (_, _, Rr, _) in edges]
-
     st = M.Time(sec=S(ns // 1_000_000_000), nanosec=S(ns % 1_000_000_000))
-    us = S(ns // 1000)
-    hw = M.Header(stamp=st, frame_id=ros.WORLD_FRAME)
-    hb = M.Header(stamp=st, frame_id=ros.BODY_FRAME)
+    c = _Columns(M, plan, vm, st)
+    out = [*_px4_topics(c, S(ns // 1000)), *_state_topics(c), *_arm_topics(c),
+           (ros.TOOL_POSE, M.PoseStamped(header=c.hw, pose=c.pose(c.tool_p, c.tool_q))),
+           (ros.SEGMENT, M.String(data=S(_segment_texts(plan)))),
+           (ros.TF, _tf(c))]
+    return ns, out
 
-    def vec(x):
-        return M.Vector3(x=S(x[:, 0]), y=S(x[:, 1]), z=S(x[:, 2]))
 
-    def rot(q):
-        return M.Quaternion(x=S(q[:, 0]), y=S(q[:, 1]), z=S(q[:, 2]), w=S(q[:, 3]))
+class _Columns:
+    """The per-sample arrays of a plan the topics are made of, and message builders over them
+    (world vectors in ENU; headers in world and base_link)."""
 
-    def pose(pos, q):
+    def __init__(self, M, plan: SampledPlan, vm, stamp):
+        self.M, self.plan, self.vm = M, plan, vm
+        N = np.asarray(plan.t).shape[0]
+        kin = plan.kin
+        self.R = R = np.asarray(kin.R, float)
+        self.p, self.quat = np.asarray(kin.p, float), np.asarray(kin.quat, float)
+        self.v, self.a = np.asarray(kin.v, float), np.asarray(kin.a, float)
+        self.w_world = np.einsum("nij,nj->ni", R, np.asarray(kin.omega, float))
+        self.dw_world = np.einsum("nij,nj->ni", R, np.asarray(kin.alpha, float))
+        self.psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+        self.eta = np.asarray(kin.eta, float).reshape(N, vm.k)
+        self.deta = np.asarray(kin.deta, float).reshape(N, vm.k)
+        self.tool_p = np.asarray(plan.tool_position, float)
+        self.tool_q = np.asarray(plan.tool_quat, float)
+        self.stamp = stamp
+        self.hw = M.Header(stamp=stamp, frame_id=ros.WORLD_FRAME)
+        self.hb = M.Header(stamp=stamp, frame_id=ros.BODY_FRAME)
+
+    def vec(self, x):
+        S = PerSample
+        return self.M.Vector3(x=S(x[:, 0]), y=S(x[:, 1]), z=S(x[:, 2]))
+
+    def rot(self, q):
+        S = PerSample
+        return self.M.Quaternion(x=S(q[:, 0]), y=S(q[:, 1]), z=S(q[:, 2]), w=S(q[:, 3]))
+
+    def pose(self, pos, q):
+        S, M = PerSample, self.M
         return M.Pose(position=M.Point(x=S(pos[:, 0]), y=S(pos[:, 1]), z=S(pos[:, 2])),
-                      orientation=rot(q))
+                      orientation=self.rot(q))
 
-    out = [
+
+def _px4_topics(c: _Columns, timestamp) -> list:
+    """TrajectorySetpoint (NED, float32) and the OffboardControlMode heartbeat."""
+    M, S, f32 = c.M, PerSample, np.float32
+    jerk = np.asarray(c.plan.base_jerk, float)
+    return [
         (ros.TRAJECTORY_SETPOINT, M.TrajectorySetpoint(
-            timestamp=us, position=S(ros.enu_to_ned(p).astype(f32)),
-            velocity=S(ros.enu_to_ned(v).astype(f32)),
-            acceleration=S(ros.enu_to_ned(a).astype(f32)),
-            jerk=S(ros.enu_to_ned(np.asarray(plan.base_jerk, float)).astype(f32)),
-            yaw=S(ros.yaw_enu_to_ned(psi).astype(f32)), yawspeed=S((-w_world[:, 2]).astype(f32)))),
+            timestamp=timestamp, position=S(ros.enu_to_ned(c.p).astype(f32)),
+            velocity=S(ros.enu_to_ned(c.v).astype(f32)),
+            acceleration=S(ros.enu_to_ned(c.a).astype(f32)),
+            jerk=S(ros.enu_to_ned(jerk).astype(f32)),
+            yaw=S(ros.yaw_enu_to_ned(c.psi).astype(f32)),
+            yawspeed=S((-c.w_world[:, 2]).astype(f32)))),
         (ros.OFFBOARD_CONTROL_MODE, M.OffboardControlMode(
-            timestamp=us, position=True, velocity=True, acceleration=True, attitude=False,
+            timestamp=timestamp, position=True, velocity=True, acceleration=True, attitude=False,
             body_rate=False, thrust_and_torque=False, direct_actuator=False)),
-        (ros.BASE_POSE, M.PoseStamped(header=hw, pose=pose(p, quat))),
-        (ros.BASE_TWIST, M.TwistStamped(header=hw, twist=M.Twist(linear=vec(v),
-                                                                  angular=vec(w_world)))),
-        (ros.BASE_ACCEL, M.AccelStamped(header=hw, accel=M.Accel(linear=vec(a),
-                                                                  angular=vec(dw_world)))),
     ]
+
+
+def _state_topics(c: _Columns) -> list:
+    """Base pose, twist and acceleration in world."""
+    M = c.M
+    return [
+        (ros.BASE_POSE, M.PoseStamped(header=c.hw, pose=c.pose(c.p, c.quat))),
+        (ros.BASE_TWIST, M.TwistStamped(header=c.hw, twist=M.Twist(
+            linear=c.vec(c.v), angular=c.vec(c.w_world)))),
+        (ros.BASE_ACCEL, M.AccelStamped(header=c.hw, accel=M.Accel(
+            linear=c.vec(c.a), angular=c.vec(c.dw_world)))),
+    ]
+
+
+def _arm_topics(c: _Columns) -> list:
+    """Joint setpoints and, with feedforward, the wrench and rotor thrusts."""
+    M, S, plan, vm = c.M, PerSample, c.plan, c.vm
+    ff = plan.has_feedforward
+    N = c.eta.shape[0]
     tau_eta = np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k) if ff else None
-    out.append((ros.JOINT_SETPOINT, M.JointState(
-        header=hb, name=list(vm.desc.joint_names), position=S(eta), velocity=S(deta),
-        effort=S(tau_eta) if ff else np.zeros(0, dtype=np.float64))))
+    out = [(ros.JOINT_SETPOINT, M.JointState(
+        header=c.hb, name=list(vm.desc.joint_names), position=S(c.eta), velocity=S(c.deta),
+        effort=S(tau_eta) if ff else np.zeros(0, dtype=np.float64)))]
     if ff:
         rotor = np.asarray(plan.inp.rotor_thrust, float)
         nr = rotor.shape[1]
         out.append((ros.FEEDFORWARD, M.WrenchStamped(
-            header=hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0,
-                                                       z=S(np.asarray(plan.inp.f_t, float))),
-                                       torque=vec(np.asarray(plan.inp.tau_b, float))))))
+            header=c.hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0,
+                                                         z=S(np.asarray(plan.inp.f_t, float))),
+                                         torque=c.vec(np.asarray(plan.inp.tau_b, float))))))
         out.append((ros.ROTOR_THRUST, M.Float64MultiArray(
             layout=M.MultiArrayLayout(
                 dim=[M.MultiArrayDimension(label="rotor", size=nr, stride=nr)], data_offset=0),
             data=S(rotor))))
-    out.append((ros.TOOL_POSE, M.PoseStamped(header=hw, pose=pose(tool_p, tool_q))))
+    return out
+
+
+def _segment_texts(plan: SampledPlan) -> list[str]:
+    """The /amplan/segment JSON of every sample."""
+    t = np.asarray(plan.t, float)
     segs = {s.index: s for s in plan.segments}
     texts = []
-    for i in range(N):
+    for i in range(t.shape[0]):
         s = segs[int(plan.segment[i])]
         texts.append(_dumps({
             "index": int(s.index), "name": s.name, "phase": "move" if plan.moving[i] else "hold",
             "gripper": plan.gripper[i], "segment_gripper": s.gripper, "t": float(t[i]),
             "t_start": float(s.t_start), "t_move_end": float(s.t_move_end),
             "t_end": float(s.t_end)}))
-    out.append((ros.SEGMENT, M.String(data=S(texts))))
+    return texts
+
+
+def _tf(c: _Columns):
+    """world → base_link, then every edge of the chain below base_link."""
+    M = c.M
+    edges = _relative_frames(c.vm, c.eta)
     transforms = [M.TransformStamped(
-        header=hw, child_frame_id=ros.BODY_FRAME,
-        transform=M.Transform(translation=vec(p), rotation=rot(quat)))]
-    for (parent, child, _, pr), q in zip(edges, edge_quats):
+        header=c.hw, child_frame_id=ros.BODY_FRAME,
+        transform=M.Transform(translation=c.vec(c.p), rotation=c.rot(c.quat)))]
+    for parent, child, Rr, pr in edges:
         transforms.append(M.TransformStamped(
-            header=M.Header(stamp=st, frame_id=parent), child_frame_id=child,
-            transform=M.Transform(translation=vec(pr), rotation=rot(q))))
-    out.append((ros.TF, M.TFMessage(transforms=transforms)))
-    return ns, out
+            header=M.Header(stamp=c.stamp, frame_id=parent), child_frame_id=child,
+            transform=M.Transform(translation=c.vec(pr), rotation=c.rot(rotation_to_quat(Rr)))))
+    return M.TFMessage(transforms=transforms)
 
 
 def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, mission,
