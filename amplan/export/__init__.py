@@ -27,9 +27,10 @@ Topics (ros.TOPICS): /fmu/in/trajectory_setpoint (NED), /fmu/in/offboard_control
 /amplan/feedforward (base_link), /amplan/rotor_thrust, /amplan/tool_pose, /amplan/segment (JSON),
 /tf (world → base_link → links → tool), /robot_description (URDF), /amplan/markers.
 """
-from .reader import McapInfo, PlanRecording, SegmentRow, TopicStats, mcap_info, read_mcap
+from .reader import (InconsistentPlanError, McapInfo, PlanRecording, SegmentRow, TopicStats,
+                     mcap_info, read_mcap)
 from .ros import TOPICS, TopicSpec
 from .writer import write_mcap
 
-__all__ = ["write_mcap", "read_mcap", "mcap_info", "PlanRecording", "McapInfo", "SegmentRow",
+__all__ = ["write_mcap", "read_mcap", "mcap_info", "InconsistentPlanError", "PlanRecording", "McapInfo", "SegmentRow",
            "TopicStats", "TOPICS", "TopicSpec"]

@@ -26,6 +26,13 @@ from .mcap_scan import _Scan, _scan_file
 from .mcap_scan import _Fallback, _scan_fast  # noqa: F401 – the tests reach them as reader._…
 
 
+class InconsistentPlanError(ExportError):
+    """A readable plan file whose topics disagree (a missing or extra sample, a header in the
+    wrong frame or at the wrong time). Exit code 1: what PX4 would be sent is not the plan."""
+
+    exit_code = 1
+
+
 @dataclass(frozen=True)
 class TopicStats:
     """One channel: topic, message type, message count, QoS text, transient-local or not."""
@@ -85,7 +92,9 @@ class SegmentRow:
 class PlanRecording:
     """A plan read back from its MCAP file. N samples, k joints, n rotors; world = ENU.
 
-    t (N,) s mission time (stamp_ns − start_time_ns); stamp_ns (N,) int ns.
+    N counts every sample of the file: lead-in, the plan's own samples, tail (phase 'lead_in',
+    'move', 'hold', 'tail'; in_mission marks the plan's). t (N,) s mission time
+    (stamp_ns − mission_start_ns; < 0 in the lead-in); stamp_ns (N,) int ns.
     base_position, base_velocity, base_acceleration (N, 3) in world; base_quat (N, 4) xyzw;
     base_angular_velocity, base_angular_acceleration (N, 3) in world (as written);
     body_rates, body_angular_acceleration (N, 3) in base_link (Rᵀ·world vector).
@@ -95,6 +104,7 @@ class PlanRecording:
     thrust (N,), torque (N, 3) in base_link, rotor_thrust (N, n): None without feedforward.
     tool_position (N, 3), tool_quat (N, 4). segment (N,) int, segment_name/phase/gripper (N,)
     object arrays, moving (N,) bool. metadata: the `amplan` metadata record.
+    px4_offboard: OffboardControlMode's flags as written, name → (N,) bool.
     """
 
     path: str
@@ -138,10 +148,25 @@ class PlanRecording:
     marker_count: int
     mission_yaml: bytes = field(default=b"", repr=False)
     vehicle_yaml: bytes = field(default=b"", repr=False)
+    mission_start_ns: int = 0
+    px4_offboard: dict = field(default_factory=dict, repr=False)
 
     @property
     def n_samples(self) -> int:
         return int(self.t.shape[0])
+
+    @property
+    def in_mission(self) -> np.ndarray:
+        """(N,) bool: the plan's own samples (not the lead-in or the tail)."""
+        return ~np.isin(self.phase, ("lead_in", "tail"))
+
+    @property
+    def lead_in_s(self) -> float:
+        return float(self.metadata.get("lead_in_s", "0"))
+
+    @property
+    def tail_s(self) -> float:
+        return float(self.metadata.get("tail_s", "0"))
 
     @property
     def rate_hz(self) -> float:
@@ -161,7 +186,9 @@ class PlanRecording:
 
     @property
     def duration(self) -> float:
-        return float(self.t[-1] - self.t[0]) if self.t.size else 0.0
+        """The mission's duration (s), lead-in and tail excluded."""
+        t = self.t[self.in_mission]
+        return float(t[-1] - t[0]) if t.size else 0.0
 
 
 # ---------------------------------------------------------------------------------- scanning
@@ -374,7 +401,7 @@ class _PlanFile:
         msgs = [m for _, m in out]
         for i, m in enumerate(msgs):
             if m.header.frame_id != ros.WORLD_FRAME or _stamp(m.header) != log_ns[i]:
-                raise ExportError(name, f"inconsistent plan file: {ros.BASE_POSE} message {i} "
+                raise InconsistentPlanError(name, f"inconsistent plan file: {ros.BASE_POSE} message {i} "
                                         f"header ({m.header.frame_id!r}, {_stamp(m.header)} ns)")
         return log_ns, msgs
 
@@ -382,29 +409,50 @@ class _PlanFile:
         """The decoded messages of a per-sample topic: one logged at each of `log_ns`, each
         stamped with its log time in `frame` (frame None: no header)."""
         name = self.name
-        N = len(log_ns)
         out = self.decoded(topic)
-        if len(out) != N:
-            raise ExportError(name, f"inconsistent plan file: {len(out)} messages on {topic}, "
-                                    f"{N} on {ros.BASE_POSE}")
         lt = np.array([x for x, _ in out], dtype=np.int64)
-        if not np.array_equal(lt, log_ns):
-            i = int(np.argmax(lt != log_ns))
-            raise ExportError(name, f"inconsistent plan file: {topic} message {i} logged at "
-                                    f"{lt[i]} ns, {ros.BASE_POSE} at {log_ns[i]} ns")
+        self.check_samples(topic, lt, log_ns)
         msgs = [m for _, m in out]
         if frame is not None:
             for i, m in enumerate(msgs):
                 if m.header.frame_id != frame or _stamp(m.header) != log_ns[i]:
-                    raise ExportError(name, f"inconsistent plan file: {topic} message {i} has "
+                    raise InconsistentPlanError(
+                        name, f"inconsistent plan file: {topic} message {i} "
+                              f"(t = {self.when(log_ns[i])}) has "
                                             f"header ({m.header.frame_id!r}, "
                                             f"{_stamp(m.header)} ns), expected ({frame!r}, "
                                             f"{log_ns[i]} ns)")
         return msgs
 
+    def when(self, log_ns: int) -> str:
+        """A log time as mission time, e.g. '2.350 s'."""
+        try:
+            start = int(self.md.get("mission_start_ns", self.md.get("start_time_ns", "0")))
+        except ValueError:
+            start = 0
+        return f"{(int(log_ns) - start) / 1e9:.3f} s"
+
+    def check_samples(self, topic: str, lt: np.ndarray, log_ns: np.ndarray) -> None:
+        """`topic` has one message at each sample time of the base pose, and no other: else
+        InconsistentPlanError naming the first time missing on one of the two topics."""
+        if lt.shape == log_ns.shape and np.array_equal(lt, log_ns):
+            return
+        missing = np.setdiff1d(log_ns, lt)
+        extra = np.setdiff1d(lt, log_ns)
+        if missing.size:
+            where = f"{topic} has no message at t = {self.when(missing[0])}"
+        elif extra.size:
+            where = f"{ros.BASE_POSE} has no message at t = {self.when(extra[0])} ({topic} has)"
+        else:
+            i = int(np.argmax(np.sort(lt) != lt)) if lt.shape == log_ns.shape else 0
+            where = f"{topic} messages out of order or repeated (message {i})"
+        raise InconsistentPlanError(self.name, f"inconsistent plan file: {where}; {lt.shape[0]} "
+                                               f"messages on {topic}, {log_ns.shape[0]} on "
+                                               f"{ros.BASE_POSE}")
+
     def segments(self, texts) -> tuple[list, tuple[SegmentRow, ...], int]:
-        """The JSON of each /amplan/segment message (texts), and the segment rows and start
-        time (ns) of the `amplan` metadata record."""
+        """The JSON of each /amplan/segment message (texts), and the segment rows and mission
+        start time (ns) of the `amplan` metadata record."""
         name, md = self.name, self.md
         seg_json = []
         for i, text in enumerate(texts):
@@ -416,11 +464,18 @@ class _PlanFile:
             rows = tuple(SegmentRow(int(d["index"]), d["name"], float(d["t_start"]),
                                     float(d["t_move_end"]), float(d["t_end"]), d.get("gripper"))
                          for d in json.loads(md.get("segments", "[]")))
-            start = int(md.get("start_time_ns", "0"))
+            start = int(md.get("mission_start_ns", md.get("start_time_ns", "0")))
         except (ValueError, KeyError, TypeError) as e:
             msg = f"bad 'amplan' metadata record: {type(e).__name__}: {e}"
             raise ExportError(name, msg) from None
         return seg_json, rows, start
+
+    def start_time_ns(self) -> int:
+        """The file's start time (ns) of the metadata (0 when unreadable: segments() checks)."""
+        try:
+            return int(self.md.get("start_time_ns", "0"))
+        except ValueError:
+            return 0
 
     def attachment(self, what: str) -> bytes:
         """The attachment the metadata names for `what` ('mission', 'vehicle'; default name
@@ -448,15 +503,16 @@ def _read_bulk(path: Path, trace: dict | None = None) -> PlanRecording:
     joints = rows(ros.JOINT_SETPOINT, ros.BODY_FRAME, _JOINTS)
     tool = rows(ros.TOOL_POSE, ros.WORLD_FRAME, _POSE)
     segs = rows(ros.SEGMENT, None, _TEXT)
-    rows(ros.OFFBOARD_CONTROL_MODE, None, ())
+    offboard = rows(ros.OFFBOARD_CONTROL_MODE, None, ())
     N, log_ns, pose = rows.n, rows.log_ns, rows.pose
     joint_names = joints.names0("name")
     k = len(joint_names)
     ff = _feedforward_columns(plan, rows, joints, N, k)
     seg_json, seg_rows, start = plan.segments(segs.strings("data"))
     return PlanRecording(
-        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
-        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
+        path=plan.name, info=plan.info, metadata=dict(plan.md),
+        start_time_ns=plan.start_time_ns(), mission_start_ns=start,
+        stamp_ns=log_ns, t=(log_ns - start) / 1e9, px4_offboard=_flags(offboard),
         **_base_columns(pose.vec("pose.position"), pose.quat("pose.orientation"),
                         twist, accel),
         **_setpoint_columns(sp),
@@ -500,6 +556,21 @@ class _Rows:
                                            and np.array_equal(t.stamp_ns(), log_ns))))
         t = self.plan.bulk(topic, fields, check)
         return t if t is not None else _Objects(self.plan.per_sample(topic, frame, log_ns))
+
+
+_OFFBOARD_FLAGS = ("position", "velocity", "acceleration", "attitude", "body_rate",
+                   "thrust_and_torque", "direct_actuator", "actuator")
+
+
+def _flags(offboard) -> dict[str, np.ndarray]:
+    """OffboardControlMode's bool fields that the file's definition has (v1.14: `actuator`;
+    v1.15 and later: `thrust_and_torque`, `direct_actuator`), name → (N,) bool."""
+    if isinstance(offboard, _Table):
+        return {f: offboard.col(f).astype(bool) for f in _OFFBOARD_FLAGS
+                if f in offboard.lay.num and offboard.lay.num[f][2] is None}
+    msgs = offboard.msgs
+    return {f: np.array([bool(getattr(m, f)) for m in msgs], dtype=bool)
+            for f in _OFFBOARD_FLAGS if msgs and hasattr(msgs[0], f)}
 
 
 def _base_columns(base_p, base_q, twist, accel) -> dict:
@@ -577,7 +648,7 @@ def _read_generic(path) -> PlanRecording:
     joints = per_sample(ros.JOINT_SETPOINT, ros.BODY_FRAME)
     tool = per_sample(ros.TOOL_POSE, ros.WORLD_FRAME)
     segs = per_sample(ros.SEGMENT, None)
-    per_sample(ros.OFFBOARD_CONTROL_MODE, None)
+    offboard = _Objects(per_sample(ros.OFFBOARD_CONTROL_MODE, None))
 
     base_p = np.array([_xyz(m.pose.position) for m in poses])
     base_q = np.array([_xyz(m.pose.orientation) + [m.pose.orientation.w] for m in poses])
@@ -603,8 +674,9 @@ def _read_generic(path) -> PlanRecording:
     urdf_msgs = plan.decoded(ros.ROBOT_DESCRIPTION)
     markers = plan.decoded(ros.MARKERS)
     return PlanRecording(
-        path=plan.name, info=plan.info, metadata=dict(plan.md), start_time_ns=start,
-        stamp_ns=log_ns, t=(log_ns - start) / 1e9,
+        path=plan.name, info=plan.info, metadata=dict(plan.md),
+        start_time_ns=plan.start_time_ns(), mission_start_ns=start,
+        stamp_ns=log_ns, t=(log_ns - start) / 1e9, px4_offboard=_flags(offboard),
         base_position=base_p, base_quat=base_q,
         base_velocity=np.array([_xyz(m.twist.linear) for m in twist]),
         base_angular_velocity=w_world,

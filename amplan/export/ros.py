@@ -1,12 +1,16 @@
 """ROS 2 side of the MCAP contract: topics, message types and definitions, QoS, frame maps.
 
-Message types come from rosbags' ROS 2 Humble typestore (the standard interfaces) plus the
-PX4 types read from the upstream .msg files kept in `msg/px4_msgs/` (package data). Schema
-texts are written in the layout rosbag2 and mcap-ros2-support use: the main definition, then
-for each dependency a line of 80 '=', `MSG: pkg/Type` and its text.
+Message definitions are the upstream .msg files shipped in `msg/` (see msg/SOURCES.txt: ROS 2
+Jazzy's common_interfaces, geometry2 and rcl_interfaces; px4_msgs of the PX4 release chosen),
+comments and default values intact. Schema texts are built from them as rosbag2 (Jazzy,
+rosbag2_cpp's LocalMessageDefinitionSource) builds them: the main file, then each dependency
+not yet written, depth-first, in sorted order, each after a blank line, a line of 80 '=' and
+`MSG: pkg/Type`. Messages are serialized with rosbags' ROS 2 Jazzy typestore plus the px4_msgs
+types read from the shipped files (the same layouts as the texts; tests check it).
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -15,12 +19,14 @@ import numpy as np
 
 from ..rotations import wrap_pi
 
-ROS_DISTRO = "humble"
+ROS_DISTRO = "jazzy"
+MSG_DIR = "ros2-jazzy"          # msg/<MSG_DIR>/<package>/<Type>.msg
 WORLD_FRAME = "world"
 BODY_FRAME = "base_link"
 PX4_PACKAGE = "px4_msgs"
 
-# rmw enum values as rosbag2 (metadata version ≤ 8, i.e. Humble) writes them as integers
+# rmw enum values as rosbag2 up to metadata version 8 writes them, as integers: Humble's reader
+# needs them so, and Jazzy's (rosbag2_storage qos.cpp) recognizes the integer form by itself
 HISTORY_UNKNOWN = 3          # what rosbag2 records for a publisher (history is not advertised)
 RELIABILITY_RELIABLE = 1
 DURABILITY_TRANSIENT_LOCAL = 1
@@ -99,35 +105,74 @@ def topics_for(has_feedforward: bool) -> tuple[TopicSpec, ...]:
     return tuple(t for t in TOPICS if has_feedforward or not t.feedforward)
 
 
-def px4_msg_text(msgtype: str) -> str:
+def px4_release(px4: str) -> str:
+    """'v1.16' → 'release-1.16', the folder of that release's px4_msgs texts."""
+    return "release-" + px4.removeprefix("v")
+
+
+def msg_text(msgtype: str, px4: str = "v1.16") -> str:
+    """Upstream .msg text of a type, e.g. 'px4_msgs/msg/TrajectorySetpoint' (of PX4 `px4`) or
+    'geometry_msgs/Pose' (of ROS 2 Jazzy)."""
+    m = _TYPENAME.match(msgtype)
+    if m is None:
+        raise ValueError(f"not a message type name: {msgtype!r}")
+    pkg, name = m.group(1), m.group(2)
+    folder = (PX4_PACKAGE, px4_release(px4)) if pkg == PX4_PACKAGE else (MSG_DIR, pkg)
+    return (resources.files("amplan.export").joinpath("msg", *folder, f"{name}.msg")
+            .read_text("utf-8"))
+
+
+def px4_msg_text(msgtype: str, px4: str = "v1.16") -> str:
     """Upstream .msg text of a px4_msgs type, e.g. 'px4_msgs/msg/TrajectorySetpoint'."""
-    pkg, _, name = msgtype.split("/")
-    return (resources.files("amplan.export") / "msg" / pkg / f"{name}.msg").read_text("utf-8")
+    return msg_text(msgtype, px4)
 
 
-@lru_cache(maxsize=1)
-def typestore():
-    """rosbags typestore: ROS 2 Humble interfaces + the px4_msgs types of msg/px4_msgs/."""
+# rosbag2_cpp local_message_definition_source.cpp: PACKAGE_TYPENAME_REGEX, MSG_FIELD_TYPE_REGEX
+_TYPENAME = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/|srv/)?([a-zA-Z0-9_]+)$")
+_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+               "int32", "uint32", "int64", "uint64", "string"}
+
+
+def _dependencies(text: str, package: str) -> list[str]:
+    """The message types a .msg text uses, as rosbag2 finds them (sorted, like its std::set)."""
+    deps = set()
+    for m in _FIELD_TYPE.finditer(text):
+        t = m.group(1)
+        if t not in _PRIMITIVES:
+            deps.add(t if "/" in t else f"{package}/{t}")
+    return sorted(deps)
+
+
+@lru_cache(maxsize=4)
+def typestore(px4: str = "v1.16"):
+    """rosbags typestore: ROS 2 Jazzy interfaces + the px4_msgs types of PX4 release `px4`."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    store = get_typestore(Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS2_JAZZY)
     for t in PX4_TYPES:
-        store.register(get_types_from_msg(px4_msg_text(t), t))
+        store.register(get_types_from_msg(px4_msg_text(t, px4), t))
     return store
 
 
 @lru_cache(maxsize=None)
-def message_definition(msgtype: str) -> str:
-    """ros2msg schema text with dependencies (see the module docstring).
+def message_definition(msgtype: str, px4: str = "v1.16") -> str:
+    """ros2msg schema text with dependencies, built as rosbag2 builds it (module docstring)."""
+    seen: set[str] = set()
+    delimiter = "=" * 80 + "\n"
 
-    px4_msgs types have no dependencies: their text is the upstream file verbatim. Standard
-    types are generated from the typestore (field list and constants of the upstream .msg,
-    comments and default values dropped), dependencies depth-first in first-use order.
-    """
-    if msgtype.startswith(PX4_PACKAGE + "/"):
-        return px4_msg_text(msgtype)
-    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
-    return text
+    def full(name: str, depth: int) -> str:
+        if depth <= 0:
+            raise ValueError(f"definition of {msgtype} nests too deep")
+        text = msg_text(name, px4)
+        out = [text]
+        for dep in _dependencies(text, _TYPENAME.match(name).group(1)):
+            if dep not in seen:
+                seen.add(dep)
+                out.append(f"\n{delimiter}MSG: {dep}\n" + full(dep, depth - 1))
+        return "".join(out)
+
+    return full(msgtype, 50)
 
 
 # ---------------------------------------------------------------------------------- frames

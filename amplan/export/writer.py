@@ -18,13 +18,16 @@ from .. import __version__
 from ..atomic import atomic_path, check_interrupt
 from ..errors import AmplanError, ExportError
 from ..rotations import quat_multiply, rotation_to_quat
+from ..mission.types import MAX_FRAME_S, PX4_TIMESTAMPS, PX4_VERSIONS, ExportOptions
 from ..plan.types import SampledPlan
 from . import ros
 from .cdr_encode import PerSample, encode_rows, take
+from .framing import Framing, frame_plan
+from .rosbag2 import rosbag2_metadata
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"   # 2: lead-in and tail, mission_start_ns, PX4 timestamp 0, Jazzy texts
 CHUNK_SIZE = 768 * 1024  # bytes: the MCAP C++ writer's default, which rosbag2 uses
 COMPRESSION = "none"     # chunks uncompressed (rosbag2's default; bytes independent of zstd builds)
 MISSION_ATTACHMENT = "mission.yaml"
@@ -36,7 +39,8 @@ FRAME_CONVENTIONS = {
     "quaternion_order": "x,y,z,w",
     "px4_frames": "NED world, FRD body: (x,y,z)_ned = (y,x,-z)_enu; yaw_ned = pi/2 - psi "
                   "wrapped to (-pi, pi]; yawspeed_ned = -(R*omega_b)_z",
-    "px4_timestamp": "microseconds, = header stamp / 1000 (mission start time + t)",
+    "px4_timestamp_zero": "0: PX4 stamps each message when it arrives (uxrce_dds_client)",
+    "px4_timestamp_stamp": "microseconds = header stamp / 1000 (start time + file time)",
     "twist_accel_frame": "world (angular = R*omega_b, R*alpha_b)",
     "wrench_frame": "base_link (force.z = total thrust, torque = body torque)",
 }
@@ -50,18 +54,22 @@ def _library() -> str:
 
 # ---------------------------------------------------------------------------------- validation
 
-def _validate(plan: SampledPlan, vm, path: Path, start_time_ns) -> None:
+def _validate(plan: SampledPlan, vm, path: Path, start_time_ns,
+              options: ExportOptions | None = None) -> None:
     """Collect every problem of the plan; raise one ExportError listing them (nothing written)."""
     problems: list[str] = []
+    _check_options(options or ExportOptions(), problems)
     t = np.asarray(plan.t)
     if not isinstance(start_time_ns, (int, np.integer)) or isinstance(start_time_ns, bool) \
             or start_time_ns < 0:
         problems.append(f"start_time_ns: expected an integer ≥ 0 (ns), found {start_time_ns!r}")
     elif t.size and np.isfinite(t[-1]) and \
-            int(start_time_ns) + int(round(float(t[-1]) * 1e9)) > ros.MAX_STAMP_NS:
-        problems.append(f"start_time_ns: expected a start time + plan duration within ROS time "
-                        f"(≤ {ros.MAX_STAMP_NS} ns, int32 seconds), found {int(start_time_ns)} ns "
-                        f"+ {float(t[-1]):.4g} s")
+            int(start_time_ns) + int(round((float(t[-1]) + _frame_s(options, plan.rate_hz)) * 1e9)) \
+            > ros.MAX_STAMP_NS:
+        problems.append(f"start_time_ns: expected a start time + plan duration (with its lead-in "
+                        f"and tail) within ROS time (≤ {ros.MAX_STAMP_NS} ns, int32 seconds), "
+                        f"found {int(start_time_ns)} ns + "
+                        f"{float(t[-1]) + _frame_s(options, plan.rate_hz):.4g} s")
     rate = plan.rate_hz
     if not (isinstance(rate, (int, float, np.number)) and np.isfinite(rate) and rate > 0):
         problems.append(f"rate_hz: expected a finite rate > 0 Hz, found {rate!r}")
@@ -184,8 +192,8 @@ def _summary(plan: SampledPlan, problems: list[str]) -> str:
 
 # ---------------------------------------------------------------------------------- messages
 
-def _types() -> SimpleNamespace:
-    T = ros.typestore().types
+def _types(px4: str = "v1.16") -> SimpleNamespace:
+    T = ros.typestore(px4).types
     names = {
         "Time": "builtin_interfaces/msg/Time", "Duration": "builtin_interfaces/msg/Duration",
         "Header": "std_msgs/msg/Header", "String": "std_msgs/msg/String",
@@ -324,8 +332,11 @@ def _texts(plan: SampledPlan, vm, mission) -> dict:
     }
 
 
-def plan_metadata(plan: SampledPlan, vm, start_time_ns: int, mission=None) -> dict[str, str]:
+def plan_metadata(plan: SampledPlan, vm, start_time_ns: int, mission=None,
+                  options: ExportOptions | None = None) -> dict[str, str]:
     """The `amplan` MCAP metadata record (all values strings; JSON for structured ones)."""
+    opts = _options(options, mission)
+    fr = frame_plan(plan, opts.lead_in_s, opts.tail_s)
     tx = _texts(plan, vm, mission)
     t = np.asarray(plan.t, float)
     md = {
@@ -341,8 +352,22 @@ def plan_metadata(plan: SampledPlan, vm, start_time_ns: int, mission=None) -> di
         "has_feedforward": "true" if plan.has_feedforward else "false",
         "rate_hz": repr(float(plan.rate_hz)),
         "start_time_ns": str(int(start_time_ns)),
-        "n_samples": str(t.shape[0]),
+        "mission_start_ns": str(int(start_time_ns) + fr.offset_ns),
+        "mission_start_s": repr(fr.offset_ns / 1e9),
+        "lead_in_s": repr(fr.lead_in_s),
+        "tail_s": repr(fr.tail_s),
+        "mission_end_s": repr(fr.t_end),
+        "n_samples": str(fr.n),
+        "n_mission_samples": str(t.shape[0]),
         "duration_s": repr(float(t[-1] - t[0])),
+        "file_duration_s": repr(float(fr.t[-1] - fr.t[0])),
+        "times": "header stamp = log time = start_time_ns + mission_start_s + t; t = mission "
+                 "time (summary.json), < 0 in the lead-in; phase lead_in/tail on /amplan/segment",
+        "px4_version": opts.px4,
+        "px4_msgs": _px4_source(opts.px4),
+        "px4_supported": "v1.14 (px4: v1.14), v1.15 (px4: v1.15), v1.16, v1.17, v1.18 and "
+                         "main (px4: v1.16, the default); not v1.13 (other layouts and topics)",
+        "px4_timestamp": opts.px4_timestamp,
         "joint_names": _dumps(list(vm.desc.joint_names)),
         "link_names": _dumps(list(vm.link_names)),
         "rotor_count": str(len(vm.desc.rotors)),
@@ -357,41 +382,91 @@ def plan_metadata(plan: SampledPlan, vm, start_time_ns: int, mission=None) -> di
     return md
 
 
-def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0,
-                  mission=None) -> Iterator[tuple[str, int, object]]:
+def _px4_source(px4: str) -> str:
+    """'PX4/px4_msgs release/1.16 392e831c…' of the shipped texts (msg/SOURCES.txt)."""
+    from importlib import resources
+
+    text = (resources.files("amplan.export") / "msg" / "SOURCES.txt").read_text("utf-8")
+    rel = ros.px4_release(px4)
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 5 and parts[0].startswith(f"px4_msgs/{rel}/"):
+            return f"{parts[1]} {parts[2]} {parts[3]}"
+    return ""
+
+
+def _options(options: ExportOptions | None, mission) -> ExportOptions:
+    """The options given, else the mission's `export:` section, else the defaults."""
+    if options is not None:
+        return options
+    return getattr(mission, "export", None) or ExportOptions()
+
+
+def _frame_s(opts, rate) -> float:
+    """The longest the lead-in and the tail add to the plan (s): both, plus a setpoint period
+    of rounding each (0 when the options or the rate are not valid: their checks say so)."""
+    try:
+        extra = float(opts.lead_in_s) + float(opts.tail_s) + 2.0 / float(rate)
+    except (TypeError, ValueError, AttributeError, ZeroDivisionError):
+        return 0.0
+    return extra if np.isfinite(extra) and extra >= 0 else 0.0
+
+
+def _check_options(opts, problems: list[str]) -> None:
+    for name in ("lead_in_s", "tail_s"):
+        v = getattr(opts, name, None)
+        if not (isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
+                and np.isfinite(v) and 0 <= v <= MAX_FRAME_S):
+            problems.append(f"options.{name}: expected a time in [0, {MAX_FRAME_S:g}] s, "
+                            f"found {v!r}")
+    if getattr(opts, "px4", None) not in PX4_VERSIONS:
+        problems.append(f"options.px4: expected one of {list(PX4_VERSIONS)}, "
+                        f"found {getattr(opts, 'px4', None)!r}")
+    if getattr(opts, "px4_timestamp", None) not in PX4_TIMESTAMPS:
+        problems.append(f"options.px4_timestamp: expected one of {list(PX4_TIMESTAMPS)}, "
+                        f"found {getattr(opts, 'px4_timestamp', None)!r}")
+
+
+def iter_messages(plan: SampledPlan, vm, start_time_ns: int = 0, mission=None,
+                  options: ExportOptions | None = None) -> Iterator[tuple[str, int, object]]:
     """(topic, time ns, rosbags message object) in log-time order: the latched topics at the
     start time, then every per-sample topic for each sample."""
-    yield from _latched(plan, vm, start_time_ns, mission)
-    ns, topics = _per_sample(plan, vm, start_time_ns)
+    opts = _options(options, mission)
+    yield from _latched(plan, vm, start_time_ns, mission, opts.px4)
+    ns, topics = _per_sample(plan, vm, start_time_ns, opts)
     for i in range(ns.shape[0]):
         n = int(ns[i])
         for topic, obj in topics:
             yield topic, n, take(obj, i)
 
 
-def _latched(plan: SampledPlan, vm, start_time_ns: int, mission):
+def _latched(plan: SampledPlan, vm, start_time_ns: int, mission, px4: str = "v1.16"):
     from ..vehicle.urdf import vehicle_urdf
 
-    M = _types()
-    t0 = int(start_time_ns)  # the latched topics, once, at the mission start
+    M = _types(px4)
+    t0 = int(start_time_ns)  # the latched topics, once, with the file's first message
     stamp = M.Time(sec=t0 // 1_000_000_000, nanosec=t0 % 1_000_000_000)
     return [(ros.ROBOT_DESCRIPTION, t0, M.String(data=vehicle_urdf(vm.desc))),
             (ros.MARKERS, t0, _markers(M, plan, mission, stamp))]
 
 
-def _per_sample(plan: SampledPlan, vm, start_time_ns: int):
-    """The sample times (ns, (N,) int64) and, in the order each sample writes them, every
-    per-sample topic as one message whose per-sample fields are PerSample columns
-    (cdr_encode.take(message, i) is sample i's message)."""
-    M = _types()
-    t = np.asarray(plan.t, float)
-    ns = int(start_time_ns) + np.rint(t * 1e9).astype(np.int64)
+def _per_sample(plan: SampledPlan, vm, start_time_ns: int,
+                options: ExportOptions | None = None):
+    """The sample times (ns, (M,) int64: lead-in, plan, tail, see framing.py) and, in the order
+    each sample writes them, every per-sample topic as one message whose per-sample fields are
+    PerSample columns (cdr_encode.take(message, i) is sample i's message)."""
+    opts = options or ExportOptions()
+    M = _types(opts.px4)
+    fr = frame_plan(plan, opts.lead_in_s, opts.tail_s)
+    ns = fr.stamps_ns(start_time_ns)
     S = PerSample
     st = M.Time(sec=S(ns // 1_000_000_000), nanosec=S(ns % 1_000_000_000))
-    c = _Columns(M, plan, vm, st)
-    out = [*_px4_topics(c, S(ns // 1000)), *_state_topics(c), *_arm_topics(c),
+    c = _Columns(M, plan, vm, st, fr)
+    stamp_us = ns // 1000 if opts.px4_timestamp == "stamp" else np.zeros_like(ns)
+    out = [*_px4_topics(c, S(stamp_us.astype(np.uint64)), opts.px4), *_state_topics(c),
+           *_arm_topics(c),
            (ros.TOOL_POSE, M.PoseStamped(header=c.hw, pose=c.pose(c.tool_p, c.tool_q))),
-           (ros.SEGMENT, M.String(data=S(_segment_texts(plan)))),
+           (ros.SEGMENT, M.String(data=S(_segment_texts(plan, fr)))),
            (ros.TF, _tf(c))]
     return ns, out
 
@@ -400,20 +475,22 @@ class _Columns:
     """The per-sample arrays of a plan the topics are made of, and message builders over them
     (world vectors in ENU; headers in world and base_link)."""
 
-    def __init__(self, M, plan: SampledPlan, vm, stamp):
-        self.M, self.plan, self.vm = M, plan, vm
+    def __init__(self, M, plan: SampledPlan, vm, stamp, fr: Framing):
+        self.M, self.plan, self.vm, self.fr = M, plan, vm, fr
         N = np.asarray(plan.t).shape[0]
         kin = plan.kin
-        self.R = R = np.asarray(kin.R, float)
-        self.p, self.quat = np.asarray(kin.p, float), np.asarray(kin.quat, float)
-        self.v, self.a = np.asarray(kin.v, float), np.asarray(kin.a, float)
-        self.w_world = np.einsum("nij,nj->ni", R, np.asarray(kin.omega, float))
-        self.dw_world = np.einsum("nij,nj->ni", R, np.asarray(kin.alpha, float))
+        hold, rest = fr.hold, fr.rest   # lead-in and tail: the end poses, at rest
+        self.R = R = hold(np.asarray(kin.R, float))
+        self.p, self.quat = hold(np.asarray(kin.p, float)), hold(np.asarray(kin.quat, float))
+        self.v, self.a = rest(kin.v), rest(kin.a)
+        self.w_world = np.einsum("nij,nj->ni", R, rest(kin.omega))
+        self.dw_world = np.einsum("nij,nj->ni", R, rest(kin.alpha))
+        self.jerk = rest(plan.base_jerk)
         self.psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-        self.eta = np.asarray(kin.eta, float).reshape(N, vm.k)
-        self.deta = np.asarray(kin.deta, float).reshape(N, vm.k)
-        self.tool_p = np.asarray(plan.tool_position, float)
-        self.tool_q = np.asarray(plan.tool_quat, float)
+        self.eta = hold(np.asarray(kin.eta, float).reshape(N, vm.k))
+        self.deta = rest(np.asarray(kin.deta, float).reshape(N, vm.k))
+        self.tool_p = hold(np.asarray(plan.tool_position, float))
+        self.tool_q = hold(np.asarray(plan.tool_quat, float))
         self.stamp = stamp
         self.hw = M.Header(stamp=stamp, frame_id=ros.WORLD_FRAME)
         self.hb = M.Header(stamp=stamp, frame_id=ros.BODY_FRAME)
@@ -432,10 +509,14 @@ class _Columns:
                       orientation=self.rot(q))
 
 
-def _px4_topics(c: _Columns, timestamp) -> list:
-    """TrajectorySetpoint (NED, float32) and the OffboardControlMode heartbeat."""
+def _px4_topics(c: _Columns, timestamp, px4: str) -> list:
+    """TrajectorySetpoint (NED, float32) and the OffboardControlMode heartbeat (position,
+    velocity and acceleration control) in the layout of PX4 release `px4`."""
     M, S, f32 = c.M, PerSample, np.float32
-    jerk = np.asarray(c.plan.base_jerk, float)
+    jerk = c.jerk
+    # v1.14: one `actuator` flag; v1.15 and later: thrust_and_torque, direct_actuator
+    off = dict(actuator=False) if px4 == "v1.14" else \
+        dict(thrust_and_torque=False, direct_actuator=False)
     return [
         (ros.TRAJECTORY_SETPOINT, M.TrajectorySetpoint(
             timestamp=timestamp, position=S(ros.enu_to_ned(c.p).astype(f32)),
@@ -446,7 +527,7 @@ def _px4_topics(c: _Columns, timestamp) -> list:
             yawspeed=S((-c.w_world[:, 2]).astype(f32)))),
         (ros.OFFBOARD_CONTROL_MODE, M.OffboardControlMode(
             timestamp=timestamp, position=True, velocity=True, acceleration=True, attitude=False,
-            body_rate=False, thrust_and_torque=False, direct_actuator=False)),
+            body_rate=False, **off)),
     ]
 
 
@@ -464,20 +545,20 @@ def _state_topics(c: _Columns) -> list:
 
 def _arm_topics(c: _Columns) -> list:
     """Joint setpoints and, with feedforward, the wrench and rotor thrusts."""
-    M, S, plan, vm = c.M, PerSample, c.plan, c.vm
+    M, S, plan, vm, hold = c.M, PerSample, c.plan, c.vm, c.fr.hold
     ff = plan.has_feedforward
-    N = c.eta.shape[0]
-    tau_eta = np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k) if ff else None
+    N = np.asarray(plan.t).shape[0]
+    tau_eta = hold(np.asarray(plan.inp.tau_eta, float).reshape(N, vm.k)) if ff else None
     out = [(ros.JOINT_SETPOINT, M.JointState(
         header=c.hb, name=list(vm.desc.joint_names), position=S(c.eta), velocity=S(c.deta),
         effort=S(tau_eta) if ff else np.zeros(0, dtype=np.float64)))]
     if ff:
-        rotor = np.asarray(plan.inp.rotor_thrust, float)
+        rotor = hold(np.asarray(plan.inp.rotor_thrust, float))
         nr = rotor.shape[1]
         out.append((ros.FEEDFORWARD, M.WrenchStamped(
             header=c.hb, wrench=M.Wrench(force=M.Vector3(x=0.0, y=0.0,
-                                                         z=S(np.asarray(plan.inp.f_t, float))),
-                                         torque=c.vec(np.asarray(plan.inp.tau_b, float))))))
+                                                         z=S(hold(np.asarray(plan.inp.f_t, float)))),
+                                         torque=c.vec(hold(np.asarray(plan.inp.tau_b, float)))))))
         out.append((ros.ROTOR_THRUST, M.Float64MultiArray(
             layout=M.MultiArrayLayout(
                 dim=[M.MultiArrayDimension(label="rotor", size=nr, stride=nr)], data_offset=0),
@@ -485,16 +566,17 @@ def _arm_topics(c: _Columns) -> list:
     return out
 
 
-def _segment_texts(plan: SampledPlan) -> list[str]:
-    """The /amplan/segment JSON of every sample."""
-    t = np.asarray(plan.t, float)
+def _segment_texts(plan: SampledPlan, fr: Framing) -> list[str]:
+    """The /amplan/segment JSON of every sample (lead-in: the first segment's, tail: the last's,
+    with phase 'lead_in' / 'tail'; t mission time)."""
     segs = {s.index: s for s in plan.segments}
     texts = []
-    for i in range(t.shape[0]):
-        s = segs[int(plan.segment[i])]
+    for i in range(fr.n):
+        j = int(fr.index[i])
+        s = segs[int(plan.segment[j])]
         texts.append(_dumps({
-            "index": int(s.index), "name": s.name, "phase": "move" if plan.moving[i] else "hold",
-            "gripper": plan.gripper[i], "segment_gripper": s.gripper, "t": float(t[i]),
+            "index": int(s.index), "name": s.name, "phase": fr.phase[i],
+            "gripper": plan.gripper[j], "segment_gripper": s.gripper, "t": float(fr.t[i]),
             "t_start": float(s.t_start), "t_move_end": float(s.t_move_end),
             "t_end": float(s.t_end)}))
     return texts
@@ -515,35 +597,27 @@ def _tf(c: _Columns):
 
 
 def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, mission,
-                  bulk: bool = True) -> dict:
+                  bulk: bool = True, options: ExportOptions | None = None,
+                  file_name: str = "plan.mcap") -> dict:
     """The MCAP records. bulk: per-sample topics serialized all at once where they can be
     (cdr_encode.encode_rows); False: message by message with rosbags (the reference; the same
-    bytes)."""
+    bytes). file_name: the file's name, for rosbag2's metadata record."""
     from mcap.writer import CompressionType, Writer
 
-    store = ros.typestore()
-    topics = ros.topics_for(plan.has_feedforward)
+    opts = _options(options, mission)
+    store = ros.typestore(opts.px4)
     w = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE,
                enable_crcs=True, enable_data_crcs=True)
     w.start(profile="ros2", library=_library())
-    schema_ids: dict[str, int] = {}
-    channel_ids: dict[str, int] = {}
-    for spec in topics:
-        if spec.msgtype not in schema_ids:
-            schema_ids[spec.msgtype] = w.register_schema(
-                spec.msgtype, "ros2msg", ros.message_definition(spec.msgtype).encode("utf-8"))
-        channel_ids[spec.name] = w.register_channel(
-            spec.name, "cdr", schema_ids[spec.msgtype], {"offered_qos_profiles": spec.qos})
+    topics = ros.topics_for(plan.has_feedforward)
+    channel_ids = _register(w, topics, opts.px4)
     tx = _texts(plan, vm, mission)
     start = int(start_time_ns)
     if tx["mission_text"]:
         w.add_attachment(start, start, MISSION_ATTACHMENT, YAML_MEDIA_TYPE, tx["mission_text"])
     if tx["vehicle_text"]:
         w.add_attachment(start, start, VEHICLE_ATTACHMENT, YAML_MEDIA_TYPE, tx["vehicle_text"])
-    w.add_metadata("amplan", plan_metadata(plan, vm, start, mission))
-    # rosbag2's MCAP plugin reads channel QoS with the metadata version of this record: one
-    # without `serialized_metadata` means a pre-Jazzy (≤ 8) bag, whose QoS enums are integers.
-    w.add_metadata("rosbag2", {"ROS_DISTRO": ros.ROS_DISTRO})
+    w.add_metadata("amplan", plan_metadata(plan, vm, start, mission, opts))
     seq = {name: 0 for name in channel_ids}
     counts = dict(seq)
 
@@ -553,15 +627,15 @@ def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, m
         seq[topic] += 1
         counts[topic] += 1
 
-    for topic, n, msg in _latched(plan, vm, start, mission):
+    for topic, n, msg in _latched(plan, vm, start, mission, opts.px4):
         add(topic, n, bytes(store.serialize_cdr(msg, ros.TOPIC_BY_NAME[topic].msgtype)))
-    ns, per = _per_sample(plan, vm, start)
+    ns, per = _per_sample(plan, vm, start, opts)
     N = ns.shape[0]
     # per topic: (topic, message, its type, all rows serialized at once or None)
     plan_rows = []
     for topic, obj in per:
         msgtype = ros.TOPIC_BY_NAME[topic].msgtype
-        rows = encode_rows(store, msgtype, ros.message_definition(msgtype), obj, N) \
+        rows = encode_rows(store, msgtype, ros.message_definition(msgtype, opts.px4), obj, N) \
             if bulk else None
         plan_rows.append((topic, obj, msgtype, rows))
     for i in range(N):
@@ -570,25 +644,45 @@ def _write_stream(stream: BinaryIO, plan: SampledPlan, vm, start_time_ns: int, m
         for topic, obj, msgtype, rows in plan_rows:
             add(topic, n, rows[i].tobytes() if rows is not None else
                 bytes(store.serialize_cdr(take(obj, i), msgtype)))
+    # as rosbag2 does when it closes a bag: the bag's metadata, counts included (rosbag2.py)
+    w.add_metadata("rosbag2", rosbag2_metadata(
+        [(t.name, t.msgtype, t.latched, counts[t.name]) for t in topics], start, int(ns[-1]),
+        file_name, ros.ROS_DISTRO))
     w.finish()
     return counts
 
 
+def _register(w, topics, px4: str) -> dict[str, int]:
+    """Schemas (one per type, rosbag2's full text) and channels (rosbag2's QoS metadata)."""
+    schema_ids: dict[str, int] = {}
+    channel_ids: dict[str, int] = {}
+    for spec in topics:
+        if spec.msgtype not in schema_ids:
+            schema_ids[spec.msgtype] = w.register_schema(
+                spec.msgtype, "ros2msg", ros.message_definition(spec.msgtype, px4).encode("utf-8"))
+        channel_ids[spec.name] = w.register_channel(
+            spec.name, "cdr", schema_ids[spec.msgtype], {"offered_qos_profiles": spec.qos})
+    return channel_ids
+
+
 def write_mcap(plan: SampledPlan, vehicle_model, path, start_time_ns: int = 0,
-               mission=None) -> Path:
+               mission=None, options: ExportOptions | None = None) -> Path:
     """Write `plan` to `path` (atomically) as an MCAP file of ROS 2 messages; returns the path.
 
     vehicle_model: the VehicleModel the plan was made with (joint/link names, TF, URDF).
-    start_time_ns: mission start time (ns since an epoch the user chooses; default 0): every
-    log/publish time and header stamp is start_time_ns + round(t·1e9); PX4 timestamps are
-    that time in µs. mission: optional Mission (adds the mission-wide corridor marker and
-    fills mission text/sha256 the plan lacks).
+    start_time_ns: time of the file's first message (ns since an epoch the user chooses;
+    default 0); the mission starts the lead-in later (framing.py): every log/publish time and
+    header stamp is start_time_ns + lead-in + round(t·1e9), t mission time. mission: optional
+    Mission (adds the mission-wide corridor marker, fills mission text/sha256 the plan lacks,
+    and gives the export options when `options` is None). options: lead-in, tail, PX4 release
+    and PX4 timestamp (ExportOptions; default: the mission's, else ExportOptions()).
 
     Raises ExportError (nothing written, no temporary file left) if the plan has NaN/inf,
-    inconsistent shapes or segments, or if serialization or I/O fails.
+    inconsistent shapes or segments, bad options, or if serialization or I/O fails.
     """
     path = Path(path)
-    _validate(plan, vehicle_model, path, start_time_ns)
+    opts = _options(options, mission)
+    _validate(plan, vehicle_model, path, start_time_ns, opts)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -597,7 +691,8 @@ def write_mcap(plan: SampledPlan, vehicle_model, path, start_time_ns: int = 0,
         # atomic_path: temporary file, fsync, rename, folder fsync; SIGINT/SIGTERM while the
         # temporary file exists stop the write at the next message and remove it (amplan.atomic)
         with atomic_path(path) as tmp, open(tmp, "wb") as f:
-            counts = _write_stream(f, plan, vehicle_model, int(start_time_ns), mission)
+            counts = _write_stream(f, plan, vehicle_model, int(start_time_ns), mission,
+                                   options=opts, file_name=path.name)
     except BaseException as e:
         if isinstance(e, AmplanError) or not isinstance(e, Exception):
             raise

@@ -40,6 +40,12 @@ quaternions in ROS order (x, y, z, w), Euler angles ZYX: R = Rz(yaw)·Ry(pitch)�
       base_rms_m: 0.05               # default 0.05, ≤ base_max_m
       base_max_m: 0.15               # default 0.15
       final_tool_error_m: 0.05       # default 0.05
+    export:                          # optional; how plan.mcap frames the mission for PX4
+      lead_in_s: 3.0                 # hover at the start pose with the offboard heartbeat before
+                                     # the mission (time to switch to Offboard), s in [0, 3600]
+      tail_s: 3.0                    # hold at the final pose after the mission, s in [0, 3600]
+      px4: v1.16                     # v1.14 | v1.15 | v1.16 (also v1.17, v1.18, main): px4_msgs layout
+      px4_timestamp: zero            # zero (PX4 stamps on arrival) | stamp (header stamp in µs)
     waypoints:                       # required, at least 1; visited in order
       - name: north_face             # required, unique within the mission
         position: [x, y, z]          # required: tool position in E (m)
@@ -96,19 +102,22 @@ from ..schema import Checker
 from ..vehicle.loader import load_vehicle
 from ..vehicle.types import VehicleDescription
 from ..yamlio import Doc, Path_, describe, describe_document, fmt_path, load_yaml
-from .types import Box, Limits, Mission, PlannerOptions, StartState, VerifyOptions, Waypoint
+from .types import (MAX_FRAME_S, PX4_TIMESTAMPS, PX4_VERSIONS, Box, ExportOptions, Limits,
+                    Mission, PlannerOptions, StartState, VerifyOptions, Waypoint)
 
 log = logging.getLogger(__name__)
 
 __all__ = ["load_missions", "parse_missions", "safe_name"]
 
-MISSION_KEYS = ["name", "plant", "rate_hz", "start", "limits", "planner", "verify", "waypoints"]
+MISSION_KEYS = ["name", "plant", "rate_hz", "start", "limits", "planner", "verify", "export",
+                "waypoints"]
 START_KEYS = ["base_position", "yaw", "joints", "tool"]
 LIMIT_KEYS = ["corridor", "base_velocity", "body_rate", "tilt"]
 PLANNER_KEYS = ["mode", "order", "hover_derivatives", "weights"]
 WEIGHT_KEYS = ["position", "yaw", "joints"]
 VERIFY_KEYS = ["feedforward", "tool_rms_m", "tool_max_m", "base_rms_m", "base_max_m",
                "final_tool_error_m"]
+EXPORT_KEYS = ["lead_in_s", "tail_s", "px4", "px4_timestamp"]
 WAYPOINT_KEYS = ["name", "position", "rpy", "quaternion", "hold_s", "gripper", "corridor"]
 
 DEFAULT_RATE_HZ = 20.0
@@ -411,6 +420,22 @@ def _verify(c: Checker, value: Any) -> VerifyOptions | None:
     return VerifyOptions(feedforward=ff, **vals)
 
 
+def _export(c: Checker, value: Any) -> ExportOptions | None:
+    path = ("export",)
+    m = c.mapping(path, {} if value is None else value, EXPORT_KEYS)
+    if m is None:
+        return None
+    d = ExportOptions()
+    vals = {k: c.number(path + (k,), m.get(k, getattr(d, k)), lo=0.0, hi=MAX_FRAME_S)
+            for k in ("lead_in_s", "tail_s")}
+    vals["px4"] = c.choice(path + ("px4",), m.get("px4", d.px4), PX4_VERSIONS)
+    vals["px4_timestamp"] = c.choice(path + ("px4_timestamp",),
+                                     m.get("px4_timestamp", d.px4_timestamp), PX4_TIMESTAMPS)
+    if any(v is None for v in vals.values()):
+        return None
+    return ExportOptions(**vals)
+
+
 def _corridor_seq(c: Checker, path: tuple, value: Any, mission_box: Box | None,
                   d_am: np.ndarray | None) -> tuple[Box, ...] | None:
     """A waypoint's corridor: one box or a list of boxes → boxes clipped to the mission box."""
@@ -567,6 +592,7 @@ def _mission(c: Checker, data: Any, doc: Doc, plants: _Plants) -> Mission | None
     start = _start(c, top["start"], veh) if "start" in top else None
     planner = _planner(c, top.get("planner"), veh)
     verify = _verify(c, top.get("verify"))
+    export = _export(c, top.get("export"))
     waypoints = _waypoints(c, top["waypoints"], veh, mission_box) if "waypoints" in top else None
 
     # Start base position: inside the mission corridor and the first segment's first box.
@@ -584,7 +610,7 @@ def _mission(c: Checker, data: Any, doc: Doc, plants: _Plants) -> Mission | None
     return Mission(name=name, safe_name=sname, file=doc.file, line=c.doc.line(()),
                    plant_path=plant_path, vehicle=veh, rate_hz=rate, start=start, limits=limits,
                    planner=planner, verify=verify, waypoints=tuple(waypoints), text=doc.text,
-                   sha256=hashlib.sha256(doc.text).hexdigest())
+                   sha256=hashlib.sha256(doc.text).hexdigest(), export=export)
 
 
 def parse_missions(doc: Doc) -> list[Mission]:

@@ -74,6 +74,33 @@ class VerifyOptions:
     final_tool_error_m: float = 0.05
 
 
+#: PX4 releases whose px4_msgs layouts the export can write (upstream .msg texts shipped in
+#: amplan/export/msg/px4_msgs/release-<x.y>/); v1.16's is also the layout of v1.17, v1.18, main
+PX4_VERSIONS = ("v1.14", "v1.15", "v1.16")
+#: what PX4's `timestamp` fields hold: 0 (PX4 stamps each message on arrival) or the header stamp
+PX4_TIMESTAMPS = ("zero", "stamp")
+MAX_FRAME_S = 3600.0   # longest lead-in or tail (s)
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How plan.mcap frames the mission for PX4 offboard (the mission's `export:` section, or
+    `amplan plan` options).
+
+    lead_in_s: hover setpoints at the start pose, with the offboard heartbeat, before the
+    mission starts (time to switch PX4 to Offboard); tail_s: hold at the final pose after the
+    mission ends (time to switch out before the heartbeat stops); both s, in [0, 3600], rounded
+    up to whole setpoint periods. px4: the PX4 release whose px4_msgs layout is written
+    (PX4_VERSIONS). px4_timestamp: 'zero' (PX4 stamps on arrival: a replayed file) or 'stamp'
+    (the header stamp in µs, for a sender whose clock PX4 is time-synced to).
+    """
+
+    lead_in_s: float = 3.0
+    tail_s: float = 3.0
+    px4: str = "v1.16"
+    px4_timestamp: str = "zero"
+
+
 @dataclass(frozen=True, eq=False)
 class Mission:
     name: str                 # as written
@@ -90,3 +117,4 @@ class Mission:
     waypoints: tuple[Waypoint, ...]
     text: bytes = field(default=b"", repr=False)   # the mission file's bytes
     sha256: str = ""
+    export: ExportOptions = ExportOptions()
