@@ -133,7 +133,6 @@ def test_no_function_longer_than_the_limit():
 #: Functions still over the limit, each being split by the work that owns its module; this set
 #: only shrinks (a name here that is no longer long fails the test below).
 PENDING_SPLITS = {
-    "amplan.verify.run.run_verify",
     "amplan.plan.spatial._solve_exact",
 }
 

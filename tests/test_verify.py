@@ -55,7 +55,10 @@ def test_feedforward_ordering_like_the_paper(runs):
 def test_tracking_series_is_consistent_with_the_report(runs):
     tr = runs["full"].tracking
     n = np.linalg.norm(tr.tool_error, axis=1)
-    assert np.isclose(np.sqrt(np.mean(n ** 2)), runs["full"].report["tool_rms_m"], atol=1e-6)
+    # RMS over the mission's own samples, the maximum over the whole file (lead-in, tail)
+    m = tr.in_mission
+    assert m.sum() < n.shape[0] and tr.t[0] < 0 < tr.t[m][0] + 1e-9
+    assert np.isclose(np.sqrt(np.mean(n[m] ** 2)), runs["full"].report["tool_rms_m"], atol=1e-6)
     assert np.isclose(n.max(), runs["full"].report["tool_max_m"], atol=1e-6)
     assert np.all(np.diff(tr.t) > 0)
 

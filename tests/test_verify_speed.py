@@ -85,8 +85,8 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
     fmu_path = ensure_fmu(desc).path
     k = vm.k
     N, rate, dt = rec.n_samples, rec.rate_hz, 1.0 / CONTROL_HZ
-    t_end = float(rec.t[-1])
-    n_steps = int(math.ceil(t_end / dt - 1e-9))
+    t0 = float(rec.t[0])   # the file's first sample: the lead-in's, mission time < 0
+    n_steps = int(math.ceil((float(rec.t[-1]) - t0) / dt - 1e-9))
     m_t = vm.m_t
     J, Kp, Kv, Ki, KR, Kw, KRi, Kjp, Kjd, Kji, ip_max, iR_max, ij_max = \
         controller_gains(vm, rec, gains)   # shared: the setup, not the loop under test
@@ -96,7 +96,8 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
                         deta=rec.joint_velocity[0], rotor_thrust=np.clip(rec.rotor_thrust[0], 0, fmax))
     params = _scaled_parameters(desc, mass_scale, inertia_scale)
     Rd_all = np.array([_quat_to_R(q) for q in rec.base_quat])
-    yaw_all = np.arctan2(Rd_all[:, 1, 0], Rd_all[:, 0, 0])
+    # flown: what PX4 is sent (NED float32 → ENU), joints and feedforward from /amplan/*
+    yaw_all = np.pi / 2 - rec.px4_yaw.astype(float)
     base_err, tool_err = np.zeros((N, 3)), np.zeros((N, 3))
     sat = np.zeros(N, dtype=bool)
     sat_time = 0.0
@@ -104,8 +105,9 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
     e3 = np.array([0.0, 0.0, 1.0])
     n_settle = int(round(gains.settle_s / dt))
     full, none = ff == "full", ff == "none"
-    p_d = rec.base_position
-    v_d = np.zeros_like(rec.base_velocity) if none else rec.base_velocity
+    p_d = rec.px4_position.astype(float)[:, [1, 0, 2]] * [1, 1, -1]
+    v_px4 = rec.px4_velocity.astype(float)[:, [1, 0, 2]] * [1, 1, -1]
+    v_d = np.zeros_like(v_px4) if none else v_px4
     F_ff = rec.thrust[:, None] * Rd_all[:, :, 2] if full else np.tile(m_t * G * e3, (N, 1))
     w_d = rec.body_rates if full else np.zeros((N, 3))
     tau_ff = rec.torque if full else None
@@ -125,10 +127,10 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
 
         s = _S(sim.read_outputs())
         next_i = 0
-        tnow = -n_settle * dt
+        tnow = t0 - n_settle * dt
         prev = (tnow, s.p, s.tool_position)
         for n in range(-n_settle, n_steps):
-            i = max(0, min(int(math.floor(tnow * rate + 1e-9)), N - 1))
+            i = max(0, min(int(math.floor((tnow - t0) * rate + 1e-9)), N - 1))
             R, w = s.R, s.omega
             ep = s.p - p_d[i]
             ev = s.v - v_d[i]
@@ -155,9 +157,9 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
             else:
                 eff = np.zeros(0)
             sim.step(dt, clipped, eff)
-            tnow = (n + 1) * dt
+            tnow = t0 + (n + 1) * dt
             s = _S(sim.read_outputs())
-            if saturated and tnow > 0:
+            if saturated and tnow > t0 + 1e-12:
                 sat_time += dt
             while next_i < N and rec.t[next_i] <= tnow + 1e-12:
                 t0p, p0, tool0 = prev
@@ -190,7 +192,7 @@ def test_float_loop_matches_the_vector_form(plans, key, ff, mass_scale, inertia_
     assert _close(tool, tr.tool_error) and _close(base, tr.base_error)
     assert np.array_equal(sat, tr.rotor_saturated)
     assert vo.report["rotor_saturation_s"] == round(sat_s, 4)
-    rms = float(np.sqrt(np.mean(np.sum(tool ** 2, axis=1))))
+    rms = float(np.sqrt(np.mean(np.sum(tool[tr.in_mission] ** 2, axis=1))))
     assert vo.report["tool_rms_m"] == pytest.approx(round(rms, 6), abs=1.5e-6)
 
 

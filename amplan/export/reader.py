@@ -564,13 +564,21 @@ _OFFBOARD_FLAGS = ("position", "velocity", "acceleration", "attitude", "body_rat
 
 def _flags(offboard) -> dict[str, np.ndarray]:
     """OffboardControlMode's bool fields that the file's definition has (v1.14: `actuator`;
-    v1.15 and later: `thrust_and_torque`, `direct_actuator`), name → (N,) bool."""
+    v1.15 and later: `thrust_and_torque`, `direct_actuator`), name → (N,) bool, and its
+    `timestamp` (N,) int64 µs."""
     if isinstance(offboard, _Table):
-        return {f: offboard.col(f).astype(bool) for f in _OFFBOARD_FLAGS
-                if f in offboard.lay.num and offboard.lay.num[f][2] is None}
+        num = offboard.lay.num
+        out = {f: offboard.col(f).astype(bool) for f in _OFFBOARD_FLAGS
+               if f in num and num[f][2] is None}
+        if "timestamp" in num and num["timestamp"][2] is None:
+            out["timestamp"] = offboard.col("timestamp").astype(np.int64)
+        return out
     msgs = offboard.msgs
-    return {f: np.array([bool(getattr(m, f)) for m in msgs], dtype=bool)
-            for f in _OFFBOARD_FLAGS if msgs and hasattr(msgs[0], f)}
+    out = {f: np.array([bool(getattr(m, f)) for m in msgs], dtype=bool)
+           for f in _OFFBOARD_FLAGS if msgs and hasattr(msgs[0], f)}
+    if msgs and hasattr(msgs[0], "timestamp"):
+        out["timestamp"] = np.array([int(m.timestamp) for m in msgs], dtype=np.int64)
+    return out
 
 
 def _base_columns(base_p, base_q, twist, accel) -> dict:

@@ -37,17 +37,12 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ..errors import AmplanError, InputError
-from ..rotations import quat_to_matrix
-from .types import Tracking, VerifyOutcome
+from .types import Tracking, VerifyError, VerifyOutcome
 
 log = logging.getLogger(__name__)
 SCHEMA = "amplan.verify/1"
 CONTROL_HZ = 250.0
 FEEDFORWARD = ("none", "velocity", "full")
-
-
-class VerifyError(AmplanError, RuntimeError):
-    """The co-simulation could not run (bad plan file, plant failure)."""
 
 
 @dataclass(frozen=True)
@@ -166,27 +161,67 @@ def controller_gains(vm, rec, gains: Gains) -> ControllerGains:
         ij_max=vm.eta_effort / Kji if k else np.zeros(0))
 
 
+@dataclass(frozen=True, eq=False)
+class _Flight:
+    """What a verification flies: the plan read back, its vehicle, tolerances and mode."""
+
+    path: Path
+    rec: object          # export.PlanRecording
+    desc: object         # VehicleDescription
+    vm: object           # VehicleModel
+    cache_dir: Path | None
+    tol: dict
+    ff: str
+
+
 def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforward: str | None = None,
                plant: Path | None = None, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                progress: Callable[[float], None] | None = None, gains: Gains = Gains()) -> VerifyOutcome:
-    """Co-simulate the plan in `mcap_path` and write verify.json (atomically) to `out_json`."""
+    """Co-simulate the plan in `mcap_path` and write verify.json (atomically) to `out_json`.
+
+    Flies what PX4 is sent (setpoints.py; SetpointError, exit 1, when the file's setpoints are
+    not finite or not the plan), the whole file: lead-in, mission, tail."""
+    from .setpoints import flown_setpoints
+
+    flight = _load(Path(mcap_path), mission, feedforward)
+    sp = flown_setpoints(flight.rec)
+    fmu_path, sim = _build_plant(flight, plant, mass_scale, inertia_scale)
+    ctl = _Controller(flight, sp, controller_gains(flight.vm, flight.rec, gains))
+    wall0 = time.perf_counter()
+    with sim:
+        loop = _Loop(sim, ctl, flight.rec)
+        _settle(loop, int(round(gains.settle_s / loop.dt)))
+        _fly(loop, progress)
+    wall = time.perf_counter() - wall0
+    measured = _measure(flight.rec, loop)
+    report = _report(flight, measured, (fmu_path, sim.sha256), sp, loop, wall, mass_scale,
+                     inertia_scale)
+    if out_json is not None:
+        from ..atomic import write_text
+
+        write_text(out_json, json.dumps(report, indent=2) + "\n")
+    failed = report["failures"]
+    tracking = Tracking(flight.rec.t, loop.base_err, loop.tool_err, flight.rec.segment, loop.sat,
+                        flight.rec.in_mission)
+    return VerifyOutcome(not failed, report, tracking,
+                         "; ".join(failed) if failed else "within tolerance")
+
+
+def _load(mcap_path: Path, mission, feedforward: str | None) -> _Flight:
+    """The plan read back from the file; the vehicle the user named (through the mission) when
+    there is one, else the MCAP's. Only a user-named vehicle file decides where a cached FMU is
+    loaded from: for a vehicle taken from the MCAP the cache is ./plants/build (amplan's own),
+    never a folder the file points to."""
     from ..export import read_mcap
-    from ..plant.cache import ensure_fmu
-    from .cosim import InitialState, PlantSim
-    from ..vehicle.types import G
     from ..vehicle.model import VehicleModel
 
     rec = read_mcap(mcap_path)
-    # the vehicle the user named (through the mission) when there is one; else the MCAP's. Only a
-    # user-named vehicle file decides where a cached FMU is loaded from: for a vehicle taken from
-    # the MCAP the cache is ./plants/build (amplan's own), never a folder the file points to.
     if mission is not None and mission.vehicle.sha256 == rec.metadata.get("vehicle_sha256"):
         desc, cache_dir = mission.vehicle, None
     else:
         desc, cache_dir = _load_vehicle(rec), Path("plants") / "build"
-    vm = VehicleModel(desc)
     tol = _tolerances(rec, mission)
-    ff = feedforward or tol.pop("feedforward")
+    ff = feedforward or tol["feedforward"]
     tol.pop("feedforward", None)
     if ff not in FEEDFORWARD:
         raise InputError(f"--feedforward: expected one of {list(FEEDFORWARD)}, found {ff!r}")
@@ -194,23 +229,20 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         log.info("%s carries no feedforward (kinematic plan): flying it with velocity feedforward",
                  mcap_path)
         ff = "velocity"
+    return _Flight(mcap_path, rec, desc, VehicleModel(desc), cache_dir, tol, ff)
+
+
+def _build_plant(flight: _Flight, plant: Path | None, mass_scale: float, inertia_scale: float):
+    """(FMU path, PlantSim) of the vehicle, started at the file's first sample: hover at the
+    start pose, rotors at the plan's (else the hover) thrusts."""
+    from ..plant.cache import ensure_fmu
+    from .cosim import InitialState, PlantSim
+
+    rec, vm = flight.rec, flight.vm
     # a user-named plant is loaded as named (its digest is reported); a cached one only when its
     # bytes are the ones amplan recorded building (PlantSim checks the bytes it loads)
-    built = None if plant is not None else ensure_fmu(desc, cache_dir)
+    built = None if plant is not None else ensure_fmu(flight.desc, flight.cache_dir)
     fmu_path, fmu_sha256 = (Path(plant), None) if built is None else (built.path, built.sha256)
-    k, nrot = vm.k, vm.desc.n_rotors
-    N = rec.n_samples
-    rate = rec.rate_hz
-    dt = 1.0 / CONTROL_HZ
-    t_end = float(rec.t[-1])
-    n_steps = int(math.ceil(t_end / dt - 1e-9))
-
-    m_t = vm.m_t
-    J, Kp, Kv, Ki, KR, Kw, KRi, Kjp, Kjd, Kji, ip_max, iR_max, ij_max = \
-        controller_gains(vm, rec, gains)
-    Dp = vm.allocation_pinv
-    fmax = vm.f_max
-
     if rec.rotor_thrust is not None:
         f0 = rec.rotor_thrust[0]
     else:
@@ -219,201 +251,298 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
         f0 = hover_inputs(vm, rec.joint_position[0]).rotor_thrust[0]
     init = InitialState(p=rec.base_position[0], quat=rec.base_quat[0], v=rec.base_velocity[0],
                         omega=rec.body_rates[0], eta=rec.joint_position[0],
-                        deta=rec.joint_velocity[0], rotor_thrust=np.clip(f0, 0, fmax))
-    params = _scaled_parameters(desc, mass_scale, inertia_scale)
-    Rd_all = quat_to_matrix(rec.base_quat)
-    yaw_all = np.arctan2(Rd_all[:, 1, 0], Rd_all[:, 0, 0])
+                        deta=rec.joint_velocity[0], rotor_thrust=np.clip(f0, 0, vm.f_max))
+    params = _scaled_parameters(flight.desc, mass_scale, inertia_scale)
+    return fmu_path, PlantSim(fmu_path, initial_state=init, parameters=params, sha256=fmu_sha256)
 
-    base_err = np.zeros((N, 3))
-    tool_err = np.zeros((N, 3))
-    sat = np.zeros(N, dtype=bool)
-    sat_time = 0.0
-    e3 = np.array([0.0, 0.0, 1.0])
-    wall0 = time.perf_counter()
-    try:
-        sim = PlantSim(fmu_path, initial_state=init, parameters=params, sha256=fmu_sha256)
-    except AmplanError:
-        raise
-    n_settle = int(round(gains.settle_s / dt))
-    # The loop works on Python floats, not on small numpy arrays: a numpy call on a 3-vector costs
-    # ~1 µs, a float operation ~20 ns. It evaluates the expressions of the vector form (kept in
-    # the comments) element by element, in the same order; only the 3-term sums of products may
-    # round differently from numpy's BLAS kernels (which use FMA, and differ between CPUs),
-    # which changes tracking errors by ~1e-14 relative (tests/test_verify_speed.py keeps the
-    # vector form as the oracle). Setpoints per MCAP sample for this feedforward mode, as lists
-    # (the loop only indexes them):
-    full, none = ff == "full", ff == "none"
-    P_d = rec.base_position.tolist()
-    V_d = (np.zeros_like(rec.base_velocity) if none else rec.base_velocity).tolist()
-    F_ff = (rec.thrust[:, None] * Rd_all[:, :, 2] if full else np.tile(m_t * G * e3, (N, 1))).tolist()
-    W_d = rec.body_rates.tolist() if full else None       # None: w_d = 0
-    Tau_ff = rec.torque.tolist() if full else None        # None: τ_ff = ω × Jω
-    Eta_d = rec.joint_position.tolist()
-    Deta_d = (np.zeros_like(rec.joint_velocity) if none else rec.joint_velocity).tolist()
-    Eff_ff = (rec.joint_effort if full else np.zeros((N, k))).tolist()
-    yaws = yaw_all.tolist()
-    cos_yaw, sin_yaw = [math.cos(y) for y in yaws], [math.sin(y) for y in yaws]
-    t_s = rec.t.tolist()
-    P_s, Tool_s = rec.base_position.tolist(), rec.tool_position.tolist()
-    # gains as floats: 3×3 matrices row by row, per-rotor and per-joint constants zipped
-    (kr00, kr01, kr02), (kr10, kr11, kr12), (kr20, kr21, kr22) = (-KR).tolist()
-    (kw00, kw01, kw02), (kw10, kw11, kw12), (kw20, kw21, kw22) = Kw.tolist()
-    (ki00, ki01, ki02), (ki10, ki11, ki12), (ki20, ki21, ki22) = KRi.tolist()
-    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = J.tolist()
-    irm0, irm1, irm2 = iR_max.tolist()
-    Kp, Kv, Ki, ip_max, m_t = float(Kp), float(Kv), float(Ki), float(ip_max), float(m_t)
-    F_min = 0.1 * m_t * G
-    rotors = [(tuple(row), f_max) for row, f_max in zip(Dp.tolist(), fmax.tolist())]
-    joints = list(zip(Kjp.tolist(), Kjd.tolist(), Kji.tolist(), np.asarray(ij_max).tolist(),
-                      np.asarray(vm.eta_effort).tolist()))
-    ip0 = ip1 = ip2 = 0.0      # integral states
-    iR0 = iR1 = iR2 = 0.0
-    ij = [0.0] * k
-    with sim:
+
+class _Controller:
+    """The emulated flight stack at CONTROL_HZ: geometric SE(3) control of the base, rotor
+    allocation with saturation, joint servos (module docstring), on the setpoints of sample i.
+
+    It works on Python floats, not on small numpy arrays: a numpy call on a 3-vector costs
+    ~1 µs, a float operation ~20 ns. It evaluates the expressions of the vector form (kept in
+    the comments) element by element, in the same order; only the 3-term sums of products may
+    round differently from numpy's BLAS kernels (which use FMA, and differ between CPUs), which
+    changes tracking errors by ~1e-14 relative (tests/test_verify_speed.py keeps the vector form
+    as the oracle)."""
+
+    def __init__(self, flight: _Flight, sp, g: ControllerGains):
+        from ..vehicle.types import G
+
+        vm, ff, N, k = flight.vm, flight.ff, sp.t.shape[0], flight.vm.k
+        full, none = ff == "full", ff == "none"
+        e3 = np.array([0.0, 0.0, 1.0])
+        m_t = float(vm.m_t)
+        # setpoints per file sample for this feedforward mode, as lists (the loop indexes them)
+        self.P_d = sp.position.tolist()
+        self.V_d = (np.zeros_like(sp.velocity) if none else sp.velocity).tolist()
+        self.F_ff = (sp.thrust[:, None] * sp.attitude[:, :, 2] if full
+                     else np.tile(m_t * G * e3, (N, 1))).tolist()
+        self.W_d = sp.body_rates.tolist() if full else None      # None: w_d = 0
+        self.Tau_ff = sp.torque.tolist() if full else None       # None: τ_ff = ω × Jω
+        self.Eta_d = sp.joint_position.tolist()
+        self.Deta_d = (np.zeros_like(sp.joint_velocity) if none else sp.joint_velocity).tolist()
+        self.Eff_ff = (sp.joint_effort if full else np.zeros((N, k))).tolist()
+        self.cos_yaw = np.cos(sp.yaw).tolist()
+        self.sin_yaw = np.sin(sp.yaw).tolist()
+        # gains as floats: 3×3 matrices row by row, per-rotor and per-joint constants zipped
+        self.KR = (-g.KR).tolist()
+        self.Kw, self.KRi, self.J = g.Kw.tolist(), g.KRi.tolist(), g.J.tolist()
+        self.iR_max = g.iR_max.tolist()
+        self.Kp, self.Kv, self.Ki = float(g.Kp), float(g.Kv), float(g.Ki)
+        self.ip_max, self.m_t, self.F_min = float(g.ip_max), m_t, 0.1 * m_t * G
+        self.rotors = [(tuple(row), f_max) for row, f_max in
+                       zip(vm.allocation_pinv.tolist(), vm.f_max.tolist())]
+        self.joints = list(zip(g.Kjp.tolist(), g.Kjd.tolist(), g.Kji.tolist(),
+                               np.asarray(g.ij_max).tolist(), np.asarray(vm.eta_effort).tolist()))
+        self.k = k
+        self.ip = [0.0, 0.0, 0.0]   # integral states
+        self.iR = [0.0, 0.0, 0.0]
+        self.ij = [0.0] * k
+        self.ep = (0.0, 0.0, 0.0)   # the last position error (divergence check)
+
+    def command(self, i: int, o: list, dt: float) -> tuple[list, bool]:
+        """FMU inputs (rotor thrusts, joint efforts) for sample i's setpoints and outputs o;
+        whether a rotor saturated."""
+        F0, F1, F2 = self.position(i, o, dt)
+        f_t, t0, t1, t2 = self.attitude(i, o, dt, F0, F1, F2)
+        inputs, saturated = self.allocate(f_t, t0, t1, t2)
+        if self.k:
+            self.servo(i, o, dt, inputs)
+        return inputs, saturated
+
+    def position(self, i: int, o: list, dt: float) -> tuple[float, float, float]:
+        """ip = clip(ip + ep dt, ±ip_max), F = m_t (−Kp ep − Kv ev − Ki ip) + F_ff."""
+        px, py, pz = o[0], o[1], o[2]
+        vx, vy, vz = o[7], o[8], o[9]
+        pd, vd, ff_ = self.P_d[i], self.V_d[i], self.F_ff[i]
+        ep0, ep1, ep2 = px - pd[0], py - pd[1], pz - pd[2]
+        ev0, ev1, ev2 = vx - vd[0], vy - vd[1], vz - vd[2]
+        ip_max, Kp, Kv, Ki, m_t = self.ip_max, self.Kp, self.Kv, self.Ki, self.m_t
+        ip0, ip1, ip2 = self.ip
+        ip0, ip1, ip2 = ip0 + ep0 * dt, ip1 + ep1 * dt, ip2 + ep2 * dt
+        ip0 = -ip_max if ip0 < -ip_max else (ip_max if ip0 > ip_max else ip0)
+        ip1 = -ip_max if ip1 < -ip_max else (ip_max if ip1 > ip_max else ip1)
+        ip2 = -ip_max if ip2 < -ip_max else (ip_max if ip2 > ip_max else ip2)
+        self.ip = [ip0, ip1, ip2]
+        self.ep = (ep0, ep1, ep2)
+        F0 = m_t * (-Kp * ep0 - Kv * ev0 - Ki * ip0) + ff_[0]
+        F1 = m_t * (-Kp * ep1 - Kv * ev1 - Ki * ip1) + ff_[1]
+        F2 = m_t * (-Kp * ep2 - Kv * ev2 - Ki * ip2) + ff_[2]
+        return F0, F1, (self.F_min if F2 <= self.F_min else F2)
+
+    def attitude(self, i: int, o: list, dt: float, F0: float, F1: float, F2: float):
+        """R_des from F and the yaw; f_t = F·R e3; τ = −K_R e_R − K_ω e_ω − K_Ri i_R + τ_ff."""
+        qx, qy, qz, qw, wx, wy, wz = o[3], o[4], o[5], o[6], o[10], o[11], o[12]
+        # R = R(q) (x, y, z, w), columns c0, c1, c2
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
+        r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
+        r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+        # R_des = [x y z] with z = F/|F| and ZYX yaw ψ: x ∝ y_c × z, y_c = (−sin ψ, cos ψ, 0)
+        # (as in the flatness map), y = z × x
+        nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
+        z0, z1, z2 = F0 / nF, F1 / nF, F2 / nF
+        c, s_ = self.cos_yaw[i], self.sin_yaw[i]
+        x0, x1, x2 = c * z2, s_ * z2, -s_ * z1 - c * z0
+        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+        y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+        f_t = F0 * r02 + F1 * r12 + F2 * r22                     # F · R e3
+        # e_R = ½ vee(R_desᵀ R − Rᵀ R_des): (R_desᵀ R)_ij = col_i(R_des) · c_j
+        eR0 = 0.5 * ((z0 * r01 + z1 * r11 + z2 * r21) - (y0 * r02 + y1 * r12 + y2 * r22))
+        eR1 = 0.5 * ((x0 * r02 + x1 * r12 + x2 * r22) - (z0 * r00 + z1 * r10 + z2 * r20))
+        eR2 = 0.5 * ((y0 * r00 + y1 * r10 + y2 * r20) - (x0 * r01 + x1 * r11 + x2 * r21))
+        # e_ω = ω − Rᵀ R_des ω_d
+        if self.W_d is not None:
+            wd0, wd1, wd2 = self.W_d[i]
+            u0 = x0 * wd0 + y0 * wd1 + z0 * wd2
+            u1 = x1 * wd0 + y1 * wd1 + z1 * wd2
+            u2 = x2 * wd0 + y2 * wd1 + z2 * wd2
+            ew = (wx - (r00 * u0 + r10 * u1 + r20 * u2), wy - (r01 * u0 + r11 * u1 + r21 * u2),
+                  wz - (r02 * u0 + r12 * u1 + r22 * u2))
+        else:
+            ew = (wx, wy, wz)
+        t0, t1, t2 = self.torque(i, dt, (eR0, eR1, eR2), ew, (wx, wy, wz))
+        return f_t, t0, t1, t2
+
+    def torque(self, i: int, dt: float, eR, ew, w) -> tuple[float, float, float]:
+        """i_R = clip(i_R + e_R dt, ±i_R,max); τ = −K_R e_R − K_ω e_ω − K_Ri i_R + (τ_ff or
+        ω × Jω)."""
+        iR = self.iR
+        out = []
+        for r in range(3):
+            v = iR[r] + eR[r] * dt
+            m = self.iR_max[r]
+            iR[r] = -m if v < -m else (m if v > m else v)
+        for r in range(3):
+            kr, kw, ki = self.KR[r], self.Kw[r], self.KRi[r]
+            out.append((kr[0] * eR[0] + kr[1] * eR[1] + kr[2] * eR[2])
+                       - (kw[0] * ew[0] + kw[1] * ew[1] + kw[2] * ew[2])
+                       - (ki[0] * iR[0] + ki[1] * iR[1] + ki[2] * iR[2]))
+        t0, t1, t2 = out
+        if self.Tau_ff is not None:
+            tf = self.Tau_ff[i]
+            return t0 + tf[0], t1 + tf[1], t2 + tf[2]
+        wx, wy, wz = w
+        J = self.J
+        b0 = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
+        b1 = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
+        b2 = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
+        return t0 + (wy * b2 - wz * b1), t1 + (wz * b0 - wx * b2), t2 + (wx * b1 - wy * b0)
+
+    def allocate(self, f_t: float, t0: float, t1: float, t2: float) -> tuple[list, bool]:
+        """Rotor thrusts f = clip(D⁺ [f_t, τ], 0, f_max); whether one was clipped."""
+        inputs = []
+        saturated = False
+        for (d0, d1, d2, d3), f_max in self.rotors:
+            f = d0 * f_t + d1 * t0 + d2 * t1 + d3 * t2
+            fc = 0.0 if f < 0.0 else (f_max if f > f_max else f)
+            if abs(fc - f) > 1e-9:
+                saturated = True
+            inputs.append(fc)
+        return inputs, saturated
+
+    def servo(self, i: int, o: list, dt: float, inputs: list) -> None:
+        """Joint servos: i = clip(i + e dt, ±i_max), τ_η = clip(Kp e + Kd ė + Ki i + τ_ff, ±τ_max),
+        appended to inputs."""
+        ed, edd, eff_ff = self.Eta_d[i], self.Deta_d[i], self.Eff_ff[i]
+        o_eta, o_deta, ij = 13, 13 + self.k, self.ij
+        for j, (kjp, kjd, kji, ijm, em) in enumerate(self.joints):
+            ejp = ed[j] - o[o_eta + j]
+            ejv = edd[j] - o[o_deta + j]
+            ij_j = ij[j] + ejp * dt
+            ij_j = -ijm if ij_j < -ijm else (ijm if ij_j > ijm else ij_j)
+            ij[j] = ij_j
+            e = kjp * ejp + kjd * ejv + kji * ij_j + eff_ff[j]
+            inputs.append(-em if e < -em else (em if e > em else e))
+
+
+class _Loop:
+    """The co-simulation: the controller and the FMU stepped together at CONTROL_HZ from the
+    file's first sample (time t0, mission time), and the tracking errors sampled at the file's
+    sample times (the actual state interpolated linearly between the two steps around each)."""
+
+    def __init__(self, sim, ctl: _Controller, rec):
+        self.ctl, self.rec = ctl, rec
+        self.dt = dt = 1.0 / CONTROL_HZ
         # one FMI call each to set the inputs, step and read the outputs the loop needs
-        io = sim.fast_io(("p", "quat", "v", "omega", "eta", "deta", "tool_position"))
-        o_eta, o_deta = io.slices["eta"].start, io.slices["deta"].start
-        o_tool = io.slices["tool_position"].start
-        assert io.slices["omega"] == slice(10, 13) and o_eta == 13   # the unpacking below
-        o = io.read()
-        next_i = 0
-        tnow = -n_settle * dt
-        prev = (tnow, o[0:3], o[o_tool:o_tool + 3])
-        for n in range(-n_settle, n_steps):
-            i = max(0, min(int(math.floor(tnow * rate + 1e-9)), N - 1))   # zero-order hold
-            px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz = o[:13]
-            # R = R(q) (x, y, z, w), columns c0, c1, c2
-            r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
-            r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
-            r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
-            # position: ip = clip(ip + ep dt, ±ip_max), F = m_t (−Kp ep − Kv ev − Ki ip) + F_ff
-            pd, vd, ff_ = P_d[i], V_d[i], F_ff[i]
-            ep0, ep1, ep2 = px - pd[0], py - pd[1], pz - pd[2]
-            ev0, ev1, ev2 = vx - vd[0], vy - vd[1], vz - vd[2]
-            ip0, ip1, ip2 = ip0 + ep0 * dt, ip1 + ep1 * dt, ip2 + ep2 * dt
-            ip0 = -ip_max if ip0 < -ip_max else (ip_max if ip0 > ip_max else ip0)
-            ip1 = -ip_max if ip1 < -ip_max else (ip_max if ip1 > ip_max else ip1)
-            ip2 = -ip_max if ip2 < -ip_max else (ip_max if ip2 > ip_max else ip2)
-            F0 = m_t * (-Kp * ep0 - Kv * ev0 - Ki * ip0) + ff_[0]
-            F1 = m_t * (-Kp * ep1 - Kv * ev1 - Ki * ip1) + ff_[1]
-            F2 = m_t * (-Kp * ep2 - Kv * ev2 - Ki * ip2) + ff_[2]
-            if F2 <= F_min:
-                F2 = F_min
-            # R_des = [x y z] with z = F/|F| and ZYX yaw ψ: x ∝ y_c × z, y_c = (−sin ψ, cos ψ, 0)
-            # (as in the flatness map), y = z × x
-            nF = math.sqrt(F0 * F0 + F1 * F1 + F2 * F2)
-            z0, z1, z2 = F0 / nF, F1 / nF, F2 / nF
-            c, s_ = cos_yaw[i], sin_yaw[i]
-            x0, x1, x2 = c * z2, s_ * z2, -s_ * z1 - c * z0
-            nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-            x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
-            y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
-            f_t = F0 * r02 + F1 * r12 + F2 * r22                     # F · R e3
-            # e_R = ½ vee(R_desᵀ R − Rᵀ R_des): (R_desᵀ R)_ij = col_i(R_des) · c_j
-            eR0 = 0.5 * ((z0 * r01 + z1 * r11 + z2 * r21) - (y0 * r02 + y1 * r12 + y2 * r22))
-            eR1 = 0.5 * ((x0 * r02 + x1 * r12 + x2 * r22) - (z0 * r00 + z1 * r10 + z2 * r20))
-            eR2 = 0.5 * ((y0 * r00 + y1 * r10 + y2 * r20) - (x0 * r01 + x1 * r11 + x2 * r21))
-            # e_ω = ω − Rᵀ R_des ω_d
-            if W_d is not None:
-                wd0, wd1, wd2 = W_d[i]
-                u0 = x0 * wd0 + y0 * wd1 + z0 * wd2
-                u1 = x1 * wd0 + y1 * wd1 + z1 * wd2
-                u2 = x2 * wd0 + y2 * wd1 + z2 * wd2
-                ew0 = wx - (r00 * u0 + r10 * u1 + r20 * u2)
-                ew1 = wy - (r01 * u0 + r11 * u1 + r21 * u2)
-                ew2 = wz - (r02 * u0 + r12 * u1 + r22 * u2)
-            else:
-                ew0, ew1, ew2 = wx, wy, wz
-            iR0, iR1, iR2 = iR0 + eR0 * dt, iR1 + eR1 * dt, iR2 + eR2 * dt
-            iR0 = -irm0 if iR0 < -irm0 else (irm0 if iR0 > irm0 else iR0)
-            iR1 = -irm1 if iR1 < -irm1 else (irm1 if iR1 > irm1 else iR1)
-            iR2 = -irm2 if iR2 < -irm2 else (irm2 if iR2 > irm2 else iR2)
-            # τ = −K_R e_R − K_ω e_ω − K_Ri i_R + (τ_ff or ω × Jω)
-            t0 = ((kr00 * eR0 + kr01 * eR1 + kr02 * eR2) - (kw00 * ew0 + kw01 * ew1 + kw02 * ew2)
-                  - (ki00 * iR0 + ki01 * iR1 + ki02 * iR2))
-            t1 = ((kr10 * eR0 + kr11 * eR1 + kr12 * eR2) - (kw10 * ew0 + kw11 * ew1 + kw12 * ew2)
-                  - (ki10 * iR0 + ki11 * iR1 + ki12 * iR2))
-            t2 = ((kr20 * eR0 + kr21 * eR1 + kr22 * eR2) - (kw20 * ew0 + kw21 * ew1 + kw22 * ew2)
-                  - (ki20 * iR0 + ki21 * iR1 + ki22 * iR2))
-            if Tau_ff is not None:
-                tf = Tau_ff[i]
-                t0, t1, t2 = t0 + tf[0], t1 + tf[1], t2 + tf[2]
-            else:
-                b0 = j00 * wx + j01 * wy + j02 * wz
-                b1 = j10 * wx + j11 * wy + j12 * wz
-                b2 = j20 * wx + j21 * wy + j22 * wz
-                t0, t1, t2 = t0 + (wy * b2 - wz * b1), t1 + (wz * b0 - wx * b2), t2 + (wx * b1 - wy * b0)
-            # rotors: f = clip(D⁺ [f_t, τ], 0, f_max)
-            inputs = []
-            saturated = False
-            for (d0, d1, d2, d3), f_max in rotors:
-                f = d0 * f_t + d1 * t0 + d2 * t1 + d3 * t2
-                fc = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-                if abs(fc - f) > 1e-9:
-                    saturated = True
-                inputs.append(fc)
-            # joint servos: i = clip(i + e dt, ±i_max), τ_η = clip(Kp e + Kd ė + Ki i + τ_ff, ±τ_max)
-            if k:
-                ed, edd, eff_ff = Eta_d[i], Deta_d[i], Eff_ff[i]
-                for j, (kjp, kjd, kji, ijm, em) in enumerate(joints):
-                    ejp = ed[j] - o[o_eta + j]
-                    ejv = edd[j] - o[o_deta + j]
-                    ij_j = ij[j] + ejp * dt
-                    ij_j = -ijm if ij_j < -ijm else (ijm if ij_j > ijm else ij_j)
-                    ij[j] = ij_j
-                    e = kjp * ejp + kjd * ejv + kji * ij_j + eff_ff[j]
-                    inputs.append(-em if e < -em else (em if e > em else e))
-            o = io.step(dt, inputs)
-            tnow = (n + 1) * dt
-            if saturated and tnow > 0:
-                sat_time += dt
-            p_now, tool_now = o[0:3], o[o_tool:o_tool + 3]
-            while next_i < N and t_s[next_i] <= tnow + 1e-12:
-                # actual state interpolated linearly between the steps around the sample time
-                t0p, p0, tool0 = prev
-                a = (t_s[next_i] - t0p) / (tnow - t0p)
-                ps, ts = P_s[next_i], Tool_s[next_i]
-                base_err[next_i] = [p0[d] + a * (p_now[d] - p0[d]) - ps[d] for d in range(3)]
-                tool_err[next_i] = [tool0[d] + a * (tool_now[d] - tool0[d]) - ts[d] for d in range(3)]
-                sat[next_i] = saturated
-                next_i += 1
-            prev = (tnow, p_now, tool_now)
-            if progress is not None and n % 250 == 0 and n >= 0:
-                progress(tnow / max(t_end, 1e-9))
-            if not (abs(ep0) + abs(ep1) + abs(ep2) < 50.0):   # also catches NaN
-                raise VerifyError(f"{mcap_path}: the co-simulation diverged at t = {tnow:.2f} s "
-                                  f"(base error {math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2):.1f} m)")
-    wall = time.perf_counter() - wall0
-    tool_rms, tool_max = _stats(tool_err)
-    base_rms, base_max = _stats(base_err)
-    final = float(np.linalg.norm(tool_err[-1]))
+        self.io = io = sim.fast_io(("p", "quat", "v", "omega", "eta", "deta", "tool_position"))
+        assert io.slices["omega"] == slice(10, 13) and io.slices["eta"].start == 13
+        assert io.slices["deta"].start == 13 + ctl.k   # the unpacking in _Controller
+        self.o_tool = io.slices["tool_position"].start
+        self.o = io.read()
+        self.t_s = rec.t.tolist()
+        self.t0 = t0 = float(rec.t[0])
+        self.n_steps = int(math.ceil((float(rec.t[-1]) - t0) / dt - 1e-9))
+        N = rec.n_samples
+        self.base_err, self.tool_err = np.zeros((N, 3)), np.zeros((N, 3))
+        self.sat = np.zeros(N, dtype=bool)
+        self.sat_time = 0.0
+        self.settle_s = 0.0
+        self.next_i = 0
+        self.prev = (t0, self.o[0:3], self.o[self.o_tool:self.o_tool + 3])
+        self.P_s, self.Tool_s = rec.base_position.tolist(), rec.tool_position.tolist()
+
+    def step(self, n: int, i: int) -> None:
+        """Control step n (time t0 + n·dt → t0 + (n + 1)·dt) on sample i's setpoints."""
+        o = self.o
+        inputs, saturated = self.ctl.command(i, o, self.dt)
+        self.o = o = self.io.step(self.dt, inputs)
+        tnow = self.t0 + (n + 1) * self.dt
+        if saturated and n >= 0:
+            self.sat_time += self.dt
+        p_now, tool_now = o[0:3], o[self.o_tool:self.o_tool + 3]
+        t_s, N = self.t_s, len(self.t_s)
+        while self.next_i < N and t_s[self.next_i] <= tnow + 1e-12:
+            j = self.next_i
+            t0p, p0, tool0 = self.prev
+            a = (t_s[j] - t0p) / (tnow - t0p)
+            ps, ts = self.P_s[j], self.Tool_s[j]
+            self.base_err[j] = [p0[d] + a * (p_now[d] - p0[d]) - ps[d] for d in range(3)]
+            self.tool_err[j] = [tool0[d] + a * (tool_now[d] - tool0[d]) - ts[d] for d in range(3)]
+            self.sat[j] = saturated
+            self.next_i += 1
+        self.prev = (tnow, p_now, tool_now)
+        ep0, ep1, ep2 = self.ctl.ep
+        if not (abs(ep0) + abs(ep1) + abs(ep2) < 50.0):   # also catches NaN
+            raise VerifyError(f"{self.rec.path}: the co-simulation diverged at t = {tnow:.2f} s "
+                              f"(base error {math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2):.1f} m)")
+
+
+def _settle(loop: _Loop, n_settle: int) -> None:
+    """Hover on the first setpoint for n_settle steps before the file starts (a settled hover,
+    integrators converged: this matters for a mismatched plant); errors are recorded from the
+    file's first sample on."""
+    loop.settle_s = n_settle * loop.dt
+    loop.prev = (loop.t0 - loop.settle_s,) + loop.prev[1:]
+    for n in range(-n_settle, 0):        # steps n < 0 end at t0 + (n + 1)·dt ≤ t0
+        loop.step(n, 0)
+
+
+def _fly(loop: _Loop, progress: Callable[[float], None] | None) -> None:
+    """Every control step of the file, lead-in to tail, on the setpoints in force (zero-order
+    hold: the last sample at or before the step's time, as PX4 holds offboard setpoints)."""
+    t = loop.rec.t
+    steps = loop.t0 + np.arange(loop.n_steps) * loop.dt
+    held = np.clip(np.searchsorted(t, steps + 1e-9, side="right") - 1, 0, t.shape[0] - 1).tolist()
+    span = max(float(t[-1]) - loop.t0, 1e-9)
+    for n in range(loop.n_steps):
+        loop.step(n, held[n])
+        if progress is not None and n % 250 == 0:
+            progress((n + 1) * loop.dt / span)
+
+
+def _measure(rec, loop: _Loop) -> dict:
+    """RMS errors over the mission's own samples, maxima over the whole file, the final tool
+    error at the mission's last sample, per-segment errors."""
+    mission = rec.in_mission
+    tool_rms, _ = _stats(loop.tool_err[mission])
+    base_rms, _ = _stats(loop.base_err[mission])
+    _, tool_max = _stats(loop.tool_err)
+    _, base_max = _stats(loop.base_err)
+    last = int(np.flatnonzero(mission)[-1]) if mission.any() else rec.n_samples - 1
     segs = []
     for row in rec.segments:
-        sel = rec.segment == row.index
-        tr, tm = _stats(tool_err[sel])
-        br, bm = _stats(base_err[sel])
+        sel = (rec.segment == row.index) & mission
+        tr, tm = _stats(loop.tool_err[sel])
+        br, bm = _stats(loop.base_err[sel])
         segs.append({"index": int(row.index), "name": row.name, "tool_rms_m": round(tr, 6),
                      "tool_max_m": round(tm, 6), "base_rms_m": round(br, 6), "base_max_m": round(bm, 6)})
-    checks = {"tool_rms_m": tool_rms, "tool_max_m": tool_max, "base_rms_m": base_rms,
-              "base_max_m": base_max, "final_tool_error_m": final}
-    failed = [f"{k_} {v:.4f} m > {tol[k_]:.4f} m" for k_, v in checks.items() if v > tol[k_]]
-    report = {
-        "schema": SCHEMA, "passed": not failed, "feedforward": ff, "plant": str(fmu_path),
-        "plant_sha256": sim.sha256,
-        "mission": rec.mission_name, "planner": rec.metadata.get("planner", ""),
-        "tool_rms_m": round(tool_rms, 6), "tool_max_m": round(tool_max, 6),
-        "base_rms_m": round(base_rms, 6), "base_max_m": round(base_max, 6),
-        "final_tool_error_m": round(final, 6), "rotor_saturation_s": round(sat_time, 4),
-        "realtime_factor": round((t_end + n_settle * dt) / wall, 1) if wall > 0 else None,
-        "duration_s": round(t_end, 4), "mass_scale": mass_scale, "inertia_scale": inertia_scale,
-        "control_rate_hz": CONTROL_HZ, "setpoint_rate_hz": rate,
-        "tolerances": {k_: float(v) for k_, v in tol.items()},
-        "failures": failed, "segments": segs,
-    }
-    if out_json is not None:
-        from ..atomic import write_text
+    frames = {}
+    for phase in ("lead_in", "tail"):
+        sel = rec.phase == phase
+        frames[phase] = {"tool_max_m": round(_stats(loop.tool_err[sel])[1], 6),
+                         "base_max_m": round(_stats(loop.base_err[sel])[1], 6)}
+    return {"tool_rms_m": tool_rms, "tool_max_m": tool_max, "base_rms_m": base_rms,
+            "base_max_m": base_max, "final_tool_error_m": float(np.linalg.norm(loop.tool_err[last])),
+            "segments": segs, "frames": frames}
 
-        write_text(out_json, json.dumps(report, indent=2) + "\n")
-    tracking = Tracking(rec.t, base_err, tool_err, rec.segment, sat)
-    return VerifyOutcome(not failed, report, tracking,
-                         "; ".join(failed) if failed else "within tolerance")
+
+def _report(flight: _Flight, m: dict, plant: tuple, sp, loop: _Loop, wall: float,
+            mass_scale: float, inertia_scale: float) -> dict:
+    """verify.json (schema amplan.verify/1). plant: the FMU's path and sha256."""
+    rec, tol = flight.rec, flight.tol
+    fmu_path, fmu_sha256 = plant
+    checks = {k_: m[k_] for k_ in ("tool_rms_m", "tool_max_m", "base_rms_m", "base_max_m",
+                                   "final_tool_error_m")}
+    failed = [f"{k_} {v:.4f} m > {tol[k_]:.4f} m" for k_, v in checks.items() if v > tol[k_]]
+    mission = rec.t[rec.in_mission]
+    t_end = float(mission[-1]) if mission.size else float(rec.t[-1])
+    flown_s = float(rec.t[-1] - rec.t[0]) + loop.settle_s
+    return {
+        "schema": SCHEMA, "passed": not failed, "feedforward": flight.ff, "plant": str(fmu_path),
+        "plant_sha256": fmu_sha256,
+        "mission": rec.mission_name, "planner": rec.metadata.get("planner", ""),
+        **{k_: round(v, 6) for k_, v in checks.items()},
+        "rotor_saturation_s": round(loop.sat_time, 4),
+        "realtime_factor": round(flown_s / wall, 1) if wall > 0 else None,
+        "duration_s": round(t_end, 4), "mass_scale": mass_scale, "inertia_scale": inertia_scale,
+        "control_rate_hz": CONTROL_HZ, "setpoint_rate_hz": rec.rate_hz,
+        "tolerances": {k_: float(v) for k_, v in tol.items()},
+        "failures": failed, "segments": m["segments"],
+        "flown_topics": list(sp.flown),
+        "file": {"samples": rec.n_samples, "lead_in_s": round(rec.lead_in_s, 4),
+                 "tail_s": round(rec.tail_s, 4),
+                 "duration_s": round(float(rec.t[-1] - rec.t[0]), 4), **m["frames"]},
+    }
