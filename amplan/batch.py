@@ -78,6 +78,7 @@ class BatchOptions:
     feedforward: str | None = None
     plots: bool = True
     ship_files: bool = False
+    export_overrides: tuple = ()  # ((ExportOptions field, value), ...) over each mission's export
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,8 @@ def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> d
         fields.update(binding=tuple(binding), limiting=limiting,
                       total_duration_s=summary["total_duration_s"])
         write_mcap(res.plan, VehicleModel(mission.vehicle), out / "plan.mcap",
-                   start_time_ns=opts.start_time_ns, mission=mission)
+                   start_time_ns=opts.start_time_ns, mission=mission,
+                   options=replace(mission.export, **dict(opts.export_overrides)))
         written.add("plan.mcap")
     # the summary last: an interrupted run never leaves a new summary beside an old plan
     write_text(out / "summary.json", summary_json(res))

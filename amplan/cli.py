@@ -124,9 +124,21 @@ def _load_all(paths: tuple[str, ...]):
               help="Feedforward of the verification (default: the mission's verify.feedforward).")
 @click.option("--no-plots", is_flag=True, help="Do not write plots/*.png.")
 @click.option("--no-toppra", is_flag=True, help="Skip the TOPPRA cross-check.")
-@click.option("--start-time", default=0, type=int, show_default=True,
-              help="Mission start time written in the MCAP (ns, 0 to 2147483647999999999: "
-                   "ROS time's int32 seconds).")
+@click.option("--start-time", default="0", show_default=True, metavar="NS|now",
+              help="Time of plan.mcap's first message, ns since an epoch you choose (0 to "
+                   "2147483647999999999: ROS time's int32 seconds); 'now': the current system "
+                   "time (files then differ between reruns).")
+@click.option("--lead-in", "lead_in", type=float, default=None, metavar="S",
+              help="Hover at the start pose with the offboard heartbeat before the mission "
+                   "(default: the mission's export.lead_in_s, else 3 s).")
+@click.option("--tail", "tail", type=float, default=None, metavar="S",
+              help="Hold at the final pose after the mission (default: export.tail_s, else 3 s).")
+@click.option("--px4", "px4", type=click.Choice(["v1.14", "v1.15", "v1.16"]), default=None,
+              help="PX4 release whose px4_msgs layout is written (default: export.px4, else "
+                   "v1.16, also right for v1.17, v1.18, main).")
+@click.option("--px4-timestamp", "px4_timestamp", type=click.Choice(["zero", "stamp"]),
+              default=None, help="PX4 timestamp fields: zero (PX4 stamps on arrival; default) or "
+                                 "stamp (the header stamp in µs).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
               help="Missions planned in parallel worker processes (default: number of CPUs; "
                    "1 = in this process).")
@@ -135,8 +147,8 @@ def _load_all(paths: tuple[str, ...]):
                    "local processes; files are written here.")
 @click.option("--junit", type=click.Path(dir_okay=False), default=None,
               help="Write a JUnit XML report (one testcase per mission) to this file.")
-def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time, jobs,
-         dask_address, junit):
+def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time,
+         lead_in, tail, px4, px4_timestamp, jobs, dask_address, junit):
     """Plan MISSIONS (files, folders of *.yaml, files holding `missions:` lists).
 
     Per mission: OUTPUT/<mission>/summary.json, plan.mcap, verify.json (unless --no-verify) and
@@ -153,13 +165,18 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
     from .batch import BatchOptions, BatchSetupError, default_jobs, failure_text, outcome_line, \
         outcome_table, run_batch, write_junit
 
+    from .export.options import export_overrides, parse_start_time
+
     try:
-        loaded = _plan_inputs(missions, output, start_time, junit)
+        start_ns = parse_start_time(start_time)
+        overrides = export_overrides(lead_in=lead_in, tail=tail, px4=px4,
+                                     px4_timestamp=px4_timestamp)
+        loaded = _plan_inputs(missions, output, start_ns, junit)
     except InputError as e:
         _fail_input(e)
-    opts = BatchOptions(output=Path(output), mode=mode, planner=planner, start_time_ns=start_time,
+    opts = BatchOptions(output=Path(output), mode=mode, planner=planner, start_time_ns=start_ns,
                         toppra=not no_toppra, verify=not no_verify, feedforward=feedforward,
-                        plots=not no_plots)
+                        plots=not no_plots, export_overrides=overrides)
     level = logging.getLogger().getEffectiveLevel()
     quiet, verbose = level >= logging.ERROR, level <= logging.INFO
     bar = None

@@ -40,6 +40,7 @@ def _report(info) -> dict:
         "statistics": info.has_statistics,
         "start_ns": info.start_ns, "end_ns": info.end_ns, "duration_s": duration,
         "samples": n, "rate_hz": float(md["rate_hz"]) if "rate_hz" in md else None,
+        **_framing(md),
         "measured_rate_hz": measured,
         "topics": [{"topic": t.name, "type": t.msgtype, "count": t.count,
                     "qos": _qos_words(t.qos)} for t in info.topics],
@@ -49,6 +50,20 @@ def _report(info) -> dict:
         "attachments": [{"name": a.name, "media_type": a.media_type, "size": a.size}
                         for a in info.attachments],
     }
+
+
+def _framing(md: dict) -> dict:
+    """Where the mission starts and ends in the file (s after its first message); lead-in and
+    tail (s). Files before format 2 have neither: the mission is the whole file."""
+    def num(key: str, default: float = 0.0) -> float:
+        try:
+            return float(md.get(key, default))
+        except ValueError:
+            return float("nan")
+    start = num("mission_start_s")
+    return {"mission_start_s": start, "mission_end_s": start + num("mission_end_s",
+                                                                   num("duration_s")),
+            "lead_in_s": num("lead_in_s"), "tail_s": num("tail_s")}
 
 
 def _print(r: dict) -> None:
@@ -70,6 +85,9 @@ def _print(r: dict) -> None:
     meas = f" (measured {r['measured_rate_hz']:.4g} Hz)" if r["measured_rate_hz"] else ""
     line(f"  rate {rate}{meas}, {r['samples']} samples, duration {r['duration_s']:.3f} s, "
          f"start {r['start_ns'] // 1_000_000_000}.{r['start_ns'] % 1_000_000_000:09d} s")
+    line(f"  the mission starts {r['mission_start_s']:.3f} s into the file and ends at "
+         f"{r['mission_end_s']:.3f} s (lead-in {r['lead_in_s']:.3f} s of hover at the start "
+         f"pose, tail {r['tail_s']:.3f} s of hold at the final pose)")
     line("")
     line("topics:")
     wt = max([len("topic")] + [len(t["topic"]) for t in r["topics"]])
@@ -78,7 +96,7 @@ def _print(r: dict) -> None:
     for t in r["topics"]:
         line(f"  {t['topic']:<{wt}}  {t['type']:<{wy}}  {t['count']:>6}  {t['qos']}")
     line("")
-    line("segments:")
+    line(f"segments (mission time; file time = mission time + {r['mission_start_s']:.3f} s):")
     if not r["segments"]:
         line("  (none recorded)")
     else:

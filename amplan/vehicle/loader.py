@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import VehicleError
 from ..schema import Checker
-from ..yamlio import Doc, load_yaml
+from ..yamlio import Doc, describe, load_yaml
 from ..rotations import rpy_matrix
 from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescription
 
@@ -20,7 +20,7 @@ from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescriptio
 
 _TOP = ["name", "description", "base", "rotors", "body_torque_max", "arm", "tool", "gripper", "d_am"]
 _ROT = ["layout", "count", "arm_length", "height", "max_thrust", "moment_ratio", "time_constant",
-        "first_spin", "positions"]
+        "first_spin", "positions", "prop_radius"]
 
 
 def _origin(c: Checker, path, value):
@@ -36,17 +36,31 @@ def _origin(c: Checker, path, value):
     return rpy_matrix(rpy), xyz
 
 
-def _body(c: Checker, path, value, default_name: str) -> Body | None:
-    m = c.mapping(path, value, ["name", "mass", "com", "inertia"], ["mass", "inertia"])
+def _body(c: Checker, path, value, default_name: str, drawn: str) -> Body | None:
+    """A body mapping; drawn: its optional drawing size, 'size' (a box) or 'radius'."""
+    m = c.mapping(path, value, ["name", "mass", "com", "inertia", drawn], ["mass", "inertia"])
     if m is None:
         return None
     name = c.identifier(path + ("name",), m.get("name", default_name))
     mass = c.number(path + ("mass",), m.get("mass"), positive=True) if "mass" in m else None
     com = c.vector(path + ("com",), m.get("com", [0, 0, 0]), 3)
     inertia = c.inertia(path + ("inertia",), m.get("inertia")) if "inertia" in m else None
-    if any(x is None for x in (name, mass, com, inertia)):
+    size = _size(c, path + (drawn,), m.get(drawn), 3 if drawn == "size" else 0)
+    if any(x is None for x in (name, mass, com, inertia)) or size is False:
         return None
-    return Body(name, mass, com, inertia)
+    return Body(name, mass, com, inertia, **{drawn: size})
+
+
+def _size(c: Checker, path, value, n: int):
+    """An optional drawing size (m, ≤ 10): n = 3 a box, 0 a radius; None absent, False bad."""
+    if value is None:
+        return None
+    v = c.vector(path, value, n, positive=True) if n else c.number(path, value, positive=True)
+    if v is None or np.any(np.asarray(v) > 10.0):
+        if v is not None:
+            c.add(path, "a size in (0, 10] m", describe(value))
+        return False
+    return v
 
 
 def _rotors(c: Checker, value) -> tuple[list[Rotor] | None, float | None, float | None]:
@@ -116,7 +130,8 @@ def _joint(c: Checker, path, value, index: int) -> Joint | None:
     kind = c.choice(path + ("type",), m.get("type"), ["revolute", "prismatic"]) if "type" in m else None
     axis = c.unit_vector(path + ("axis",), m.get("axis")) if "axis" in m else None
     R, p = _origin(c, path + ("origin",), m.get("origin"))
-    link = _body(c, path + ("link",), m.get("link"), f"link{index + 1}") if "link" in m else None
+    link = _body(c, path + ("link",), m.get("link"), f"link{index + 1}", "radius") \
+        if "link" in m else None
     lim = c.mapping(path + ("limits",), m.get("limits"), ["lower", "upper", "velocity", "effort"],
                     ["lower", "upper", "velocity", "effort"]) if "limits" in m else None
     lo = hi = vel = eff = None
@@ -148,7 +163,7 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         c.raise_if_any()
     name = c.identifier(("name",), top.get("name")) if "name" in top else None
     descr = c.text(("description",), top.get("description", ""))
-    base = _body(c, ("base",), top.get("base"), "base_link") if "base" in top else None
+    base = _body(c, ("base",), top.get("base"), "base_link", "size") if "base" in top else None
     rotors, ratio, tau = _rotors(c, top.get("rotors")) if "rotors" in top else (None, None, None)
     d_am = c.vector(("d_am",), top.get("d_am"), 3, positive=True) if "d_am" in top else None
     joints, declared, base_extra = _arm(c, top.get("arm"), doc.file)
@@ -160,13 +175,17 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
     elif rotors is not None and ratio is not None:
         tmax = _default_torque_max(rotors, ratio)
+    rm = top.get("rotors")
+    prop = _size(c, ("rotors", "prop_radius"), rm.get("prop_radius") if isinstance(rm, dict)
+                 else None, 0)
     c.raise_if_any()
     return VehicleDescription(
         name=name, file=doc.file, sha256=hashlib.sha256(doc.text).hexdigest(),
         base=_merge_bodies(base, base_extra) if base_extra else base,
         rotors=tuple(rotors), moment_ratio=ratio, rotor_time_constant=tau,
         body_torque_max=tmax, joints=tuple(joints), tool=tool, gripper=gripper, d_am=d_am,
-        description=descr, source_text=doc.text)
+        description=descr, source_text=doc.text,
+        prop_radius=prop if isinstance(prop, float) else 0.1)
 
 
 def _arm(c: Checker, arm, file: str) -> tuple[list[Joint], list | None, Body | None]:
@@ -239,7 +258,7 @@ class _JointRefs:
 
 
 def _tool(c: Checker, value, refs: _JointRefs) -> Tool | None:
-    tm = c.mapping(("tool",), value, ["name", "kind", "parent", "origin"])
+    tm = c.mapping(("tool",), value, ["name", "kind", "parent", "origin", "size"])
     if tm is None:
         return None
     tname = c.identifier(("tool", "name"), tm.get("name", "tool"))
@@ -247,8 +266,9 @@ def _tool(c: Checker, value, refs: _JointRefs) -> Tool | None:
     parent_name = tm.get("parent", refs.names[-1] if refs.names else "base")
     parent = refs.index(("tool", "parent"), parent_name, "'base' or a joint name", True)
     R, p = _origin(c, ("tool", "origin"), tm.get("origin"))
-    if all(x is not None for x in (tname, kind, parent, R)):
-        return Tool(tname, kind, parent, R, p)
+    size = _size(c, ("tool", "size"), tm.get("size"), 3)
+    if all(x is not None for x in (tname, kind, parent, R)) and size is not False:
+        return Tool(tname, kind, parent, R, p, size)
     return None
 
 
@@ -289,4 +309,4 @@ def _merge_bodies(a: Body, b: Body) -> Body:
         d = body.com - com
         return body.inertia + body.mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
 
-    return Body(a.name, m, com, shifted(a) + shifted(b))
+    return Body(a.name, m, com, shifted(a) + shifted(b), size=a.size)

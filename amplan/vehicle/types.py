@@ -17,12 +17,17 @@ CCW, CW = +1, -1
 
 @dataclass(frozen=True, eq=False)
 class Body:
-    """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3)."""
+    """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3).
+
+    Drawing sizes (m, for the URDF's visual and collision geometry only; None: a default):
+    size (3,) the base's box; radius an arm link's cylinder."""
 
     name: str
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    size: np.ndarray | None = None
+    radius: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +68,7 @@ class Tool:
     parent: int
     origin_R: np.ndarray
     origin_p: np.ndarray
+    size: np.ndarray | None = None   # (3,) m, its box in the URDF (None: by kind)
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,7 @@ class VehicleDescription:
     d_am: np.ndarray  # (3,) m, semi-axes of the ellipsoid enclosing the vehicle
     description: str = ""
     source_text: bytes = field(default=b"", repr=False)
+    prop_radius: float = 0.1   # m, the rotor discs drawn in the URDF
 
     @property
     def k(self) -> int:

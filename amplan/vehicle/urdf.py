@@ -117,20 +117,91 @@ def link_names(desc: VehicleDescription) -> list[str]:
     return out
 
 
+#: Default drawing sizes (m) when the vehicle file gives none: the central body's box, an arm
+#: link's tube radius, the rotor arms' radius, and the tool's box by kind (camera: a
+#: RealSense-D435-like bar, 90 × 25 × 25 mm, optical axis x; gripper: a palm; sensor: a cube).
+BASE_BOX = (0.18, 0.18, 0.07)
+LINK_RADIUS = 0.015
+ROTOR_ARM_RADIUS = 0.008
+TOOL_BOX = {"camera": (0.025, 0.09, 0.025), "gripper": (0.04, 0.08, 0.03),
+            "sensor": (0.04, 0.04, 0.04), "none": (0.02, 0.02, 0.02)}
+_COLORS = {"base": "0.25 0.25 0.28 1", "rotor": "0.2 0.5 0.9 0.6", "link": "0.9 0.55 0.1 1",
+           "joint": "0.15 0.15 0.15 1", "tool": "0.1 0.7 0.3 1"}
+
+
+def _geometry(name: str, color: str, xyz, rpy, shape: str) -> str:
+    """A <visual> and the same <collision>."""
+    origin = f'<origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>'
+    return (f'    <visual name="{name}">\n      {origin}\n      <geometry>{shape}</geometry>\n'
+            f'      <material name="amplan_{color}"><color rgba="{_COLORS[color]}"/></material>\n'
+            f'    </visual>\n    <collision name="{name}">\n      {origin}\n'
+            f'      <geometry>{shape}</geometry>\n    </collision>\n')
+
+
+def _box(size) -> str:
+    return f'<box size="{_fmt(size)}"/>'
+
+
+def _tube(name: str, color: str, a, b, radius: float) -> str:
+    """A cylinder from point a to point b (m, link frame); a sphere when they coincide."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    n = float(np.linalg.norm(d))
+    if n < 1e-6:
+        return _geometry(name, color, a, (0, 0, 0), f'<sphere radius="{radius:.9g}"/>')
+    z = d / n   # URDF cylinders lie along their z axis: rotate e3 onto d
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross(z, [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(z, x), z])
+    return _geometry(name, color, (a + b) / 2, rotation_to_rpy(R),
+                     f'<cylinder radius="{radius:.9g}" length="{n:.9g}"/>')
+
+
+def _base_geometry(desc: VehicleDescription) -> str:
+    """The central body (a box), an arm tube and a prop disc per rotor."""
+    size = desc.base.size if desc.base.size is not None else BASE_BOX
+    parts = [_geometry("frame", "base", (0, 0, 0), (0, 0, 0), _box(size))]
+    for i, r in enumerate(desc.rotors):
+        parts.append(_tube(f"rotor_arm_{i + 1}", "base", (0, 0, 0), r.position, ROTOR_ARM_RADIUS))
+        parts.append(_geometry(f"rotor_{i + 1}", "rotor", r.position, (0, 0, 0),
+                               f'<cylinder radius="{desc.prop_radius:.9g}" length="0.01"/>'))
+    return "".join(parts)
+
+
+def _link_geometry(desc: VehicleDescription, i: int) -> str:
+    """Link i: a servo at its joint and a tube to where the next body hangs (the next joint's
+    origin, else the tool's, else twice its CoM)."""
+    link = desc.joints[i].link
+    r = link.radius if link.radius is not None else LINK_RADIUS
+    if i + 1 < desc.k:
+        end = desc.joints[i + 1].origin_p
+    elif desc.tool.parent == i:
+        end = desc.tool.origin_p
+    else:
+        end = 2 * np.asarray(link.com, float)
+    return (_geometry("servo", "joint", (0, 0, 0), (0, 0, 0), f'<sphere radius="{1.4 * r:.9g}"/>')
+            + _tube("tube", "link", (0, 0, 0), end, r))
+
+
+def _tool_geometry(desc: VehicleDescription) -> str:
+    tool = desc.tool
+    size = tool.size if tool.size is not None else TOOL_BOX.get(tool.kind, TOOL_BOX["none"])
+    return _geometry(tool.kind, "tool", (0, 0, 0), (0, 0, 0), _box(size))
+
+
 def vehicle_urdf(desc: VehicleDescription) -> str:
-    """URDF of the whole vehicle: base_link (with rotor geometry), the arm, and the tool link."""
+    """URDF of the whole vehicle: base_link (body, rotor arms and discs), the arm, the tool link;
+    every link with inertial data and a <visual> and <collision> geometry (the vehicle file's
+    optional base.size, link radius, tool.size and rotors.prop_radius, else the defaults)."""
     base = desc.base
     parts = [f'<?xml version="1.0"?>\n<robot name="{escape(desc.name)}">\n',
-             f'  <link name="base_link">\n{_inertial(base)}']
-    for i, r in enumerate(desc.rotors):
-        parts.append(f'    <visual name="rotor_{i + 1}">\n      <origin xyz="{_fmt(r.position)}" rpy="0 0 0"/>\n'
-                     f'      <geometry><cylinder radius="0.1" length="0.01"/></geometry>\n    </visual>\n')
-    parts.append("  </link>\n")
+             f'  <link name="base_link">\n{_inertial(base)}{_base_geometry(desc)}  </link>\n']
     links = link_names(desc)
     parent = "base_link"
-    for j, lname in zip(desc.joints, links):
+    for i, (j, lname) in enumerate(zip(desc.joints, links)):
         lo, hi = j.lower, j.upper
-        parts.append(f'  <link name="{escape(lname)}">\n{_inertial(j.link)}  </link>\n')
+        parts.append(f'  <link name="{escape(lname)}">\n{_inertial(j.link)}'
+                     f'{_link_geometry(desc, i)}  </link>\n')
         parts.append(f'  <joint name="{escape(j.name)}" type="{j.kind}">\n'
                      f'    <parent link="{parent}"/>\n    <child link="{escape(lname)}"/>\n'
                      f'    <origin xyz="{_fmt(j.origin_p)}" rpy="{_fmt(rotation_to_rpy(j.origin_R))}"/>\n'
@@ -140,7 +211,7 @@ def vehicle_urdf(desc: VehicleDescription) -> str:
         parent = lname
     tool = desc.tool
     tparent = "base_link" if tool.parent < 0 else links[tool.parent]
-    parts.append('  <link name="tool"/>\n')
+    parts.append(f'  <link name="tool">\n{_tool_geometry(desc)}  </link>\n')
     parts.append(f'  <joint name="tool_joint" type="fixed">\n    <parent link="{escape(tparent)}"/>\n'
                  f'    <child link="tool"/>\n'
                  f'    <origin xyz="{_fmt(tool.origin_p)}" rpy="{_fmt(rotation_to_rpy(tool.origin_R))}"/>\n  </joint>\n')
