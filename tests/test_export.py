@@ -24,12 +24,16 @@ import pytest
 
 from amplan.errors import AmplanError, ExportError
 from amplan.export import mcap_info, read_mcap, write_mcap
+from amplan.mission.types import ExportOptions
 from amplan.vehicle.urdf import vehicle_urdf
 from synthetic_plan import synthetic_plan, vehicle_model
 
 ROOT = Path(__file__).resolve().parents[1]
 NODE_DIR = Path(__file__).resolve().parent / "node"
 CAMERA, GRIPPER = "plants/am4dof_camera.yaml", "plants/am3dof_gripper.yaml"
+# the round-trip cases compare the file sample by sample with the plan: no lead-in, no tail
+# (the synthetic plans end exactly at their mission end). tests/test_export_px4.py: the framing.
+UNFRAMED = ExportOptions(lead_in_s=0.0, tail_s=0.0)
 START_NS = 1_700_000_000_123_456_789  # not a multiple of 1000: PX4 µs are truncated
 PER_SAMPLE = ["/fmu/in/trajectory_setpoint", "/fmu/in/offboard_control_mode", "/amplan/base_pose",
               "/amplan/base_twist", "/amplan/base_accel", "/amplan/joint_setpoint",
@@ -51,7 +55,8 @@ TYPES = {
     "/robot_description": "std_msgs/msg/String",
     "/amplan/markers": "visualization_msgs/msg/MarkerArray",
 }
-# written out here on purpose: the QoS YAML rosbag2 (Humble) records for a reliable publisher
+# written out here on purpose: the QoS YAML rosbag2 (Humble; integer enums) records for a
+# reliable publisher
 INF = "    sec: 9223372036\n    nsec: 854775807\n"
 QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: {d}\n  deadline:\n" + INF
        + "  lifespan:\n" + INF + "  liveliness: 1\n  liveliness_lease_duration:\n" + INF
@@ -73,7 +78,7 @@ def _write(tmp: Path, vehicle: str, feedforward: bool = True, name: str = "plan.
     plan = synthetic_plan(vehicle, feedforward=feedforward)
     vm = vehicle_model(vehicle)
     path = tmp / name
-    write_mcap(plan, vm, path, start_time_ns=START_NS)
+    write_mcap(plan, vm, path, start_time_ns=START_NS, options=UNFRAMED)
     return Case(Path(vehicle).stem, plan, vm, path)
 
 
@@ -204,7 +209,7 @@ def test_round_trip_every_topic_with_anyreader(case):
         assert (d["t_start"], d["t_move_end"], d["t_end"]) == (s.t_start, s.t_move_end, s.t_end)
 
     sp = [m for _, m in msgs["/fmu/in/trajectory_setpoint"]]
-    assert [m.timestamp for m in sp] == (ns // 1000).tolist()
+    assert [m.timestamp for m in sp] == [0] * N   # PX4 stamps on arrival
     f32 = np.float32
     np.testing.assert_array_equal([m.position for m in sp], ned(plan.kin.p).astype(f32))
     np.testing.assert_array_equal([m.velocity for m in sp], ned(plan.kin.v).astype(f32))
@@ -215,7 +220,7 @@ def test_round_trip_every_topic_with_anyreader(case):
     np.testing.assert_array_equal(
         [m.yawspeed for m in sp], (-np.einsum("nij,nj->ni", R, plan.kin.omega)[:, 2]).astype(f32))
     ocm = [m for _, m in msgs["/fmu/in/offboard_control_mode"]]
-    assert [m.timestamp for m in ocm] == (ns // 1000).tolist()
+    assert [m.timestamp for m in ocm] == [0] * N
     assert all((m.position, m.velocity, m.acceleration, m.attitude, m.body_rate,
                 m.thrust_and_torque, m.direct_actuator)
                == (True, True, True, False, False, False, False) for m in ocm)
@@ -435,7 +440,7 @@ def test_schemas_channels_statistics_and_crcs(case):
         {"mission.yaml": "application/yaml", "vehicle.yaml": "application/yaml"}
     assert {a.name: a.data for a in attachments} == \
         {"mission.yaml": case.plan.mission_text, "vehicle.yaml": case.plan.vehicle_text}
-    assert metadata["rosbag2"] == {"ROS_DISTRO": "humble"}
+    assert list(metadata["rosbag2"]) == ["serialized_metadata"]   # tests/test_export_px4.py
     assert metadata["amplan"]["n_samples"] == str(N)
     # CRCs are on: chunks, data section, summary; chunks are uncompressed
     records = list(StreamReader(str(case.path), emit_chunks=True, validate_crcs=True).records)
@@ -532,15 +537,16 @@ def test_truncated_and_foreign_files(camera, tmp_path):
 # ---------------------------------------------------------------------------------- determinism
 
 def test_same_plan_gives_byte_identical_files(camera, tmp_path):
-    again = tmp_path / "again.mcap"
-    write_mcap(camera.plan, camera.vm, again, start_time_ns=START_NS)
+    # the file's name is in rosbag2's metadata record: the same name in other folders
+    again = tmp_path / "again" / "plan.mcap"
+    write_mcap(camera.plan, camera.vm, again, start_time_ns=START_NS, options=UNFRAMED)
     assert again.read_bytes() == camera.path.read_bytes()
     rebuilt = synthetic_plan(CAMERA)  # a new plan object with the same content
-    third = tmp_path / "third.mcap"
-    write_mcap(rebuilt, vehicle_model(CAMERA), third, start_time_ns=START_NS)
+    third = tmp_path / "third" / "plan.mcap"
+    write_mcap(rebuilt, vehicle_model(CAMERA), third, start_time_ns=START_NS, options=UNFRAMED)
     assert third.read_bytes() == camera.path.read_bytes()
-    shifted = tmp_path / "shifted.mcap"
-    write_mcap(camera.plan, camera.vm, shifted, start_time_ns=START_NS + 1)
+    shifted = tmp_path / "shifted" / "plan.mcap"
+    write_mcap(camera.plan, camera.vm, shifted, start_time_ns=START_NS + 1, options=UNFRAMED)
     assert shifted.read_bytes() != camera.path.read_bytes()
 
 
@@ -559,7 +565,7 @@ def test_bulk_serialization_writes_the_reference_bytes(vehicle, ff):
     files = []
     for bulk in (True, False):
         f = io.BytesIO()
-        _write_stream(f, plan, vm, START_NS, None, bulk=bulk)
+        _write_stream(f, plan, vm, START_NS, None, bulk=bulk)   # the default framing
         files.append(f.getvalue())
     assert files[0] == files[1]
     ns, per = _per_sample(plan, vm, START_NS)
@@ -669,7 +675,8 @@ def test_failure_while_writing_leaves_nothing(camera, tmp_path, monkeypatch):
     assert target.read_bytes() == b"previous plan"
     _no_leftovers(tmp_path, {"plan.mcap"})
     monkeypatch.undo()
-    write_mcap(camera.plan, camera.vm, target, start_time_ns=START_NS)  # and works again
+    write_mcap(camera.plan, camera.vm, target, start_time_ns=START_NS,
+               options=UNFRAMED)  # and works again
     assert target.read_bytes() == camera.path.read_bytes()
     assert oct(target.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
 
@@ -756,7 +763,7 @@ def test_foxglove_libraries_parse_every_schema_and_message(fixture, request):
         ["timestamp", "position", "velocity", "acceleration", "jerk", "yaw", "yawspeed"]
     sp = out["topics"]["/fmu/in/trajectory_setpoint"]
     ns = stamps(plan)
-    assert sp["last"]["timestamp"] == str(ns[-1] // 1000) and sp["lastLogTime"] == str(ns[-1])
+    assert sp["last"]["timestamp"] == "0" and sp["lastLogTime"] == str(ns[-1])
     np.testing.assert_array_equal(np.float32(sp["last"]["position"]),
                                   ned(plan.kin.p[-1]).astype(np.float32))
     pose = out["topics"]["/amplan/base_pose"]["last"]["pose"]
@@ -799,5 +806,6 @@ def test_vehicle_without_arm_round_trips(tmp_path):
     assert res.status == "ok"
     path = write_mcap(res.plan, VehicleModel(m.vehicle), tmp_path / "plan.mcap", mission=m)
     rec = read_mcap(path)
-    np.testing.assert_allclose(rec.tool_position, res.plan.tool_position, atol=1e-12)
-    assert rec.joint_position.shape == (len(res.plan.t), 0)
+    mission = rec.in_mission   # the mission's own samples; its 3 s lead-in and tail around
+    np.testing.assert_allclose(rec.tool_position[mission], res.plan.tool_position, atol=1e-12)
+    assert rec.joint_position.shape == (rec.n_samples, 0) and mission.sum() == len(res.plan.t)

@@ -54,8 +54,20 @@ def assert_same_recording(a, b) -> None:
     """Every field equal; arrays with the same dtype, shape and bytes (objects by value)."""
     for f in dataclasses.fields(a):
         x, y = getattr(a, f.name), getattr(b, f.name)
-        if f.name == "info":
+        _assert_same(f.name, x, y)
+
+
+def _assert_same(name: str, x, y) -> None:
+    class f:   # noqa: N801 – the messages below name the field
+        pass
+    f.name = name
+    if True:
+        if name == "info":
             assert vars(x) == vars(y)
+        elif isinstance(x, dict) and any(isinstance(v, np.ndarray) for v in x.values()):
+            assert isinstance(y, dict) and list(x) == list(y), name
+            for k in x:
+                _assert_same(f"{name}.{k}", x[k], y[k])
         elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             assert isinstance(x, np.ndarray) and isinstance(y, np.ndarray), f.name
             assert (x.dtype, x.shape) == (y.dtype, y.shape), f.name
@@ -197,6 +209,8 @@ def assert_same_plan(a, b) -> None:
         y = getattr(b, k)
         if isinstance(x, np.ndarray):
             assert x.dtype == y.dtype and np.array_equal(x, y), k
+        elif isinstance(x, dict) and any(isinstance(v, np.ndarray) for v in x.values()):
+            assert list(x) == list(y) and all(np.array_equal(x[j], y[j]) for j in x), k
         else:
             assert x == y, k
 
@@ -240,7 +254,8 @@ def test_one_longer_frame_id_falls_back_and_fails_like_the_reference(plans, tmp_
     with pytest.raises(ExportError) as fast:
         read_mcap(bad)
     assert str(fast.value) == str(ref.value)
-    assert "/amplan/joint_setpoint message 7 has header ('base_linkX'" in str(fast.value)
+    assert "/amplan/joint_setpoint message 7 (t = -2.650 s) has header ('base_linkX'" \
+        in str(fast.value)
 
 
 @pytest.mark.parametrize("case", ["frame", "stamp", "dropped", "json"])

@@ -144,9 +144,14 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@lru_cache(maxsize=4)
 def typestore(px4: str = "v1.16"):
-    """rosbags typestore: ROS 2 Jazzy interfaces + the px4_msgs types of PX4 release `px4`."""
+    """rosbags typestore: ROS 2 Jazzy interfaces + the px4_msgs types of PX4 release `px4`
+    (one store per release, however it is asked for)."""
+    return _typestore(px4)
+
+
+@lru_cache(maxsize=4)
+def _typestore(px4: str):
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
