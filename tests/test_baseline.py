@@ -382,13 +382,14 @@ def test_mcap_export_has_no_feedforward_and_reads_back(tmp_path):
     assert rec.thrust is None and rec.torque is None and rec.rotor_thrust is None
     assert rec.joint_effort is None
     plan = res.plan
-    assert rec.n_samples == len(plan.t)
-    np.testing.assert_allclose(rec.t, plan.t, atol=1e-9)
-    np.testing.assert_allclose(rec.base_position, plan.kin.p, atol=1e-12)
-    np.testing.assert_allclose(rec.base_velocity, plan.kin.v, atol=1e-12)
-    np.testing.assert_allclose(rec.joint_position, plan.kin.eta, atol=1e-12)
-    np.testing.assert_allclose(rec.tool_position, plan.tool_position, atol=1e-12)
-    np.testing.assert_allclose(rec.body_rates, plan.kin.omega, atol=1e-9)
+    m = rec.in_mission   # the plan's own samples, between the lead-in and the tail
+    assert m.sum() == len(plan.t) and rec.n_samples > len(plan.t)
+    np.testing.assert_allclose(rec.t[m], plan.t, atol=1e-9)
+    np.testing.assert_allclose(rec.base_position[m], plan.kin.p, atol=1e-12)
+    np.testing.assert_allclose(rec.base_velocity[m], plan.kin.v, atol=1e-12)
+    np.testing.assert_allclose(rec.joint_position[m], plan.kin.eta, atol=1e-12)
+    np.testing.assert_allclose(rec.tool_position[m], plan.tool_position, atol=1e-12)
+    np.testing.assert_allclose(rec.body_rates[m], plan.kin.omega, atol=1e-9)
     assert [r.name for r in rec.segments] == [s.name for s in res.segments]
 
 

@@ -86,7 +86,7 @@ waypoints:
     out = write_mcap(res.plan, VehicleModel(m.vehicle), tmp_path / "plan.mcap", mission=m)
     rec = read_mcap(out)
     assert [s.name for s in rec.segments] == ["a", "again", "and_hold"]
-    assert rec.t[-1] == pytest.approx(res.plan.t[-1])
+    assert rec.t[rec.in_mission][-1] == pytest.approx(res.plan.t[-1])
 
 
 def test_tiny_move_is_sampled_inside_even_when_shorter_than_a_control_period():
