@@ -1,8 +1,10 @@
 """amplan verify: fly a plan.mcap in closed loop against the plant FMU and measure tracking.
 
-The plan is read back from the MCAP file (not from memory). A flight stack is emulated:
-setpoints are consumed at their MCAP rate with a zero-order hold (as PX4 does with offboard
-setpoints); a geometric SE(3) tracking controller on the base (Lee, Leok & McClamroch 2010) and
+The plan is read back from the MCAP file (not from memory), and what is flown is what PX4 is
+sent (setpoints.py: the PX4 setpoints converted back to ENU, the joint setpoints, the
+feedforward topics; all checked against the plan's own copies first). A flight stack is
+emulated: setpoints are consumed at their MCAP times with a zero-order hold (as PX4 does with
+offboard setpoints), the whole file, lead-in and tail included; a geometric SE(3) tracking controller on the base (Lee, Leok & McClamroch 2010) and
 joint servos run at 250 Hz; the rotor allocation f = D⁺[f_t, τ_b] saturates to [0, f_max]; the
 plant is the vehicle's FMU (CasADi forward dynamics, RK4 ≤ 1 ms inside fmi2DoStep).
 
@@ -17,9 +19,9 @@ Gains (documented, tuned once for the shipped vehicles), with J the rigid-body i
 base origin and I_j = √(M_jj / (M⁻¹)_jj) the geometric mean of the locked and the effective joint inertia
 at the start configuration (Pinocchio CRBA):
 position ω_n = 2 rad/s, ζ = 0.9, integral 2.5 s⁻³; attitude ω_n = 14 rad/s, ζ = 0.8, integral
-ω_n³/20; joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20. Before t = 0 the vehicle hovers at
-the start setpoint for 6 s (the mission starts from a settled hover, integrators converged —
-this matters for a mismatched plant); errors are recorded from t = 0. Integral terms are
+ω_n³/20; joints ω_n = 25 rad/s, ζ = 1, integral ω_n³/20. Before the file's first sample the
+vehicle hovers at the start setpoint for 6 s (a settled hover, integrators converged — this
+matters for a mismatched plant); errors are recorded from the first sample on. Integral terms are
 limited to 0.3 g, τ_b^max and the joint effort limits (anti-windup).
 Tracking errors are sampled at the MCAP sample times (actual state interpolated linearly
 between the two 250 Hz steps around each sample time).
