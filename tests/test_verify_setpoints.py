@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from amplan.export import InconsistentPlanError, read_mcap, ros
+from amplan.rotations import quat_to_matrix
 from amplan.verify.run import run_verify
 from amplan.verify.setpoints import SetpointError, flown_setpoints
 
@@ -73,7 +74,7 @@ def test_flown_setpoints_are_the_px4_ones_in_enu(plan_file):
         [rec.px4_position[:, 1], rec.px4_position[:, 0], -rec.px4_position[:, 2]], 1).astype(float))
     np.testing.assert_allclose(sp.position, rec.base_position, rtol=2.0 ** -24, atol=1e-12)
     np.testing.assert_allclose(sp.velocity, rec.base_velocity, rtol=2.0 ** -24, atol=1e-12)
-    R = ros.quat_to_matrix(rec.base_quat)
+    R = quat_to_matrix(rec.base_quat)
     psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
     assert np.abs(ros.wrap_pi(sp.yaw - psi)).max() <= 2.0 ** -24 * np.pi + 1e-12
     assert sp.position.dtype == np.float64 and rec.px4_position.dtype == f32
