@@ -442,9 +442,9 @@ def test_cli_options_override_the_mission_and_start_time_now(tmp_path):
     md = mcap_info(next(tmp_path.glob("*/plan.mcap"))).metadata["amplan"]
     assert (md["lead_in_s"], md["px4_version"]) == ("1.5", "v1.14")
     assert before <= int(md["start_time_ns"]) <= time.time_ns()
-    for bad, what in ((["--start-time", "-5"], "--start-time: expected 'now' or an integer"),
-                      (["--lead-in", "nan"], "--lead-in: expected a time in [0, 3600] s"),
-                      (["--start-time", str(2 ** 63)], "--start-time")):
+    for bad, what in ((["--start-time", "soon"], "--start-time: expected 'now' or an integer"),
+                      (["--start-time", "-5"], "--start-time: expected an integer in [0, "),
+                      (["--lead-in", "nan"], "--lead-in: expected a time in [0, 3600] s")):
         r = subprocess.run([sys.executable, "-m", "amplan.cli", "plan", "tasks/case1_boom.yaml",
                             "-o", str(tmp_path / "x"), *bad], cwd=ROOT, capture_output=True,
                            text=True, timeout=120)
