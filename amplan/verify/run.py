@@ -185,6 +185,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     not finite or not the plan), the whole file: lead-in, mission, tail."""
     from .setpoints import flown_setpoints
 
+    identity = plan_identity(mcap_path)   # before reading: never names a file read later
     flight = _load(Path(mcap_path), mission, feedforward)
     sp = flown_setpoints(flight.rec)
     fmu_path, sim = _build_plant(flight, plant, mass_scale, inertia_scale)
@@ -198,6 +199,7 @@ def run_verify(mcap_path: Path, out_json: Path | None, *, mission=None, feedforw
     measured = _measure(flight.rec, loop)
     report = _report(flight, measured, (fmu_path, sim.sha256), sp, loop, wall, mass_scale,
                      inertia_scale)
+    report.update(identity)
     if out_json is not None:
         from ..atomic import write_text
 
@@ -548,3 +550,13 @@ def _report(flight: _Flight, m: dict, plant: tuple, sp, loop: _Loop, wall: float
                  "tail_s": round(rec.tail_s, 4),
                  "duration_s": round(float(rec.t[-1] - rec.t[0]), 4), **m["frames"]},
     }
+
+
+def plan_identity(mcap_path: Path) -> dict:
+    """verify.json's name for the plan it belongs to: {"plan_sha256": sha256 of plan.mcap}."""
+    from ..atomic import file_sha256
+
+    try:
+        return {"plan_sha256": file_sha256(mcap_path)}
+    except OSError:   # unreadable: reading the plan reports it
+        return {"plan_sha256": None}
