@@ -3,13 +3,20 @@ Dask cluster; the final table and the JUnit report.
 
 One worker function, `run_mission(mission, options)`, does everything for one mission:
 
-    plan → summary.json, plan.mcap (atomic) → verify (verify.json) → plots (with the tracking)
+    plan → plan.mcap, summary.json (atomic) → verify (verify.json) → plots (with the tracking)
 
 and returns a small picklable `MissionOutcome`. With `options.ship_files` false it writes into
 `options.output/<safe_name>/` directly (this process, or local worker processes that share the
 file system); with it true (Dask: the worker may run on another machine) it works in a temporary
 folder and returns the files' bytes in the outcome, and `run_batch` writes them atomically where
 the client runs. Either way the files are the same bytes.
+
+A mission folder is always one consistent set (amplan.mission_folder): before the first file of
+a mission is written, the previous run's files that would no longer match are removed, and each
+file names the plan.mcap it belongs to. The client holds every mission folder's lock for the
+whole batch (a folder in use by another run: FolderBusyError, exit 2). Local workers end when
+the client does, however it ends (amplan.workers); SIGTERM raises `Terminated` (exit 143) in the
+client, which ends its workers first, as on Ctrl-C.
 
 Missions are independent: an infeasible mission, a failed verification or an unexpected error in
 one mission never stops the others; the batch exit code is the worst mission's (0 ok,
@@ -22,7 +29,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-import multiprocessing
 import os
 import socket
 import tempfile
@@ -40,14 +46,6 @@ from typing import Callable, Sequence
 from .errors import AmplanError, InputError
 
 log = logging.getLogger(__name__)
-
-#: Files of outputs/<mission>/ that a run owns: a stale one (an earlier run's plan.mcap of a
-#: mission that is now infeasible, an earlier verify.json when this run did not verify) is removed.
-OWNED_FILES = ("summary.json", "plan.mcap", "verify.json")
-#: Modules imported once by the forkserver before it forks workers (imports only, no solver or
-#: model state in use: the workers start warm without inheriting anything mid-use).
-PRELOAD = ["amplan.batch", "amplan.plan.planner", "amplan.report.summary", "amplan.export",
-           "pinocchio", "cvxpy", "toppra", "matplotlib"]
 
 # One mission at a time per process: Dask workers may run several tasks in threads of one
 # process, and matplotlib's pyplot, CVXPY's canonicalisation caches and Pinocchio data are not
@@ -146,78 +144,86 @@ def _optional(module: str, attr: str, warnings: list[str]):
         return None
 
 
-def _remove_stale(out: Path, keep: set[str]) -> None:
-    for name in OWNED_FILES:
-        if name not in keep:
-            try:
-                (out / name).unlink()
-                log.debug("removed stale %s", out / name)
-            except FileNotFoundError:
-                pass
-
-
-def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> dict:
-    """Plan one mission and write its files into `out`; returns the outcome's fields."""
-    from .atomic import write_text
-    from .export import write_mcap
+def _plan(mission, opts: BatchOptions):
     from .plan.planner import plan_mission
-    from .report.summary import summary_dict, summary_json, table
-    from .vehicle.model import VehicleModel
 
-    timings: dict[str, float] = {}
-    t = time.perf_counter()
     if opts.planner == "waypoint":
         from .plan.waypoint_baseline import plan_waypoint_mission
 
-        res = plan_waypoint_mission(mission)
-    else:
-        res = plan_mission(mission, mode=opts.mode, toppra=opts.toppra)
-    timings["plan_s"] = time.perf_counter() - t
-    summary = summary_dict(res)
-    t = time.perf_counter()
-    written = {"summary.json"}
+        return plan_waypoint_mission(mission)
+    return plan_mission(mission, mode=opts.mode, toppra=opts.toppra)
+
+
+def _fields(res, timings: dict) -> dict:
+    """The outcome's fields of a planned (or infeasible) mission."""
+    from .report.summary import summary_dict, table
+
     fields: dict = {"status": res.status, "exit_code": 0 if res.status == "ok" else 1,
                     "segment_table": table(res), "timings": timings}
     binding = [(s.name, s.binding) for s in res.segments]
-    longest = max(res.segments, key=lambda s: s.T, default=None)
-    limiting = f"{longest.binding}@{longest.name}" if longest is not None and longest.T > 0 \
-        else "none"
-    tracking = None
     if res.status != "ok":
         err = res.error
         binding.append((err.waypoint, err.constraint))
         fields.update(binding=tuple(binding), limiting=f"{err.constraint}@{err.waypoint}",
                       message=str(err))
-        timings["write_s"] = time.perf_counter() - t
     else:
+        longest = max(res.segments, key=lambda s: s.T, default=None)
+        limiting = f"{longest.binding}@{longest.name}" if longest is not None and longest.T > 0 \
+            else "none"
         fields.update(binding=tuple(binding), limiting=limiting,
-                      total_duration_s=summary["total_duration_s"])
-        write_mcap(res.plan, VehicleModel(mission.vehicle), out / "plan.mcap",
-                   start_time_ns=opts.start_time_ns, mission=mission,
-                   options=replace(mission.export, **dict(opts.export_overrides)))
-        written.add("plan.mcap")
-    # the summary last: an interrupted run never leaves a new summary beside an old plan
-    write_text(out / "summary.json", summary_json(res))
-    if res.status == "ok":
-        timings["write_s"] = time.perf_counter() - t
-        if opts.verify:
-            tracking = _verify(mission, opts, out, fields, timings, written, warnings)
-    _remove_stale(out, written)
-
-    if opts.plots:
-        make_plots = _optional("report.plots", "make_plots", warnings)
-        if make_plots is not None:
-            t = time.perf_counter()
-            try:
-                make_plots(res, out / "plots", tracking=tracking)
-            except Exception as e:  # plots are a by-product: never fail the mission for them
-                log.debug("plots failed", exc_info=True)
-                warnings.append(f"{mission.name}: plots failed ({type(e).__name__}: {e})")
-            timings["plots_s"] = time.perf_counter() - t
+                      total_duration_s=summary_dict(res)["total_duration_s"])
     return fields
 
 
-def _verify(mission, opts: BatchOptions, out: Path, fields: dict, timings: dict, written: set,
+def _plan_into(mission, opts: BatchOptions, out: Path, warnings: list[str]) -> dict:
+    """Plan one mission and replace its files in `out`, in amplan.mission_folder's order (the
+    previous run's files that would no longer match are removed first; each new file names
+    the new plan.mcap); returns the outcome's fields."""
+    from .atomic import file_sha256, write_text
+    from .export import write_mcap
+    from .mission_folder import clear_for_new_plan
+    from .report.summary import summary_json
+    from .vehicle.model import VehicleModel
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    res = _plan(mission, opts)
+    timings["plan_s"] = time.perf_counter() - t
+    fields = _fields(res, timings)
+    t = time.perf_counter()
+    ok = res.status == "ok"
+    clear_for_new_plan(out, keep_plan=ok)
+    digest = None
+    if ok:
+        write_mcap(res.plan, VehicleModel(mission.vehicle), out / "plan.mcap",
+                   start_time_ns=opts.start_time_ns, mission=mission,
+                   options=replace(mission.export, **dict(opts.export_overrides)))
+        digest = file_sha256(out / "plan.mcap")
+    write_text(out / "summary.json", summary_json(res, plan_sha256=digest))
+    timings["write_s"] = time.perf_counter() - t
+    tracking = None
+    if ok and opts.verify:
+        tracking = _verify(mission, opts, out, fields, timings, warnings)
+    if opts.plots:
+        _plots(res, out / "plots", tracking, digest, timings, warnings)
+    return fields
+
+
+def _plots(res, folder: Path, tracking, digest: str | None, timings: dict,
+           warnings: list[str]) -> None:
+    make_plots = _optional("report.plots", "make_plots", warnings)
+    if make_plots is None:
+        return
+    t = time.perf_counter()
+    try:
+        make_plots(res, folder, tracking=tracking, plan_sha256=digest)
+    except Exception as e:  # plots are a by-product: never fail the mission for them
+        log.debug("plots failed", exc_info=True)
+        warnings.append(f"{res.mission.name}: plots failed ({type(e).__name__}: {e})")
+    timings["plots_s"] = time.perf_counter() - t
+
+
+def _verify(mission, opts: BatchOptions, out: Path, fields: dict, timings: dict,
             warnings: list[str]):
     """Run amplan.verify on out/plan.mcap (when the module exists); returns the tracking."""
     run_verify = _optional("verify.run", "run_verify", warnings)
@@ -232,7 +238,6 @@ def _verify(mission, opts: BatchOptions, out: Path, fields: dict, timings: dict,
         fields.update(verify_passed=False, verify_message=f"verification error: {e}", exit_code=1)
     else:
         tracking = vo.tracking
-        written.add("verify.json")
         fields.update(verify_passed=bool(vo.passed), exit_code=0 if vo.passed else 1,
                       verify_message=vo.message or _failures(vo.report))
     timings["verify_s"] = time.perf_counter() - t
@@ -280,11 +285,17 @@ def run_mission(mission, opts: BatchOptions) -> MissionOutcome:
                               warnings=tuple(warnings))
 
 
-def _init_worker(level: int) -> None:
-    """Logging in a local worker process (the parent's configuration is not inherited)."""
+def _init_worker(level: int, lifeline) -> None:
+    """A local worker process: end with the client (amplan.workers); logging as in the client
+    (the parent's configuration is not inherited)."""
+    from .workers import init_worker
+
+    init_worker(lifeline)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s [%(processName)s]: %(message)s")
-    for noisy in ("cvxpy", "toppra", "matplotlib"):
+    for noisy in ("cvxpy", "matplotlib"):
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
+    # as amplan.cli: TOPPRA's own warnings are its numerical retries
+    logging.getLogger("toppra").setLevel(logging.DEBUG if level <= logging.DEBUG else logging.ERROR)
 
 
 # ---------------------------------------------------------------------------------- the client
@@ -297,27 +308,14 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _mp_context():
-    """forkserver (a clean server process that imported amplan once; workers fork from it,
-    never from a process with solver or model state in use), else spawn."""
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
 def _store(outcome: MissionOutcome, output: Path) -> MissionOutcome:
-    """Write the shipped files of an outcome atomically under output/<safe_name>/."""
+    """Write the shipped files of an outcome atomically under output/<safe_name>/, in the order
+    that keeps the folder one consistent set (amplan.mission_folder.publish)."""
     if outcome.files is None:
         return outcome
-    from .atomic import write_bytes
+    from .mission_folder import publish
 
-    out = Path(output) / outcome.safe_name
-    for rel, data in outcome.files.items():
-        write_bytes(out / rel, data)
-    if outcome.status != "error":
-        _remove_stale(out, set(outcome.files))
+    publish(Path(output) / outcome.safe_name, outcome.files)
     return replace(outcome, files=None)
 
 
@@ -335,13 +333,19 @@ def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
     jobs: local worker processes (1: in this process). dask_address: a Dask scheduler
     (e.g. tcp://host:8786) to submit to instead. on_done(outcome, n_done, n_total) is called in
     this process as each mission finishes (in completion order). log_level: for local workers
-    (default: this process's root level). Raises BatchSetupError when the cluster is unreachable.
+    (default: this process's root level). Every mission folder is locked for the whole batch.
+    Raises BatchSetupError when the cluster is unreachable, FolderBusyError (nothing planned or
+    written) when another run holds a mission folder.
     """
+    from .atomic import terminate_raises
+    from .mission_folder import FolderLocks
+
     missions = list(missions)
     n = len(missions)
     results: list[MissionOutcome | None] = [None] * n
     t0 = time.perf_counter()
     done = 0
+    seen: set[str] = set()
 
     def finish(i: int, outcome: MissionOutcome) -> None:
         nonlocal done
@@ -355,23 +359,38 @@ def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
         if on_done is not None:
             on_done(outcome, done, n)
 
-    seen: set[str] = set()
-    if dask_address:
-        where = f"dask {dask_address}"
-        _run_dask(missions, replace(opts, ship_files=True), dask_address, finish)
-    elif jobs <= 1 or n <= 1:
-        where = "in-process"
-        for i, m in enumerate(missions):
-            finish(i, run_mission(m, replace(opts, ship_files=False)))
-    else:
-        workers = min(jobs, n)
-        where = f"{workers} local processes"
-        local = replace(opts, output=Path(opts.output).resolve(), ship_files=False)
-        level = logging.getLogger().getEffectiveLevel() if log_level is None else log_level
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
-                                 initializer=_init_worker, initargs=(level,))
+    # SIGTERM (a CI runner's timeout) raises Terminated, exit status 143: the locks are released
+    # and local workers ended on the way out, as on Ctrl-C
+    with terminate_raises(), FolderLocks(Path(opts.output) / m.safe_name for m in missions):
+        if dask_address:
+            where = f"dask {dask_address}"
+            _run_dask(missions, replace(opts, ship_files=True), dask_address, finish)
+        elif jobs <= 1 or n <= 1:
+            where = "in-process"
+            for i, m in enumerate(missions):
+                finish(i, run_mission(m, replace(opts, ship_files=False)))
+        else:
+            workers = min(jobs, n)
+            where = f"{workers} local processes"
+            level = logging.getLogger().getEffectiveLevel() if log_level is None else log_level
+            _run_local(missions, replace(opts, output=Path(opts.output).resolve(),
+                                         ship_files=False), workers, level, finish)
+    return BatchResult(tuple(results), time.perf_counter() - t0, where)
+
+
+def _run_local(missions, opts: BatchOptions, workers: int, level: int, finish) -> None:
+    """The missions in `workers` local processes (amplan.workers: they end with this process;
+    on Ctrl-C, SIGTERM or any error here they are ended, and waited for, before it propagates)."""
+    from .workers import Lifeline, mp_context, start_servers, stop_forkserver
+
+    ctx = mp_context()
+    ex = None
+    with Lifeline(ctx) as lifeline:
         try:
-            futures = {ex.submit(run_mission, m, local): i for i, m in enumerate(missions)}
+            start_servers(ctx)
+            ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                     initializer=_init_worker, initargs=(level, lifeline.reader))
+            futures = _submit_all(ex, missions, opts)
             for f in as_completed(futures):
                 i = futures[f]
                 try:
@@ -379,11 +398,26 @@ def run_batch(missions: Sequence, opts: BatchOptions, *, jobs: int = 1,
                 except BrokenProcessPool as e:
                     outcome = _crashed(missions[i], f"worker process died: {e}")
                 finish(i, outcome)
-        except BaseException:  # Ctrl-C: do not wait for the queued missions
-            ex.shutdown(wait=False, cancel_futures=True)
+        except BaseException:  # Ctrl-C, SIGTERM: end the workers (and do not start the queued)
+            lifeline.cut()
+            stop_forkserver()
+            if ex is not None:
+                ex.shutdown(wait=True, cancel_futures=True)
             raise
         ex.shutdown(wait=True)
-    return BatchResult(tuple(results), time.perf_counter() - t0, where)
+
+
+def _submit_all(ex: ProcessPoolExecutor, missions, opts: BatchOptions) -> dict:
+    """Submit every mission (the first submits start the workers: amplan.workers.
+    starting_workers); returns {future: index}."""
+    from .workers import in_worker, starting_workers
+
+    futures = {}
+    with starting_workers() as started:
+        for i, m in enumerate(missions):
+            futures[ex.submit(in_worker, run_mission, m, opts)] = i
+            started()
+    return futures
 
 
 def _run_dask(missions, opts: BatchOptions, address: str, finish) -> None:

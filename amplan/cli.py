@@ -2,6 +2,30 @@
 from __future__ import annotations
 
 import os
+import signal
+import threading
+
+
+def _quit_early(signum, frame) -> None:
+    """Ctrl-C before a command has started (importing this module takes about half a second,
+    then click parses the arguments): nothing is written yet, so exit 130 without a traceback."""
+    os.write(2, b"interrupted\n")
+    raise SystemExit(130)
+
+
+def _early_interrupts(on: bool) -> None:
+    """Install (on) or remove `_quit_early` as the SIGINT handler, in place of Python's default
+    only (never over an application's own handler), from the main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    current = signal.getsignal(signal.SIGINT)
+    if on and current is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _quit_early)
+    elif not on and current is _quit_early:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+_early_interrupts(True)
 
 # small LAPACK calls are several times slower with a thread pool on a busy 2-core machine; set
 # before numpy is first imported (worker processes inherit it)
@@ -16,6 +40,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from .atomic import Terminated
 from .console import echo
 from .errors import AmplanError, InputError
 
@@ -28,7 +53,16 @@ def _fail_input(e: InputError) -> None:
     sys.exit(2)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Main(click.Group):
+    def main(self, *args, **kwargs):
+        _early_interrupts(True)   # while click parses; `plan` and the group callback take over
+        try:
+            return super().main(*args, **kwargs)
+        finally:
+            _early_interrupts(False)
+
+
+@click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="amplan")
 @click.option("-v", "--verbose", count=True, help="More log output (-v info, -vv debug).")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors.")
@@ -41,6 +75,8 @@ def main(verbose: int, quiet: bool) -> None:
       amplan check tasks/pick_place_3dof.yaml      # validate and run IK only
       amplan vehicle plants/am4dof_camera.yaml     # mass properties and hover inputs
     """
+    if click.get_current_context().invoked_subcommand != "plan":
+        _early_interrupts(False)   # `plan` handles Ctrl-C itself (exit 130)
     level = logging.ERROR if quiet else [logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("cvxpy", "matplotlib"):
@@ -162,8 +198,26 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
       amplan plan tasks/recon_4dof.yaml --no-verify --no-plots
       amplan plan tasks/ --dask tcp://scheduler:8786
     """
-    from .batch import BatchOptions, BatchSetupError, default_jobs, failure_text, outcome_line, \
-        outcome_table, run_batch, write_junit
+    try:
+        _early_interrupts(False)   # from here Ctrl-C raises KeyboardInterrupt (amplan.atomic
+        # defers it while a file is written; local workers are ended before it propagates)
+        _plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra,
+              start_time, jobs, dask_address, junit)
+    except KeyboardInterrupt:
+        echo("interrupted: each mission folder holds one consistent set of the files written "
+             "so far (atomic writes)", err=True)
+        sys.exit(130)
+    except Terminated as e:   # SIGTERM, SIGHUP (amplan.atomic)
+        echo(f"terminated by signal {e.signum}: each mission folder holds one consistent set of "
+             f"the files written so far (atomic writes)", err=True)
+        raise
+
+
+def _plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time,
+          jobs, dask_address, junit) -> None:
+    """`plan` without its Ctrl-C handling."""
+    from .batch import BatchOptions, default_jobs, failure_text, outcome_line, outcome_table, \
+        run_batch, write_junit
 
     from .export.options import export_overrides, parse_start_time
 
@@ -201,11 +255,8 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
         with bar if bar is not None else contextlib.nullcontext():
             result = run_batch(loaded, opts, jobs=jobs or default_jobs(),
                                dask_address=dask_address, on_done=on_done)
-    except BatchSetupError as e:
+    except InputError as e:   # the Dask scheduler unreachable, a mission folder in use
         _fail_input(e)
-    except KeyboardInterrupt:
-        echo("interrupted: the files written so far are complete (atomic writes)", err=True)
-        sys.exit(130)
     if bar is not None:
         for o in result.outcomes:
             if verbose and o.segment_table:
@@ -339,6 +390,8 @@ def _register_optional():
 
 
 _register_optional()
+if __name__ != "__main__":   # imported: Ctrl-C as usual until `main` runs
+    _early_interrupts(False)
 
 if __name__ == "__main__":
     main()

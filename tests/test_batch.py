@@ -4,7 +4,9 @@ plot steps called when their modules exist and skipped with a warning when they 
 
 Real planner on small missions (2 waypoints, short moves; the infeasible one at 2 Hz so that its
 search up to T_MAX stays cheap). Verification and plots are off in the subprocess runs (their
-modules are tested elsewhere); their call path is tested in-process with stand-ins."""
+modules are tested elsewhere); their call path is tested in-process with the real plant FMU and
+plots. Every mission folder must be one consistent set (tests/mission_set.py); interrupted and
+concurrent runs are in tests/test_interrupt.py."""
 from __future__ import annotations
 
 import json
@@ -17,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT
+from mission_set import assert_one_set
 
 PLANT = ROOT / "plants" / "quad_1dof.yaml"
 
@@ -87,6 +90,7 @@ def assert_same_outputs(a: Path, b: Path) -> None:
         assert stripped(a / safe / "summary.json") == stripped(b / safe / "summary.json"), safe
         if (a / safe / "plan.mcap").exists():
             assert (a / safe / "plan.mcap").read_bytes() == (b / safe / "plan.mcap").read_bytes()
+        assert_one_set(a / safe) == assert_one_set(b / safe)
 
 
 @pytest.fixture(scope="module")
@@ -117,6 +121,7 @@ def test_one_infeasible_mission_exits_1_and_the_others_are_planned(runs):
     d = json.loads((weak / "summary.json").read_text())
     assert d["status"] == "infeasible" and d["infeasible"]["constraint"] == "joint_torque"
     assert not (weak / "plan.mcap").exists()  # the stale file of an earlier run is gone
+    assert d["plan_sha256"] is None and assert_one_set(weak) is None
     # the reason on stderr, one line per mission on stdout, then the final table
     assert "weak arm: waypoint 'w1': infeasible (joint_torque)" in r.stderr
     assert r.stdout.count("[") >= 4 and "[4/4]" in r.stdout
@@ -213,34 +218,6 @@ def test_dask_local_cluster_gives_the_same_files(runs):
 
 # ------------------------------------------------------------------ verify and plots, in-process
 
-def _fake_modules(monkeypatch, calls: list, passed: bool):
-    """Stand-ins for amplan.verify.run.run_verify and amplan.report.plots.make_plots."""
-    from amplan.verify.types import Tracking, VerifyOutcome
-
-    def run_verify(mcap_path, out_json, *, mission, feedforward=None, plant=None, mass_scale=1.0,
-                   inertia_scale=1.0, progress=None):
-        assert Path(mcap_path).name == "plan.mcap" and Path(mcap_path).stat().st_size > 1000
-        calls.append(("verify", Path(mcap_path), mission.name, feedforward))
-        failures = [] if passed else ["tool_rms_m 0.0700 m > 0.0500 m"]
-        report = {"schema": "amplan.verify/1", "passed": passed, "tool_rms_m": 0.07,
-                  "tool_max_m": 0.1, "base_rms_m": 0.01, "failures": failures}
-        Path(out_json).write_text(json.dumps(report))
-        import numpy as np
-
-        tr = Tracking(np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, int),
-                      np.zeros(1, bool))
-        return VerifyOutcome(passed, report, tr, "; ".join(failures) or "within tolerance")
-
-    def make_plots(result, out_dir, tracking=None):
-        calls.append(("plots", Path(out_dir), result.mission.name, tracking is not None))
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        (Path(out_dir) / "base.png").write_bytes(b"png")
-        return [Path(out_dir) / "base.png"]
-
-    monkeypatch.setitem(sys.modules, "amplan.verify.run", types.SimpleNamespace(run_verify=run_verify))
-    monkeypatch.setitem(sys.modules, "amplan.report.plots", types.SimpleNamespace(make_plots=make_plots))
-
-
 def _invoke(args):
     from click.testing import CliRunner
 
@@ -249,38 +226,58 @@ def _invoke(args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-def test_verify_then_plots_with_tracking_and_a_failed_verification_exits_1(tmp_path, monkeypatch):
+# 10 µm tool RMS: no feedback controller meets it here (the setpoints are held for 0.1 s at
+# 10 Hz while the tool moves at ~0.5 m/s: mm-level errors from the hold alone). The mission's
+# feedforward `none` is overridden by --feedforward full.
+TIGHT = "verify:\n  feedforward: none\n  tool_rms_m: 1.0e-5\n"
+
+
+def test_verify_then_plots_with_tracking_and_each_run_owns_its_folder(tmp_path):
+    """The real verification (plant FMU) and plots, in-process. A failed verification exits 1,
+    is named on stdout and in JUnit, and the plots get its tracking; every file names the plan.
+    A rerun leaves only what it wrote: --no-plots removes the plots, --no-verify verify.json."""
     junitparser = pytest.importorskip("junitparser")
-    calls: list = []
-    _fake_modules(monkeypatch, calls, passed=False)
-    (tmp_path / "a.yaml").write_text(mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44)))
+    text = mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44))
+    (tmp_path / "tight.yaml").write_text(text + TIGHT)
+    (tmp_path / "a.yaml").write_text(text)
     out = tmp_path / "out"
-    r = _invoke(["plan", tmp_path / "a.yaml", "-o", out, "--jobs", 1, "--feedforward", "velocity",
-                 "--junit", tmp_path / "j.xml"])
+    folder = out / "hop_a"
+    r = _invoke(["plan", tmp_path / "tight.yaml", "-o", out, "--jobs", 1, "--feedforward",
+                 "full", "--junit", tmp_path / "j.xml"])
     assert r.exit_code == 1, r.output
-    assert [c[0] for c in calls] == ["verify", "plots"]
-    assert calls[0][1:] == (out / "hop_a" / "plan.mcap", "hop a", "velocity")
-    assert calls[1][1:] == (out / "hop_a" / "plots", "hop a", True)  # plots get the tracking
-    assert json.loads((out / "hop_a" / "verify.json").read_text())["passed"] is False
-    assert "FAIL" in r.output and "verification failed: tool_rms_m 0.0700 m > 0.0500 m" in r.output
+    rep = json.loads((folder / "verify.json").read_text())
+    assert (rep["passed"], rep["feedforward"], rep["mission"]) == (False, "full", "hop a")
+    # the rest is within the default tolerances, which the same plan meets below
+    (why,) = rep["failures"]
+    assert why.startswith("tool_rms_m ") and why.endswith(" m > 0.0000 m"), why
+    assert rep["tool_rms_m"] > 1e-5
+    assert "FAIL" in r.output and f"verification failed: {why}" in r.output
+    plots = {p.name for p in (folder / "plots").glob("*.png")}
+    assert {"tracking.png", "base.png", "joints.png"} <= plots  # tracking: from the verification
+    digest = assert_one_set(folder)
+    assert digest == json.loads((folder / "summary.json").read_text())["plan_sha256"]
     (suite,) = list(junitparser.JUnitXml.fromfile(str(tmp_path / "j.xml")))
     assert (suite.tests, suite.failures) == (1, 1)
     (case,) = list(suite)
-    assert case.result[0].message == "verification failed: tool_rms_m 0.0700 m > 0.0500 m"
+    assert case.result[0].message == f"verification failed: {why}"
     assert case.result[0].type == "verify"
 
-    # passing verification: exit 0; --no-verify removes the stale verify.json, plots without
-    # tracking
-    calls.clear()
-    _fake_modules(monkeypatch, calls, passed=True)
-    r = _invoke(["plan", tmp_path / "a.yaml", "-o", out, "--jobs", 1])
+    # the default tolerances pass (full feedforward: the mission's default); --no-plots: the
+    # previous plots are not left beside
+    r = _invoke(["plan", tmp_path / "a.yaml", "-o", out, "--jobs", 1, "--no-plots"])
     assert r.exit_code == 0, r.output
     assert " pass " in r.output
-    calls.clear()
+    assert json.loads((folder / "verify.json").read_text())["passed"] is True
+    assert not list((folder / "plots").glob("*.png"))
+    # another mission file (the MCAP attaches it): another plan.mcap, which every file names
+    assert assert_one_set(folder) not in (None, digest)
+
     r = _invoke(["plan", tmp_path / "a.yaml", "-o", out, "--jobs", 1, "--no-verify"])
     assert r.exit_code == 0, r.output
-    assert calls == [("plots", out / "hop_a" / "plots", "hop a", False)]
-    assert not (out / "hop_a" / "verify.json").exists()
+    assert not (folder / "verify.json").exists()
+    assert "tracking.png" not in {p.name for p in (folder / "plots").glob("*.png")}
+    assert (folder / "plots" / "base.png").exists()
+    assert_one_set(folder)
 
 
 def test_missing_verify_and_report_modules_are_skipped_with_a_warning(tmp_path, monkeypatch,

@@ -19,6 +19,9 @@ MAX_LINES = 80
 LAYERS = {  # top-level part of a module name → rank (equal rank, different part: no imports)
     "__init__": 0, "errors": 0, "atomic": 0, "yamlio": 0, "schema": 0, "rotations": 0,
     "text": 0, "inputfile": 0, "console": 0,
+    # below every stage too (issue 14): a mission output folder's lock and replacement order
+    # (`amplan verify` may take the lock as well), worker processes that end with their client
+    "mission_folder": 0, "workers": 0,
     "vehicle": 1, "mission": 2, "dynamics": 3, "plan": 4, "export": 5, "plant": 5,
     "verify": 6, "report": 7, "batch": 8, "cli": 9,
 }

@@ -16,7 +16,8 @@ path3d.png         3D and top views of CoM, base and tool paths, tool targets, c
 Time plots shade the hover holds (grey) and mark segment starts; limit lines are dashed.
 Every figure has a fixed size (`figure_size`) and DPI, is drawn with matplotlib's default style
 (no user matplotlibrc), and is saved without version or date metadata, so the same plan gives
-byte-identical files. The Axes are placed by `_arrange` (constrained layout's rules, from text
+byte-identical files. With `plan_sha256` each PNG names the plan.mcap it belongs to in a text
+chunk (`PLAN_KEY`; read it back with `plan_digest_of`). The Axes are placed by `_arrange` (constrained layout's rules, from text
 extents measured without drawing; no layout engine, so each figure is drawn once). matplotlib
 is imported inside `make_plots` only (Agg canvas, no pyplot).
 Files are written atomically; known plot names that this call did not write (joints.png for a
@@ -47,6 +48,7 @@ DPI = 110
 PLOT_NAMES = ("flat_outputs.png", "base.png", "body_rates.png", "joints.png", "rotors.png",
               "margins.png", "tracking.png", "path3d.png")
 MARGIN_CLIP = (-0.1, 1.0)   # display range of the normalized margins
+PLAN_KEY = "amplan:plan_sha256"   # PNG tEXt keyword: the sha256 of the plan.mcap plotted
 _W = 11.0                   # figure width (in)
 _RC = {"font.size": 8.5, "axes.titlesize": 9, "axes.labelsize": 8.5, "legend.fontsize": 7.5,
        "xtick.labelsize": 7.5, "ytick.labelsize": 7.5, "figure.titlesize": 11,
@@ -147,10 +149,21 @@ def _legend(ax, outside: bool = True, **kw) -> None:
     ax.legend(h, lab, **kw)
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: Path, plan_sha256: str | None = None) -> Path:
+    meta = {"Software": None}
+    if plan_sha256:
+        meta[PLAN_KEY] = plan_sha256
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
+        fig.savefig(tmp, format="png", dpi=DPI, metadata=meta)
     return path
+
+
+def plan_digest_of(png: str | Path) -> str | None:
+    """The plan digest (`PLAN_KEY`) a PNG written by `make_plots` carries, or None."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        return im.text.get(PLAN_KEY) if hasattr(im, "text") else None
 
 
 def _figure(name: str, title: str, **size_kw):
@@ -682,8 +695,9 @@ def _rect(lo, hi, first: bool):
 # ------------------------------------------------------------------------------ entry point
 
 def make_plots(result: PlanResult, out_dir: str | Path,
-               tracking: Tracking | None = None) -> list[Path]:
+               tracking: Tracking | None = None, plan_sha256: str | None = None) -> list[Path]:
     """Write the plots of `result` (and `tracking`, if given) into `out_dir`; return their paths.
+    plan_sha256: the digest of the plan.mcap they belong to, written into each PNG.
 
     An infeasible result (no sampled plan) gets margins.png for the segments planned before the
     failure, if any. joints.png needs k ≥ 1, rotors.png a plan with inputs (feedforward).
@@ -718,7 +732,7 @@ def make_plots(result: PlanResult, out_dir: str | Path,
     with matplotlib.style.context("default"), matplotlib.rc_context(_RC):
         for name, build in jobs:
             fig = build()
-            written.append(_save(fig, out_dir / name))
+            written.append(_save(fig, out_dir / name, plan_sha256))
             log.debug("wrote %s", out_dir / name)
     for name in PLOT_NAMES:
         if out_dir / name not in written and (out_dir / name).exists():

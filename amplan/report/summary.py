@@ -19,7 +19,9 @@ def _num(x: float | None, nd: int = 6):
     return round(x, nd)
 
 
-def summary_dict(res: PlanResult) -> dict:
+def summary_dict(res: PlanResult, plan_sha256: str | None = None) -> dict:
+    """summary.json's content; plan_sha256: the digest of the plan.mcap it belongs to (None:
+    no plan.mcap, e.g. an infeasible mission)."""
     segs = []
     for s in res.segments:
         ev = s.evaluation
@@ -46,14 +48,15 @@ def summary_dict(res: PlanResult) -> dict:
         "move_duration_s": _num(move, 3),
         "segments": segs,
     }
+    out["plan_sha256"] = plan_sha256
     if res.error is not None:
         out["infeasible"] = {"waypoint": res.error.waypoint, "constraint": res.error.constraint,
                              "detail": res.error.detail}
     return out
 
 
-def summary_json(res: PlanResult) -> str:
-    return json.dumps(summary_dict(res), indent=2, sort_keys=False) + "\n"
+def summary_json(res: PlanResult, plan_sha256: str | None = None) -> str:
+    return json.dumps(summary_dict(res, plan_sha256), indent=2, sort_keys=False) + "\n"
 
 
 def table(res: PlanResult) -> str:
