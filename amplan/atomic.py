@@ -257,7 +257,9 @@ def remove_stale_temporaries(folder: str | Path, names: Iterable[str] = ("*",)) 
         if not e.is_file(follow_symlinks=False) or _pid_alive(int(m["pid"])) \
                 or _held(Path(e.path)):
             continue
-        with contextlib.suppress(FileNotFoundError):
+        try:
             os.unlink(e.path)
-            removed.append(Path(e.path))
+        except OSError:   # gone meanwhile, or not ours to remove
+            continue
+        removed.append(Path(e.path))
     return removed

@@ -48,7 +48,7 @@ PUBLISH_ORDER = ("plan.mcap", "summary.json", "verify.json")
 
 
 class FolderBusyError(InputError):
-    """A mission folder is in use by another amplan run. Exit code 2."""
+    """A mission folder is in use by another amplan run, or cannot be created. Exit code 2."""
 
 
 def clear_for_new_plan(out: Path, keep_plan: bool) -> None:
@@ -132,8 +132,8 @@ def _try_lock(folder: Path) -> int | str:
 
 class FolderLocks:
     """Hold the lock of every folder in `folders` (a context manager). Raises FolderBusyError,
-    naming every folder in use and its holder, when another run holds any of them; then it
-    holds none and removes the folders it created."""
+    naming every folder in use and its holder (or that cannot be created or locked), when any
+    of them cannot be held; then it holds none and removes the folders it created."""
 
     def __init__(self, folders: Iterable[Path]):
         self.folders = sorted({Path(f) for f in folders})
@@ -143,29 +143,42 @@ class FolderLocks:
     def __enter__(self) -> FolderLocks:
         if fcntl is None:
             return self
-        busy = []
+        problems = []
         try:
             for folder in self.folders:
-                self._created += _missing_dirs(folder)
-                folder.mkdir(parents=True, exist_ok=True)
-                got = _try_lock(folder)
+                got = self._lock(folder)
                 if isinstance(got, int):
                     self._held.append((folder, got))
                 else:
-                    busy.append(f"{folder}: in use by another amplan run ({got}); wait for it to "
-                                f"end or write elsewhere (-o)")
+                    problems.append(got)
         except BaseException:
             self._release()
             raise
-        if busy:
+        if problems:
             self._release()
-            raise FolderBusyError("\n".join(busy))
+            raise FolderBusyError("\n".join(problems))
         for folder, _ in self._held:
             remove_leftovers(folder)
         return self
 
     def __exit__(self, *exc) -> None:
         self._release()
+
+    def _lock(self, folder: Path) -> int | str:
+        """An fd holding folder's lock, or what stands in the way."""
+        if folder.exists() and not folder.is_dir():
+            return f"{folder}: expected a mission folder, found a file"
+        try:
+            self._created += _missing_dirs(folder)
+            folder.mkdir(parents=True, exist_ok=True)
+            got = _try_lock(folder)
+        except OSError as e:
+            return (f"{folder}: expected a mission folder amplan can create and lock, found "
+                    f"{e.strerror or e}" + (f" ({e.filename})" if e.filename else ""))
+        if isinstance(got, int):
+            return got
+        return f"{folder}: in use by another amplan run ({got}); wait for it to end or write " \
+               f"elsewhere (-o)"
 
     def _release(self) -> None:
         for folder, fd in reversed(self._held):

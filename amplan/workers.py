@@ -18,6 +18,11 @@ KeyboardInterrupt traceback each.
   it itself). A signal mask is inherited through fork and exec, so neither the forkserver nor
   the workers forked from it ever see Ctrl-C; the client alone handles it (cuts the lifeline,
   stops the forkserver, waits for the workers, exits 130).
+- `starting_workers`: while the client starts workers, a Ctrl-C or SIGTERM waits until the
+  start is complete (a worker whose start is cut short prints a traceback), except while the
+  forkserver still imports PRELOAD: then it is stopped, before any worker exists.
+- `in_worker`: a worker that was interrupted while writing a file (the temporary is removed
+  first) ends there, instead of returning to the pool to wait for work that will not come.
 """
 from __future__ import annotations
 

@@ -311,3 +311,17 @@ def test_run_mission_outcome_is_small_and_picklable(tmp_path):
     assert (o2.name, o2.status, o2.exit_code, o2.verify_passed) == ("hop a", "ok", 0, None)
     assert [b[0] for b in o2.binding] == ["w1", "w2"] and o2.total_duration_s > 0
     assert {"plan_s", "write_s", "wall_s"} <= set(o2.timings)
+
+
+def test_a_mission_folder_that_is_a_file_is_bad_input_and_nothing_is_planned(tmp_path):
+    (tmp_path / "a.yaml").write_text(mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44)))
+    (tmp_path / "b.yaml").write_text(mission_text("hop b", PLANT, (0.6, 0, 1.44), (0.6, 0.5, 1.44)))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "hop_a").write_text("not a folder")
+    r = amplan("plan", tmp_path / "a.yaml", tmp_path / "b.yaml", "-o", out, "--no-verify")
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert f"error: {out / 'hop_a'}: expected a mission folder, found a file" in r.stderr
+    assert "Traceback" not in r.stderr
+    # nothing planned or written: not even hop b's folder, created for its lock, is left
+    assert sorted(p.name for p in out.iterdir()) == ["hop_a"]
