@@ -270,7 +270,8 @@ def test_sigkill_leftover_is_removed_by_the_rerun_but_a_live_writers_is_kept(tmp
     signal_when(proc, lambda: _temps(folder), signal.SIGKILL, "writing plan.mcap")
     proc.communicate(timeout=WAIT_S)
     assert proc.returncode == -signal.SIGKILL
-    (stale,) = _temps(folder)   # what SIGKILL leaves
+    (stale,) = _temps(folder)   # what SIGKILL leaves (and the lock file, whose flock is gone)
+    assert (folder / ".amplan.lock").exists()
     # another process (e.g. `amplan verify`) is writing verify.json there right now
     live = subprocess.Popen([sys.executable, "-c", LIVE_WRITER, str(folder / "verify.json")],
                             cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
@@ -279,7 +280,7 @@ def test_sigkill_leftover_is_removed_by_the_rerun_but_a_live_writers_is_kept(tmp
         assert live_tmp.name.startswith(".verify.json.") and live_tmp.exists()
         code, err = _finish(_start([missions["long"]], out))
         assert code == 0, err
-        assert not stale.exists()
+        assert not stale.exists() and not (folder / ".amplan.lock").exists()
         assert live_tmp.exists()   # never another live run's
         _assert_complete(folder / "plan.mcap")
     finally:
