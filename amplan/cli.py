@@ -183,8 +183,7 @@ def _load_all(paths: tuple[str, ...]):
                    "local processes; files are written here.")
 @click.option("--junit", type=click.Path(dir_okay=False), default=None,
               help="Write a JUnit XML report (one testcase per mission) to this file.")
-def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time,
-         lead_in, tail, px4, px4_timestamp, jobs, dask_address, junit):
+def plan(**options):
     """Plan MISSIONS (files, folders of *.yaml, files holding `missions:` lists).
 
     Per mission: OUTPUT/<mission>/summary.json, plan.mcap, verify.json (unless --no-verify) and
@@ -201,8 +200,7 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
     try:
         _early_interrupts(False)   # from here Ctrl-C raises KeyboardInterrupt (amplan.atomic
         # defers it while a file is written; local workers are ended before it propagates)
-        _plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra,
-              start_time, jobs, dask_address, junit)
+        _plan(**options)
     except KeyboardInterrupt:
         echo("interrupted: each mission folder holds one consistent set of the files written "
              "so far (atomic writes)", err=True)
@@ -214,11 +212,10 @@ def plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_t
 
 
 def _plan(missions, output, mode, planner, no_verify, feedforward, no_plots, no_toppra, start_time,
-          jobs, dask_address, junit) -> None:
+          lead_in, tail, px4, px4_timestamp, jobs, dask_address, junit) -> None:
     """`plan` without its Ctrl-C handling."""
     from .batch import BatchOptions, default_jobs, failure_text, outcome_line, outcome_table, \
         run_batch, write_junit
-
     from .export.options import export_overrides, parse_start_time
 
     try:
