@@ -214,6 +214,38 @@ class SegmentConstraints:
         if self._native is not None:
             self._kin_cols, self._inp_cols = _Columns(self._kin_spec), _Columns(self._inp_spec)
 
+    @property
+    def table_columns(self) -> list[tuple[str, str]]:
+        """(constraint, component label) of each column of `value_table`, in order."""
+        return [(name, lab) for name, labels in self._kin_spec + self._inp_spec
+                if labels is not None for lab in labels]
+
+    def value_table(self, jets: np.ndarray, s: np.ndarray, breaks: np.ndarray) -> np.ndarray | None:
+        """Normalized margin of every Table I component at every sample (N, C), columns as
+        `table_columns`, from given σ-jets: jets (N, 5·n_out), time derivatives of order 0 … 4
+        side by side (each n_out wide). s (N,) in [0, 1] places each sample in a piece of
+        `breaks` (its corridor box). For optimizers (linearizations, trial points); None at a
+        singularity (free fall, non-finite values). Same values on both backends."""
+        jets = np.ascontiguousarray(jets, dtype=float)
+        s = np.ascontiguousarray(s, dtype=float)
+        if self._native is not None:
+            # no path is read (jets given); its first dimension is the piece count for the boxes
+            X = np.zeros((len(breaks) - 1, 1, 1))
+            code, _, _, kin, inp = self._native.run(X, breaks, s, 1.0, 7, jets)
+            return None if code else np.hstack([kin, inp])
+        k = 4 + self.vm.k
+        cols = [jets[:, d * k:(d + 1) * k] for d in range(5)]
+        try:
+            pk = partial_kinematics(self.vm, FlatJets(s, *cols))
+            shim = PiecewisePath(np.zeros((len(breaks) - 1, 1, k)), np.asarray(breaks, float))
+            vals = self._kinematic_values(shim, s, pk)
+            vals.update(self._input_values(complete(pk)))
+        except SingularityError:
+            return None
+        out = [vals[name][0] for name, labels in self._kin_spec + self._inp_spec
+               if labels is not None]
+        return np.hstack(out)
+
     def evaluate(self, path: PiecewisePath, T: float, s: np.ndarray,
                  with_inputs: bool = True) -> Evaluation:
         return self.finish(*self.screen(path, T, s), with_inputs=with_inputs)

@@ -87,3 +87,46 @@ class PiecewisePath:
 
     def piece_of(self, s: np.ndarray) -> np.ndarray:
         return self.locate(s)[0]
+
+
+# ------------------------------------------------------------------ knot-state (Hermite) pieces
+# A piece of degree KNOT_ORDER = 9 is fixed by its value and derivatives 1 … 4 at both ends
+# (KNOT_DERIVS = 5 numbers per end and output): pieces that share those "knot states" are C⁴ at
+# their common break, the continuity the flatness map needs (jerk → body rates, snap → body
+# torques). A piecewise path given by knot states (P + 1, 5, n_out) and breaks is what the
+# optimal mode's optimizer works on (amplan.plan.trajopt).
+
+KNOT_ORDER = 9
+KNOT_DERIVS = 5
+
+
+@lru_cache(maxsize=None)
+def hermite_matrix() -> np.ndarray:
+    """H (10, 10): the Bernstein control points of a degree-9 piece from its end data,
+    c = H @ [p(0), p'(0), …, p⁗(0), p(1), p'(1), …, p⁗(1)] (derivatives w.r.t. the local u)."""
+    rows = [eval_matrix(KNOT_ORDER, d, np.array([0.0]))[0] for d in range(KNOT_DERIVS)]
+    rows += [eval_matrix(KNOT_ORDER, d, np.array([1.0]))[0] for d in range(KNOT_DERIVS)]
+    return np.linalg.inv(np.array(rows))
+
+
+def knot_data(Y: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """Per piece the end data in the local u (P, 10, n_out) from knot states Y (P + 1, 5, n_out)
+    of s-derivatives: d/du = h_j d/ds on piece j of length h_j."""
+    h = np.diff(breaks)
+    sc = h[:, None] ** np.arange(KNOT_DERIVS)[None, :]                 # (P, 5)
+    return np.concatenate([Y[:-1] * sc[:, :, None], Y[1:] * sc[:, :, None]], axis=1)
+
+
+def path_from_knots(Y: np.ndarray, breaks: np.ndarray) -> PiecewisePath:
+    """The degree-9 piecewise path (C⁴ at the breaks) through knot states Y (P + 1, 5, n_out):
+    Y[j, d] = σ_u⁽ᵈ⁾(breaks[j]), s-derivatives of order d = 0 … 4."""
+    breaks = np.asarray(breaks, dtype=float)
+    ctrl = np.einsum("ij,pjk->pik", hermite_matrix(), knot_data(Y, breaks))
+    return PiecewisePath(ctrl, breaks)
+
+
+def knot_states(path: PiecewisePath, s: np.ndarray) -> np.ndarray:
+    """σ_u⁽ᵈ⁾(s), d = 0 … 4, at s (N,) → (N, 5, n_out). At a break the right-hand piece is used
+    (equal to the left one on a C⁴ path)."""
+    s = np.asarray(s, dtype=float)
+    return np.stack([path.eval(s, d) for d in range(KNOT_DERIVS)], axis=1)
