@@ -29,6 +29,8 @@ quaternions in ROS order (x, y, z, w), Euler angles ZYX: R = Rz(yaw)·Ry(pitch)�
       mode: optimal                  # optimal | presolve; default optimal
       order: 9                       # polynomial order m, integer in [4, 20]; default 9
       hover_derivatives: 4           # integer in [1, 4], ≤ (order − 1) / 2; default 4
+      objective:                     # optimal mode: J = T + kinetic_energy·∫σ̇ᵀWσ̇ dt
+        kinetic_energy: 0.01         #   ≥ 0 (s²/m² for weight 1); default 0.01
       weights:                       # diagonal of W = [wx, wy, wz, wψ, wη1 … wηk], all > 0
         position: 1.0                #   scalar or 3-list; default 1
         yaw: 0.1                     #   scalar; default 0.1
@@ -102,8 +104,9 @@ from ..schema import Checker
 from ..vehicle.loader import load_vehicle
 from ..vehicle.types import VehicleDescription
 from ..yamlio import Doc, Path_, describe, describe_document, fmt_path, load_yaml
-from .types import (MAX_FRAME_S, PX4_TIMESTAMPS, PX4_VERSIONS, Box, ExportOptions, Limits,
-                    Mission, PlannerOptions, StartState, VerifyOptions, Waypoint)
+from .types import (DEFAULT_KINETIC_ENERGY_WEIGHT, MAX_FRAME_S, PX4_TIMESTAMPS, PX4_VERSIONS,
+                    Box, ExportOptions, Limits, Mission, Objective, PlannerOptions, StartState,
+                    VerifyOptions, Waypoint)
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +116,8 @@ MISSION_KEYS = ["name", "plant", "rate_hz", "start", "limits", "planner", "verif
                 "waypoints"]
 START_KEYS = ["base_position", "yaw", "joints", "tool"]
 LIMIT_KEYS = ["corridor", "base_velocity", "body_rate", "tilt"]
-PLANNER_KEYS = ["mode", "order", "hover_derivatives", "weights"]
+PLANNER_KEYS = ["mode", "order", "hover_derivatives", "weights", "objective"]
+OBJECTIVE_KEYS = ["kinetic_energy"]
 WEIGHT_KEYS = ["position", "yaw", "joints"]
 VERIFY_KEYS = ["feedforward", "tool_rms_m", "tool_max_m", "base_rms_m", "base_max_m",
                "final_tool_error_m"]
@@ -396,9 +400,16 @@ def _planner(c: Checker, value: Any, veh: VehicleDescription | None) -> PlannerO
                 w_j = np.full(veh.k, s)
         if w_pos is not None and w_yaw is not None and w_j is not None:
             weights = np.concatenate([w_pos, [w_yaw], w_j])
-    if mode is None or order is None or hover is None or weights is None:
+    op = path + ("objective",)
+    om = c.mapping(op, m.get("objective", {}), OBJECTIVE_KEYS)
+    w_e = None
+    if om is not None:
+        w_e = c.number(op + ("kinetic_energy",),
+                       om.get("kinetic_energy", DEFAULT_KINETIC_ENERGY_WEIGHT), nonneg=True)
+    if mode is None or order is None or hover is None or weights is None or w_e is None:
         return None
-    return PlannerOptions(mode=mode, order=order, hover_derivatives=hover, weights=weights)
+    return PlannerOptions(mode=mode, order=order, hover_derivatives=hover, weights=weights,
+                          objective=Objective(float(w_e)))
 
 
 def _verify(c: Checker, value: Any) -> VerifyOptions | None:

@@ -54,12 +54,25 @@ class Limits:
     tilt: float                 # rad, |φ| ≤ tilt and |θ| ≤ tilt
 
 
+DEFAULT_KINETIC_ENERGY_WEIGHT = 0.01  # s²/m²·(1/W): J = T + w·E favours cruising near 1/√w = 10 m/s
+
+
+@dataclass(frozen=True)
+class Objective:
+    """The optimal mode's objective J = T + kinetic_energy·E, E = ∫₀ᵀ σ̇ᵀ W σ̇ dt (W the
+    planner weights, eq. 14a). Along a cruise at speed v, J is least at v = 1/√kinetic_energy
+    (position weight 1), so the weight says which speed is worth its energy."""
+
+    kinetic_energy: float = DEFAULT_KINETIC_ENERGY_WEIGHT
+
+
 @dataclass(frozen=True, eq=False)
 class PlannerOptions:
     mode: str = "optimal"          # "optimal" | "presolve"
-    order: int = 9                 # polynomial order m ≥ 4 per piece
+    order: int = 9                 # polynomial order m ≥ 4 per piece (the presolve path)
     hover_derivatives: int = 4     # derivatives set to zero at hover ends (1..4: vel…snap)
     weights: np.ndarray | None = None  # (4 + k,) diagonal of W
+    objective: Objective = field(default_factory=Objective)
 
 
 @dataclass(frozen=True)

@@ -228,6 +228,9 @@ class SegmentConstraints:
         singularity (free fall, non-finite values). Same values on both backends."""
         jets = np.ascontiguousarray(jets, dtype=float)
         s = np.ascontiguousarray(s, dtype=float)
+        if self.boxes is not None and len(self.boxes) > 1 and len(breaks) - 1 != len(self.boxes):
+            raise ValueError(f"{len(breaks) - 1} pieces for {len(self.boxes)} corridor boxes: "
+                             f"one box per piece")
         if self._native is not None:
             # no path is read (jets given); its first dimension is the piece count for the boxes
             X = np.zeros((len(breaks) - 1, 1, 1))

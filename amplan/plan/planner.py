@@ -9,18 +9,35 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import ik, spatial, temporal
+from . import ik, spatial, temporal, trajopt
 from .constraints import Evaluation, SegmentConstraints
 from ..errors import InfeasibleError
 from ..dynamics.flatness import FlatJets, flat_map, kinematics
 from ..mission.types import Box, Mission
 from .types import SampledPlan, SegmentInfo
-from .poly import PiecewisePath
+from .poly import PiecewisePath, speed_energy
 from .toppra_bound import toppra_duration
 from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
 JERK_H = 1e-4  # s, central-difference step for the base jerk
+
+
+@dataclass(frozen=True)
+class OptimizerInfo:
+    """What the optimal mode's optimizer did for one segment (summary.json `optimizer`).
+
+    status: "improved" (its path is flown), "fallback: …" (the presolve path is flown at its
+    exact dilation, and why), or "presolve mode". proposed_T: its duration before the
+    certificate (s). improvement: 1 − T/T_presolve of the flown segment."""
+
+    name: str
+    status: str
+    iterations: int = 0
+    evaluations: int = 0
+    proposed_T: float | None = None
+    improvement: float = 0.0
+    ms: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +57,17 @@ class SegmentResult:
     timing_ms: dict
     qp_iterations: int = 0
     binding: str = "none"          # what limits T (violated at T − 1 ms); "none" for a hold
+    optimizer: OptimizerInfo | None = None
+    energy: float = 0.0            # E = ∫σ̇ᵀWσ̇ dt of the flown move (planner weights W)
+
+    @property
+    def pieces(self) -> int:
+        return 0 if self.path is None else int(self.path.ctrl.shape[0])
+
+    @property
+    def piece_durations(self) -> tuple[float, ...]:
+        """Duration of each piece of the flown path (s)."""
+        return () if self.path is None else tuple(float(x) for x in self.T * np.diff(self.path.breaks))
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,26 +206,77 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
     qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name, mission.limits.tilt)
     problem = spatial.SpatialProblem(s0, s1, qp_boxes, vm.eta_lower, vm.eta_upper,
                                      spatial.breaks_for(s0[:3], s1[:3], qp_boxes))
-    sp = spatial.solve(problem, opts.order, opts.hover_derivatives, opts.weights, mode=mode,
-                       waypoint=name)
+    # the presolve path (paper eqs 16–17): flown in presolve mode, the optimizer's start and
+    # fallback in optimal mode
+    sp = spatial.solve(problem, opts.order, opts.hover_derivatives, opts.weights,
+                       mode="presolve", waypoint=name)
     t1 = time.perf_counter()
-    T_tp = None
-    ttp = 0.0
-    if toppra:
-        tt = time.perf_counter()
-        T_tp = toppra_duration(vm, sp.path, mission.limits.tilt, limits=mission.limits)
-        ttp = (time.perf_counter() - tt) * 1e3
-    t2 = time.perf_counter()
     sc = SegmentConstraints(vm, mission.limits, boxes)
     tr = temporal.solve(vm, sc, sp.path, mission.rate_hz, mode, name, T_toppra=None)
-    t3 = time.perf_counter()
+    flown = _Flown(sp.path, tr.T, tr.evaluation, tr.binding,
+                   OptimizerInfo("none", "presolve mode"))
+    if mode == "optimal":
+        flown = _optimize(vm, mission, sc, boxes, qp_boxes, sp.path, tr, s0, s1)
+    t2 = time.perf_counter()
+    T_tp, ttp = None, 0.0
+    if toppra:  # TOPPRA's bound on the path that is flown
+        T_tp = toppra_duration(vm, flown.path, mission.limits.tilt, limits=mission.limits)
+        ttp = (time.perf_counter() - t2) * 1e3
     spatial_ms = (t1 - t0) * 1e3
-    temporal_ms = (t3 - t2) * 1e3
-    timing = {"ik": ik_ms, "spatial": spatial_ms, "temporal": temporal_ms, "toppra": ttp,
+    temporal_ms = (t2 - t1) * 1e3
+    timing = {"ik": ik_ms, "spatial": spatial_ms, "temporal": temporal_ms,
+              "optimizer": flown.info.ms, "toppra": ttp,
               "total": ik_ms + spatial_ms + temporal_ms}
-    return SegmentResult(index, name, gripper, start, end, sp.path, boxes or (), tr.T,
-                         tr.T_presolve, T_tp, tr.evaluation, hold_s, timing, sp.iterations,
-                         tr.binding)
+    energy = speed_energy(flown.path, opts.weights) / flown.T
+    return SegmentResult(index, name, gripper, start, end, flown.path, boxes or (), flown.T,
+                         tr.T_presolve, T_tp, flown.evaluation, hold_s, timing, sp.iterations,
+                         flown.binding, flown.info, energy)
+
+
+@dataclass(frozen=True, eq=False)
+class _Flown:
+    path: PiecewisePath
+    T: float
+    evaluation: Evaluation
+    binding: str
+    info: OptimizerInfo
+
+
+def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes, qp_boxes,
+              init: PiecewisePath, tr: temporal.TemporalResult, s0: np.ndarray,
+              s1: np.ndarray) -> _Flown:
+    """Optimal mode: the optimizer's path (trajopt) once the certificate (temporal.certify, the
+    exact dilation and the dense re-check) has found its duration, when its objective is
+    smaller than the presolve path's at its exact dilation (the fallback, flown otherwise)."""
+    opts = mission.planner
+    w = opts.objective.kinetic_energy
+    t0 = time.perf_counter()
+    fallback = _Flown(init, tr.T, tr.evaluation, tr.binding, None)
+
+    def keep(status: str, **kw) -> _Flown:
+        info = OptimizerInfo("scp", f"fallback: {status}",
+                             improvement=1.0 - tr.T / tr.T_presolve,
+                             ms=(time.perf_counter() - t0) * 1e3, **kw)
+        return _Flown(init, tr.T, tr.evaluation, tr.binding, info)
+
+    res = trajopt.optimize(sc, s0, s1, init, tr.T, qp_boxes, vm.eta_lower, vm.eta_upper,
+                           opts.weights, opts.objective)
+    stats = dict(iterations=res.iterations, evaluations=res.evaluations)
+    if res.path is None:
+        return keep(res.status, **stats)
+    stats["proposed_T"] = res.T
+    Q = speed_energy(res.path, opts.weights)
+    cert = temporal.certify(res.constraints, res.path, mission.rate_hz, res.T, tr.T_presolve,
+                            T_objective=math.sqrt(w * Q) if w > 0 else 0.0)
+    if cert is None:
+        return keep("its path has no certified duration up to the presolve's", **stats)
+    J_opt = cert.T + w * Q / cert.T
+    J_fb = fallback.T + w * speed_energy(init, opts.weights) / fallback.T
+    if not J_opt < J_fb:
+        return keep(f"no improvement (objective {J_opt:.4g} against {J_fb:.4g})", **stats)
+    info = OptimizerInfo("scp", "improved", improvement=1.0 - cert.T / tr.T_presolve,
+                         ms=(time.perf_counter() - t0) * 1e3, **stats)
+    return _Flown(res.path, cert.T, cert.evaluation, cert.binding, info)
 
 
 def _start_config(vm: VehicleModel, mission: Mission) -> ik.HoverConfig:

@@ -130,3 +130,16 @@ def knot_states(path: PiecewisePath, s: np.ndarray) -> np.ndarray:
     (equal to the left one on a C⁴ path)."""
     s = np.asarray(s, dtype=float)
     return np.stack([path.eval(s, d) for d in range(KNOT_DERIVS)], axis=1)
+
+
+def speed_energy(path: PiecewisePath, weights: np.ndarray) -> float:
+    """Q = ∫₀¹ σ_u'ᵀ W σ_u' ds (W = diag(weights)), exact (Bernstein Gram matrix); a flight of
+    duration T has ∫₀ᵀ σ̇ᵀ W σ̇ dt = Q/T (the kinetic-energy term of eq. 14a)."""
+    m = path.order
+    if m < 1:
+        return 0.0
+    D1 = diff_matrix(m, 1)
+    G = D1.T @ gram(m - 1) @ D1
+    h = np.diff(path.breaks)
+    W = np.asarray(weights, dtype=float)
+    return float(sum(np.einsum("ic,ij,jc,c->", X, G, X, W) / hj for X, hj in zip(path.ctrl, h)))

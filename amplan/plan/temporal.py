@@ -448,7 +448,7 @@ class _Search:
 
     def grow_until(self, T: float, density: int, with_inputs: bool = True,
                    fine: bool = False, first: float | None = None,
-                   inputs_first: bool = False) -> float | None:
+                   inputs_first: bool = False, top: int | None = None) -> float | None:
         """Smallest feasible T' ≥ T (ms grid): growth then the boundary search. The first three
         steps go to the root estimate (the secant through the last two trials, else the scaling
         guess, see `guess`); then the growth is ×1.5 per step, or with `fine` +1, +2, +4 … ms
@@ -456,7 +456,8 @@ class _Search:
 
         inputs_first (a kinematic search, with_inputs False): at the first kinematically
         feasible trial the inputs are checked too; when an input limit fails there, that trial
-        is returned without the kinematic boundary below it (the full boundary lies above)."""
+        is returned without the kinematic boundary below it (the full boundary lies above).
+        top: the largest ms tried (default T_MAX)."""
         ms = max(1, math.ceil(T / MS - 1e-9))
         start = ms
 
@@ -473,7 +474,10 @@ class _Search:
                 return found(ms - 1, start)
         elif self.ok(ms * MS, density, with_inputs):
             return ms * MS
-        lo, step, top, n = start, 1, int(self.t_max / MS), 0
+        top = int(self.t_max / MS) if top is None else top
+        if start > top:
+            return None
+        lo, step, n = start, 1, 0
         pts = [self._point(lo, density, with_inputs)]
         while lo < top:
             g = None
@@ -594,7 +598,11 @@ def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = N
 
 def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz: float,
           mode: str, waypoint: str, T_toppra: float | None = None) -> TemporalResult:
-    """Choose T for one segment. Raises InfeasibleError naming the binding constraint."""
+    """Choose T for one segment. Raises InfeasibleError naming the binding constraint.
+
+    presolve: bracket (`_presolve`: the paper's bound, grown until every constraint holds at
+    the dense samples); optimal: then the boundary search below it (`_exact`) and the dense
+    re-check (`_dense_recheck`)."""
     T_ps = presolve_bound(vm, sc, path)
     T_rate = rate_estimate(vm, sc, path)
     t_max, cap = slowest_duration(max(T_ps, T_rate), rate_hz)
@@ -604,49 +612,99 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     # much as the control-rate ones (call overhead), they include them, and the dense re-check
     # then holds by construction.
     d = DENSE if max(T_ps, T_rate) * rate_hz < REFINE_MIN_PERIODS else 1
-    # presolve (paper IV.D): heuristic bisection for the kinematic rate constraints ... (on a
-    # short segment the inputs are looked at from the first kinematically feasible trial: short,
-    # aggressive moves are often bound by body torque, and there a check costs about the same)
+    T_full, T_ps_ok = _presolve(search, sc, path, waypoint, T_ps, T_rate, d, cap)
+    T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
+    T = T_ps_ok
+    if mode != "presolve":
+        T = _exact(search, T_full, T_lo, d)
+        T = _dense_recheck(search, T, T_ps_ok)
+    ev = search.eval(T, DENSE)
+    return TemporalResult(T, T_ps_ok, T_lo, ev, search.count, _binding(search, T, ev))
+
+
+def _presolve(search: _Search, sc: SegmentConstraints, path: PiecewisePath, waypoint: str,
+              T_ps: float, T_rate: float, d: int, cap: str) -> tuple[float, float]:
+    """Paper IV.D: from the closed-form bound, heuristic growth for the kinematic rate
+    constraints (on a short segment the inputs are looked at from the first kinematically
+    feasible trial: short, aggressive moves are often bound by body torque, and there a check
+    costs about the same), then growth until every constraint holds at the search's samples
+    (T_full) and on the dense re-check (T_ps_ok, the presolve duration). Raises
+    InfeasibleError when no T up to the search's slowest (`cap` says which) is feasible."""
     T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate,
                               inputs_first=d == DENSE)
     if T_kin is None:
-        raise _infeasible(waypoint, search.eval(t_max, 1, with_inputs=False), sc, path, cap)
-    # ... then grown until every constraint holds (dense sampling)
+        raise _infeasible(waypoint, search.eval(search.t_max, 1, with_inputs=False), sc, path,
+                          cap)
     T_full = search.grow_until(T_kin, d)
     T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
-        raise _infeasible(waypoint, search.eval(t_max, DENSE), sc, path, cap)
-    T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
-    if mode == "presolve":
-        T = T_ps_ok
+        raise _infeasible(waypoint, search.eval(search.t_max, DENSE), sc, path, cap)
+    return T_full, T_ps_ok
+
+
+def _exact(search: _Search, T_full: float, T_lo: float, d: int) -> float:
+    """The boundary below a feasible T_full at the search's samples: the smallest T on the
+    1 ms grid whose T − 1 ms is infeasible. Bracket: hi = T_full, lo the largest duration known
+    infeasible below it, else the necessary joint-velocity (and TOPPRA) bound T_lo."""
+    hi_ms = int(round(T_full / MS))
+    lo_ms = search.known_infeasible_below(hi_ms, d)
+    if lo_ms is None:
+        lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
+    if lo_ms >= hi_ms:
+        lo_ms = max(0, hi_ms - 1)
+    lo_key = (round(lo_ms * MS, 9), d, False)
+    if lo_key in search.cache and search.cache[lo_key].feasible:
+        # lo fails an input limit only: the boundary is an input one, in (lo, hi]
+        T = search.smallest_ms(lo_ms, hi_ms, d) * MS
     else:
-        # bracket: hi the smallest duration known feasible at control rate (the presolve's T
-        # before its dense re-check), lo the largest known infeasible below it, else the
-        # necessary joint-velocity (and TOPPRA) bound
-        hi_ms = int(round(T_full / MS))
-        lo_ms = search.known_infeasible_below(hi_ms, d)
-        if lo_ms is None:
-            lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
-        if lo_ms >= hi_ms:
-            lo_ms = max(0, hi_ms - 1)
-        lo_key = (round(lo_ms * MS, 9), d, False)
-        if lo_key in search.cache and search.cache[lo_key].feasible:
-            # lo fails an input limit only: the boundary is an input one, in (lo, hi]
-            T = search.smallest_ms(lo_ms, hi_ms, d) * MS
-        else:
-            # kinematic constraints first (stage 1 of the flatness map only: cheap), stepping
-            # down while they still hold just below (non-monotone grids, or a lower bound
-            # that sampling undercuts), then the inputs at that boundary
-            Tk = search.smallest_ms(lo_ms, hi_ms, d, with_inputs=False) if hi_ms - lo_ms > 1 \
-                else hi_ms
-            Tk = search.descend(Tk, d, with_inputs=False)
-            T = Tk * MS if search.ok(Tk * MS, d) else search.smallest_ms(Tk, hi_ms, d) * MS
+        # kinematic constraints first (stage 1 of the flatness map only: cheap), stepping
+        # down while they still hold just below (non-monotone grids, or a lower bound
+        # that sampling undercuts), then the inputs at that boundary
+        Tk = search.smallest_ms(lo_ms, hi_ms, d, with_inputs=False) if hi_ms - lo_ms > 1 \
+            else hi_ms
+        Tk = search.descend(Tk, d, with_inputs=False)
+        T = Tk * MS if search.ok(Tk * MS, d) else search.smallest_ms(Tk, hi_ms, d) * MS
+    return search.descend(int(round(T / MS)), d) * MS
+
+
+def _dense_recheck(search: _Search, T: float, T_cap: float | None) -> float | None:
+    """Grow T until nothing is violated between the samples either (the 10× dense check);
+    capped by T_cap (a duration known to pass it), None when no T ≤ T_cap does."""
+    Td = search.grow_until(T, DENSE, fine=True)
+    if T_cap is None:
+        return Td
+    return min(Td, T_cap) if Td is not None else T_cap
+
+
+def certify(sc: SegmentConstraints, path: PiecewisePath, rate_hz: float, T_guess: float,
+            T_cap: float, T_objective: float = 0.0) -> TemporalResult | None:
+    """The certificate of a path another stage shaped (the optimal mode's optimizer): the same
+    exact dilation search and 10× dense re-check as `solve`, independent of whatever the
+    optimizer believed. Bracket around T_guess (feasible there: the boundary below; else growth
+    up to T_cap), then the boundary search and the dense re-check. T_objective: a longer
+    duration the objective prefers (kinetic energy); it is taken when it passes the dense check.
+    Returns None when nothing up to T_cap passes (the caller keeps the presolve)."""
+    search = _Search(sc, path, rate_hz)
+    d = DENSE if T_guess * rate_hz < REFINE_MIN_PERIODS else 1
+    ms = max(1, math.ceil(T_guess / MS - 1e-9))
+    cap_ms = int(math.floor(T_cap / MS + 1e-9))
+    if ms > cap_ms:
+        return None
+    if search.ok(ms * MS, d):
+        T = search.descend(ms, d) * MS
+    else:
+        T = search.grow_until(ms * MS, d, fine=True, top=cap_ms)
+        if T is None:
+            return None
         T = search.descend(int(round(T / MS)), d) * MS
-        # dense re-check: grow until nothing is violated between samples
-        Td = search.grow_until(T, DENSE, fine=True)
-        T = min(Td, T_ps_ok) if Td is not None else T_ps_ok
+    T = search.grow_until(T, DENSE, fine=True, top=cap_ms)
+    if T is None:
+        return None
+    T_obj = min(math.ceil(T_objective / MS - 1e-9), cap_ms) * MS
+    if T_obj > T and search.ok(T_obj, DENSE):
+        T = T_obj
     ev = search.eval(T, DENSE)
-    return TemporalResult(T, T_ps_ok, T_lo, ev, search.count, _binding(search, T, ev))
+    return TemporalResult(T, T_cap, 0.0, ev, search.count, _binding(search, T, ev))
 
 
 def _binding(search: _Search, T: float, ev: Evaluation) -> str:

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..mission.types import Objective
 from .constraints import SegmentConstraints
 from .poly import (KNOT_DERIVS, KNOT_ORDER, PiecewisePath, diff_matrix, eval_matrix, gram,
                    hermite_matrix, knot_states, path_from_knots)
@@ -45,23 +46,13 @@ from .poly import (KNOT_DERIVS, KNOT_ORDER, PiecewisePath, diff_matrix, eval_mat
 log = logging.getLogger(__name__)
 NE = KNOT_DERIVS
 SAMPLES_PER_PIECE = 16     # dense samples per piece at which every constraint is evaluated
-SELECT_BELOW = 0.5         # a margin's local minimum below this is linearized
+SELECT_BELOW = 0.4         # margins below this are linearized
 MAX_ITERATIONS = 30
+PIECES = 8                 # pieces of an optimal path
 MIN_TRUST = 1e-3
-ALLROWS = True
-DUMP = None
-GAIN_TOL = 1e-3
-THIN = 1
-R0 = 0.5
-TRACE = None
+GAIN_TOL = 1e-3           # converged: two steps inside the trust region gaining less
+R0 = 0.5                   # first trust radius (scaled knot states, log T)
 INF = 1e30  # DAQP's infinity
-
-
-@dataclass(frozen=True)
-class Objective:
-    """J = T + kinetic_energy·E (s; E in the units of W·(m/s)²·s, see the module docstring)."""
-
-    kinetic_energy: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,7 +61,8 @@ class OptResult:
 
     path: the unit-time path (P pieces, C⁴), T its duration at the optimizer's own samples (s),
     energy E at T, status ("converged" | "iteration limit" | "stalled" | "failed: …"),
-    iterations (SCP steps), evaluations (constraint-table calls)."""
+    iterations (SCP steps), evaluations (constraint-table calls), box_of_piece, constraints
+    (the segment's SegmentConstraints with one box per piece of `path`: the certificate's)."""
 
     path: PiecewisePath | None
     T: float
@@ -78,6 +70,8 @@ class OptResult:
     status: str
     iterations: int
     evaluations: int
+    box_of_piece: tuple[int, ...] = ()   # corridor box (index) of each piece of `path`
+    constraints: SegmentConstraints | None = None  # the evaluator for `path` (its boxes)
 
 
 class _Layout:
@@ -136,9 +130,11 @@ class _Param:
         self.n_out = len(start)
         P = lay.P
         self.nx = (P - 1) * NE * self.q
-        h_ref = 1.0 / P
-        # variable scaling: ξ̃ = Z⁽ᵉ⁾·h_refᵉ is O(1) for a path that moves over [0, 1]
-        self.scale = np.tile(np.repeat(h_ref ** np.arange(NE), self.q), P - 1)
+        # variable scaling: x = Z⁽ᵉ⁾·hᵉ at an inner knot, h the shorter of its two pieces, so
+        # that a unit of any x moves the order-d jets of those pieces by about h⁻ᵈ alike
+        h = np.diff(lay.breaks)
+        h_loc = np.minimum(h[:-1], h[1:])                                   # (P − 1,)
+        self.scale = np.repeat(h_loc[:, None] ** np.arange(NE)[None, :], self.q, axis=1).ravel()
 
     def ends(self) -> tuple[np.ndarray, np.ndarray]:
         """Z at the first and the last knot (NE, q)."""
@@ -154,6 +150,14 @@ class _Param:
 
     def x_of(self, Z: np.ndarray) -> np.ndarray:
         return Z[1:-1].ravel() * self.scale
+
+    def from_knots(self, Y: np.ndarray) -> np.ndarray:
+        """x of knot states Y (P + 1, NE, n_out) of the layout's breaks."""
+        raise NotImplementedError
+
+    def from_path(self, path: PiecewisePath) -> np.ndarray:
+        """x of a path cut at the layout's breaks (exact when it is degree ≤ 9 with C⁴ there)."""
+        return self.from_knots(knot_states(path, self.lay.breaks))
 
     def offset(self) -> np.ndarray:
         """Added to the order-0 jets (n_out,)."""
@@ -204,8 +208,9 @@ class _Straight(_Param):
         A, a0 = self._ctrl_rows(0)
         return A, a0, np.zeros(len(a0)), np.ones(len(a0))
 
-    def from_path(self, path: PiecewisePath) -> np.ndarray:
-        Y = knot_states(path, self.lay.breaks)
+    def from_knots(self, Y: np.ndarray) -> np.ndarray:
+        """x of the knot states Y (P + 1, NE, n_out) projected onto the segment."""
+        Y = Y.copy()
         Y[:, 0] -= self.start
         d = self.dirs[0]
         return self.x_of((Y @ d / float(d @ d))[:, :, None])
@@ -243,8 +248,8 @@ class _Free(_Param):
             rows.append(A), a0s.append(a0), los.append(lo), his.append(hi)
         return np.vstack(rows), np.concatenate(a0s), np.concatenate(los), np.concatenate(his)
 
-    def from_path(self, path: PiecewisePath) -> np.ndarray:
-        return self.x_of(knot_states(path, self.lay.breaks))
+    def from_knots(self, Y: np.ndarray) -> np.ndarray:
+        return self.x_of(Y)
 
 
 class _Scp:
@@ -288,13 +293,13 @@ class _Scp:
         tab = self.table(zj, T)
         return -np.inf if tab is None else float(tab.min())
 
-    def boundary(self, zj: np.ndarray, T0: float, tol: float = 2e-5) -> float | None:
+    def boundary(self, zj: np.ndarray, T0: float, tol: float = 1e-4) -> float | None:
         """The smallest T (about T0, within a factor 8) at which every margin at the dense
         samples is ≥ 0 (regula falsi in log T), or None."""
         f = lambda lt: self.min_margin(zj, math.exp(lt))  # noqa: E731
         a = b = math.log(T0)
         fa = fb = f(a)
-        step = 0.05
+        step = 0.02
         if fb >= 0:
             while fa >= 0:
                 b, fb = a, fa
@@ -329,6 +334,11 @@ class _Scp:
                 side = -1
         return math.exp(b)
 
+    def inside(self, x: np.ndarray) -> bool:
+        """Every piece's control points within its box and the joint limits (1e-9)."""
+        h = self.a0_h + self.A_h @ x
+        return bool(np.all(h >= self.lo_h - 1e-9) and np.all(h <= self.hi_h + 1e-9))
+
     def energy_Q(self, x: np.ndarray) -> float:
         Z = self.par.Z(x)                                                 # (P + 1, NE, q)
         z = Z.reshape(-1, self.par.q)
@@ -342,16 +352,12 @@ class _Scp:
         return T + (self.w * self.energy_Q(x) / T if self.w > 0 else 0.0)
 
     # ---------------------------------------------------------------- linearization
-    def _selected(self, tab: np.ndarray) -> np.ndarray:
-        """(N, C) bool: the local minima (along the samples) of each margin below
-        SELECT_BELOW, hover ends excluded (fixed)."""
-        v = tab
-        left = np.vstack([np.full((1, v.shape[1]), np.inf), v[:-1]])
-        right = np.vstack([v[1:], np.full((1, v.shape[1]), np.inf)])
-        low = v < SELECT_BELOW
-        local = (v <= left) & (v <= right)
-        every = (np.arange(len(v)) % THIN == 0)[:, None]
-        sel = low & (local | every)
+    @staticmethod
+    def _selected(tab: np.ndarray) -> np.ndarray:
+        """(N, C) bool: the margins below SELECT_BELOW, hover ends excluded (fixed). Every such
+        sample, not only each margin's minima: a step moves the minima between samples, and a
+        sample left out then fails the acceptance test and the trust region collapses."""
+        sel = tab < SELECT_BELOW
         sel[0] = sel[-1] = False
         return sel
 
@@ -391,7 +397,9 @@ class _Scp:
         Kl = self.lay.K[:, L[li]][:, :, 1:-1, :]                       # (NE, r, P − 1, NE)
         A = np.einsum("dcr,drje->rjec", Gr, Kl).reshape(len(li), -1) / self.par.scale[None, :]
         aT = -np.einsum("dcr,d,drc->r", Gr, np.arange(NE, dtype=float), zj[:, L[li]])
-        return A, aT, tabs[0][li, ci]
+        g = tabs[0][li, ci]
+        live = (np.abs(A).max(axis=1) + np.abs(aT) > 1e-9) | (g < 0)  # a row no step moves
+        return A[live], aT[live], g[live]
 
     # ---------------------------------------------------------------- the convex step
     def step(self, x: np.ndarray, T: float, lin, r: float) -> np.ndarray | None:
@@ -474,8 +482,6 @@ class _Scp:
             if gain is None:
                 status = "converged"
                 break
-            if TRACE is not None:
-                TRACE.append((it, T, r, len(lin[2])))
             small = small + 1 if gain < GAIN_TOL and inner else 0
             if small >= 2:
                 status = "converged"
@@ -483,56 +489,115 @@ class _Scp:
         return x, T, status, it
 
 
-def layout(pieces: int) -> _Layout:
-    """The breaks of a P-piece optimal path: equal fractions of T."""
-    return _Layout(np.linspace(0.0, 1.0, pieces + 1))
+def layout_breaks(pieces: int, keep: np.ndarray) -> np.ndarray:
+    """Breaks of a P-piece optimal path: equal fractions of T, the nearest one moved onto each
+    inner break of `keep` (the presolve path's, where it changes corridor box; the pieces
+    stay at least half the equal length), any that found none added."""
+    br = np.linspace(0.0, 1.0, pieces + 1)
+    inner = np.asarray(keep, dtype=float)[1:-1]
+    for b in inner:
+        j = 1 + int(np.argmin(np.abs(br[1:-1] - b)))
+        br[j] = b
+    return np.unique(np.concatenate([br, inner]))
 
 
 def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: PiecewisePath,
              T_init: float, boxes, eta_lo: np.ndarray, eta_hi: np.ndarray, weights: np.ndarray,
-             objective: Objective, pieces: int = 8,
+             objective: Objective, pieces: int | None = None,
              max_iter: int = MAX_ITERATIONS) -> OptResult:
-    """Optimize one segment from the presolve path `init` flown in T_init (feasible).
+    """Optimize one segment from the presolve path `init` (one piece per corridor box),
+    feasible in T_init.
 
     boxes: the tightened p_ec boxes of the corridor (the spatial stage's), one per piece of
-    `init`; with one box the straight parametrization is used. sc must have one corridor box
-    per piece of the result (see `piece_boxes`) or a single one."""
-    lay = layout(pieces)
-    if len(boxes) == 1:
-        par: _Param = _Straight(lay, start, end)
-    else:
-        par = _Free(lay, start, end, piece_boxes(init, boxes, lay.breaks), eta_lo, eta_hi)
-    scp = _Scp(sc, par, weights, objective.kinetic_energy)
-    x0, T0 = _start(scp, par, init, T_init)
+    `init`; with one box the straight parametrization is used. sc: the segment's constraints
+    (its untightened boxes one per piece of `init`); with several boxes the result checks
+    piece i against box `box_of_piece[i]` (`OptResult.constraints`).
+
+    Start (`_starts`): of the presolve path cut into P pieces and the time-law templates
+    (`ramp_template`, on several boxes composed with the presolve path), the one with the
+    least objective at its dilation to the feasibility boundary at the dense samples."""
+    best, evaluations = None, 0
+    pieces = PIECES if pieces is None else pieces
+    line = PiecewisePath(np.array([[start, end]]), np.array([0.0, 1.0]))
+    for lay, box_of, Y0 in _starts(init, line if len(boxes) == 1 else init, pieces):
+        par: _Param
+        if len(boxes) == 1:
+            par = _Straight(lay, start, end)
+        else:
+            par = _Free(lay, start, end, tuple(boxes[j] for j in box_of), eta_lo, eta_hi)
+        x0 = par.from_path(init) if Y0 is None else par.from_knots(Y0)
+        sc_p = sc if sc.boxes is None or len(sc.boxes) == 1 else \
+            SegmentConstraints(sc.vm, sc.limits, tuple(sc.boxes[j] for j in box_of))
+        scp = _Scp(sc_p, par, weights, objective.kinetic_energy)
+        T0 = scp.boundary(scp.zjets(x0), best[0] if best else T_init) \
+            if scp.inside(x0) else None
+        evaluations += scp.evaluations
+        if T0 is not None:
+            J0 = scp.J(x0, scp.best_T(x0, T0))
+            if best is None or J0 < best[1]:
+                best = (T0, J0, scp, box_of, x0)
+    if best is None:
+        return OptResult(None, math.nan, math.nan, "failed: no start with a feasible dilation",
+                         0, evaluations, (), sc)
+    T0, _, scp, box_of, x0 = best
+    scp.evaluations = evaluations
     x, T, status, it = scp.run(x0, T0, max_iter)
     if T is None:
-        return OptResult(None, math.nan, math.nan, status, it, scp.evaluations)
-    path = path_from_knots(par.knots(x), lay.breaks)
-    return OptResult(path, T, scp.energy_Q(x) / T, status, it, scp.evaluations)
+        return OptResult(None, math.nan, math.nan, status, it, scp.evaluations, box_of, scp.sc)
+    path = path_from_knots(scp.par.knots(x), scp.lay.breaks)
+    return OptResult(path, T, scp.energy_Q(x) / T, status, it, scp.evaluations, box_of, scp.sc)
+
+
+def box_index(init: PiecewisePath, breaks: np.ndarray) -> tuple[int, ...]:
+    """The corridor box of each piece of `breaks`: that of the piece of `init` (one per box)
+    its middle lies in."""
+    mid = 0.5 * (breaks[:-1] + breaks[1:])
+    return tuple(int(j) for j in init.piece_of(mid))
 
 
 RAMPS = (0.08, 0.12, 0.18, 0.26, 0.36, 0.5)  # ramp fractions of the time-law templates tried
 
 
-def _start(scp: _Scp, par: _Param, init: PiecewisePath, T_init: float):
-    """The SCP's start: the presolve path cut at the breaks (exact), or, on a straight segment,
-    the time-law template (`ramp_template`) whose dilation to the feasibility boundary is the
-    shortest, when it is shorter."""
-    x0 = par.from_path(init)
-    best = (scp.boundary(scp.zjets(x0), T_init) or math.inf, x0)
-    if isinstance(par, _Straight):
-        for rho in RAMPS:
-            x = par.x_of(ramp_template(rho, par.lay.breaks)[:, :, None])
-            T = scp.boundary(scp.zjets(x), best[0] if math.isfinite(best[0]) else T_init)
-            if T is not None and T < best[0]:
-                best = (T, x)
-    return best[1], (best[0] if math.isfinite(best[0]) else T_init)
+def _starts(init: PiecewisePath, geometry: PiecewisePath, pieces: int):
+    """Candidate starts: (layout, box of each piece, knot states Y (P + 1, NE, n_out) or None
+    for the presolve path `init` cut at the layout's breaks). The presolve path on equal breaks
+    through its box changes; the templates σ_u = Γ(β_ρ(s)) along `geometry` Γ (on one box the
+    straight segment, degree 1: exact; else the presolve path), with breaks through the times
+    at which β_ρ reaches Γ's box changes."""
+    lay = _Layout(layout_breaks(pieces, init.breaks))
+    yield lay, box_index(init, lay.breaks), None
+    straight = geometry.ctrl.shape[0] == 1
+    for rho in RAMPS:
+        kb = np.unique([0.0, rho, 1.0 - rho, 1.0])
+        law = path_from_knots(ramp_template(rho, kb)[:, :, None], kb)
+        keep = np.concatenate([[0.0], [_inverse(law, b) for b in init.breaks[1:-1]], [1.0]])
+        lay_r = lay if straight else _Layout(layout_breaks(pieces, keep))
+        mid = 0.5 * (lay_r.breaks[:-1] + lay_r.breaks[1:])
+        box_of = tuple(int(j) for j in init.piece_of(law.eval(mid)[:, 0]))
+        yield lay_r, box_of, _compose(geometry, law, lay_r.breaks)
 
 
-def piece_boxes(init: PiecewisePath, boxes, breaks: np.ndarray) -> tuple:
-    """The box of each piece of `breaks`: the one of the piece of `init` its middle lies in."""
-    mid = 0.5 * (breaks[:-1] + breaks[1:])
-    return tuple(boxes[min(int(j), len(boxes) - 1)] for j in init.piece_of(mid))
+def _inverse(law: PiecewisePath, b: float) -> float:
+    """s with β(s) = b for a nondecreasing scalar law β (bisection to 1e-12)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if law.eval(np.array([mid]))[0, 0] < b:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _compose(path: PiecewisePath, law: PiecewisePath, s: np.ndarray) -> np.ndarray:
+    """Knot states (len(s), NE, n_out) of σ_u(s) = Γ(β(s)) (Faà di Bruno to the 4th order)."""
+    b = np.stack([law.eval(s, d)[:, 0] for d in range(NE)], axis=1)       # (n, NE)
+    g = [path.eval(b[:, 0], d) for d in range(NE)]                          # Γ⁽ᵏ⁾(β)
+    b1, b2, b3, b4 = (b[:, i][:, None] for i in range(1, NE))
+    return np.stack([g[0], g[1] * b1, g[2] * b1 ** 2 + g[1] * b2,
+                     g[3] * b1 ** 3 + 3 * g[2] * b1 * b2 + g[1] * b3,
+                     g[4] * b1 ** 4 + 6 * g[3] * b1 ** 2 * b2 + g[2] * (3 * b2 ** 2 + 4 * b1 * b3)
+                     + g[1] * b4], axis=1)
 
 
 def ramp_template(rho: float, breaks: np.ndarray) -> np.ndarray:
@@ -543,17 +608,16 @@ def ramp_template(rho: float, breaks: np.ndarray) -> np.ndarray:
     a, b = rho, 1.0 - rho
     ramp = np.zeros((2, NE, 1))
     ramp[1, 0, 0], ramp[1, 1, 0] = c * rho / 2, c * rho      # u = s/ρ on the way up
-    up = path_from_knots(ramp, np.array([0.0, 1.0]))                   # on u ∈ [0, 1]
-    out = np.zeros((len(breaks), NE))
-    for j, s in enumerate(breaks):
-        if a < s < b:
-            out[j, 0], out[j, 1] = c * rho / 2 + c * (s - a), c
-            continue
-        down = s >= b                 # β(s) = 1 − up((1 − s)/ρ) on the way down
-        u = (1.0 - s) / a if down else s / a
-        v = np.array([up.eval(np.array([u]), d)[0, 0] / a ** d for d in range(NE)])
-        if down:
-            v = -v * (-1.0) ** np.arange(NE)
-            v[0] += 1.0
-        out[j] = v
+    up = path_from_knots(ramp, np.array([0.0, 1.0]))
+    breaks = np.asarray(breaks, dtype=float)
+    down = breaks >= b                # β(s) = 1 − up((1 − s)/ρ) on the way down
+    u = np.clip(np.where(down, (1.0 - breaks) / a, breaks / a), 0.0, 1.0)
+    v = np.stack([up.eval(u, d)[:, 0] / a ** d for d in range(NE)], axis=1)   # (n, NE)
+    sign = np.where(down[:, None], -(-1.0) ** np.arange(NE)[None, :], 1.0)
+    out = v * sign
+    out[down, 0] += 1.0
+    mid = (breaks > a) & (breaks < b)
+    out[mid] = 0.0
+    out[mid, 0] = c * rho / 2 + c * (breaks[mid] - a)
+    out[mid, 1] = c
     return out

@@ -37,6 +37,7 @@ def summary_dict(res: PlanResult, plan_sha256: str | None = None) -> dict:
             "tool_error": {"position_m": _num(s.end.position_error_m, 9),
                            "orientation_rad": _num(s.end.orientation_error_rad, 9)},
             "gripper": s.gripper,
+            **_pieces(res, s),
             "timing_ms": {k: _num(v, 3) for k, v in s.timing_ms.items()},
         })
     move = sum(s.T for s in res.segments)
@@ -53,6 +54,24 @@ def summary_dict(res: PlanResult, plan_sha256: str | None = None) -> dict:
         out["infeasible"] = {"waypoint": res.error.waypoint, "constraint": res.error.constraint,
                              "detail": res.error.detail}
     return out
+
+
+def _pieces(res: PlanResult, s) -> dict:
+    """The flown path's pieces, the objective's terms and what the optimizer did (issue 13)."""
+    w = res.mission.planner.objective.kinetic_energy
+    energy = float(getattr(s, "energy", 0.0) or 0.0)
+    opt = getattr(s, "optimizer", None)
+    durations = getattr(s, "piece_durations", ())
+    return {
+        "pieces": int(getattr(s, "pieces", 0)),
+        "piece_durations_s": [_num(d, 6) for d in durations],
+        "objective": {"time_s": _num(s.T, 6), "kinetic_energy": _num(energy, 6),
+                      "kinetic_energy_weight": _num(w, 9), "value": _num(s.T + w * energy, 6)},
+        "optimizer": None if opt is None else {
+            "name": opt.name, "status": opt.status, "iterations": opt.iterations,
+            "evaluations": opt.evaluations, "proposed_duration_s": _num(opt.proposed_T, 6),
+            "improvement_over_presolve": _num(opt.improvement, 6)},
+    }
 
 
 def summary_json(res: PlanResult, plan_sha256: str | None = None) -> str:
