@@ -59,6 +59,7 @@ class SegmentResult:
     binding: str = "none"          # what limits T (violated at T − 1 ms); "none" for a hold
     optimizer: OptimizerInfo | None = None
     energy: float = 0.0            # E = ∫σ̇ᵀWσ̇ dt of the flown move (planner weights W)
+    piece_boxes: tuple[Box, ...] = ()  # the corridor box of each piece of `path` (untightened)
 
     @property
     def pieces(self) -> int:
@@ -228,9 +229,10 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
               "optimizer": flown.info.ms, "toppra": ttp,
               "total": ik_ms + spatial_ms + temporal_ms}
     energy = speed_energy(flown.path, opts.weights) / flown.T
+    piece_boxes = flown.boxes if flown.boxes is not None else (boxes or ())
     return SegmentResult(index, name, gripper, start, end, flown.path, boxes or (), flown.T,
                          tr.T_presolve, T_tp, flown.evaluation, hold_s, timing, sp.iterations,
-                         flown.binding, flown.info, energy)
+                         flown.binding, flown.info, energy, tuple(piece_boxes))
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,6 +242,7 @@ class _Flown:
     evaluation: Evaluation
     binding: str
     info: OptimizerInfo
+    boxes: tuple[Box, ...] | None = None   # one per piece (None: the segment's)
 
 
 def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes, qp_boxes,
@@ -251,8 +254,6 @@ def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes,
     opts = mission.planner
     w = opts.objective.kinetic_energy
     t0 = time.perf_counter()
-    fallback = _Flown(init, tr.T, tr.evaluation, tr.binding, None)
-
     def keep(status: str, **kw) -> _Flown:
         info = OptimizerInfo("scp", f"fallback: {status}",
                              improvement=1.0 - tr.T / tr.T_presolve,
@@ -271,12 +272,12 @@ def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes,
     if cert is None:
         return keep("its path has no certified duration up to the presolve's", **stats)
     J_opt = cert.T + w * Q / cert.T
-    J_fb = fallback.T + w * speed_energy(init, opts.weights) / fallback.T
+    J_fb = tr.T + w * speed_energy(init, opts.weights) / tr.T
     if not J_opt < J_fb:
         return keep(f"no improvement (objective {J_opt:.4g} against {J_fb:.4g})", **stats)
     info = OptimizerInfo("scp", "improved", improvement=1.0 - cert.T / tr.T_presolve,
                          ms=(time.perf_counter() - t0) * 1e3, **stats)
-    return _Flown(res.path, cert.T, cert.evaluation, cert.binding, info)
+    return _Flown(res.path, cert.T, cert.evaluation, cert.binding, info, res.constraints.boxes)
 
 
 def _start_config(vm: VehicleModel, mission: Mission) -> ik.HoverConfig:

@@ -46,11 +46,14 @@ from .poly import (KNOT_DERIVS, KNOT_ORDER, PiecewisePath, diff_matrix, eval_mat
 log = logging.getLogger(__name__)
 NE = KNOT_DERIVS
 SAMPLES_PER_PIECE = 16     # dense samples per piece at which every constraint is evaluated
+COARSE = 8                 # … in the first phase (then SAMPLES_PER_PIECE for FINE_ITERATIONS)
+FINE_ITERATIONS = 4
 SELECT_BELOW = 0.4         # margins below this are linearized
 MAX_ITERATIONS = 30
 PIECES = 8                 # pieces of an optimal path
 MIN_TRUST = 1e-3
 GAIN_TOL = 1e-3           # converged: two steps inside the trust region gaining less
+NEAR = None
 R0 = 0.5                   # first trust radius (scaled knot states, log T)
 INF = 1e30  # DAQP's infinity
 
@@ -255,8 +258,10 @@ class _Free(_Param):
 class _Scp:
     """The SCP of one segment on a fixed layout (see the module docstring)."""
 
-    def __init__(self, sc: SegmentConstraints, par: _Param, weights: np.ndarray, w_energy: float):
-        self.sc, self.par, self.lay = sc, par, par.lay
+    def __init__(self, sc: SegmentConstraints, par: _Param, weights: np.ndarray, w_energy: float,
+                 lay: _Layout | None = None):
+        """lay: the samples (default the parametrization's layout; same breaks)."""
+        self.sc, self.par, self.lay = sc, par, par.lay if lay is None else lay
         self.w = float(w_energy)
         self.evaluations = 0
         W = np.asarray(weights, dtype=float)
@@ -358,6 +363,12 @@ class _Scp:
         sample, not only each margin's minima: a step moves the minima between samples, and a
         sample left out then fails the acceptance test and the trust region collapses."""
         sel = tab < SELECT_BELOW
+        if NEAR is not None:
+            inf = np.full((1, tab.shape[1]), np.inf)
+            prev, nxt = np.vstack([inf, tab[:-1]]), np.vstack([tab[1:], inf])
+            local = (tab <= prev) & (tab <= nxt)
+            near = local | np.vstack([local[1:], local[:1] & False]) | np.vstack([local[-1:] & False, local[:-1]])
+            sel &= (tab < NEAR) | near
         sel[0] = sel[-1] = False
         return sel
 
@@ -519,7 +530,7 @@ def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: P
     best, evaluations = None, 0
     pieces = PIECES if pieces is None else pieces
     line = PiecewisePath(np.array([[start, end]]), np.array([0.0, 1.0]))
-    for lay, box_of, Y0 in _starts(init, line if len(boxes) == 1 else init, pieces):
+    for lay, box_of, Y0 in _starts(init, line if len(boxes) == 1 else init, pieces, COARSE):
         par: _Param
         if len(boxes) == 1:
             par = _Straight(lay, start, end)
@@ -541,7 +552,14 @@ def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: P
                          0, evaluations, (), sc)
     T0, _, scp, box_of, x0 = best
     scp.evaluations = evaluations
+    # coarse samples first (cheaper steps), then the dense ones from there
     x, T, status, it = scp.run(x0, T0, max_iter)
+    if T is not None:
+        fine = _Scp(scp.sc, scp.par, weights, objective.kinetic_energy,
+                    _Layout(scp.lay.breaks, SAMPLES_PER_PIECE))
+        fine.evaluations = scp.evaluations
+        x, T, status, it2 = fine.run(x, T, FINE_ITERATIONS)
+        it, scp = it + it2, fine
     if T is None:
         return OptResult(None, math.nan, math.nan, status, it, scp.evaluations, box_of, scp.sc)
     path = path_from_knots(scp.par.knots(x), scp.lay.breaks)
@@ -558,20 +576,20 @@ def box_index(init: PiecewisePath, breaks: np.ndarray) -> tuple[int, ...]:
 RAMPS = (0.08, 0.12, 0.18, 0.26, 0.36, 0.5)  # ramp fractions of the time-law templates tried
 
 
-def _starts(init: PiecewisePath, geometry: PiecewisePath, pieces: int):
+def _starts(init: PiecewisePath, geometry: PiecewisePath, pieces: int, per_piece: int):
     """Candidate starts: (layout, box of each piece, knot states Y (P + 1, NE, n_out) or None
     for the presolve path `init` cut at the layout's breaks). The presolve path on equal breaks
     through its box changes; the templates σ_u = Γ(β_ρ(s)) along `geometry` Γ (on one box the
     straight segment, degree 1: exact; else the presolve path), with breaks through the times
     at which β_ρ reaches Γ's box changes."""
-    lay = _Layout(layout_breaks(pieces, init.breaks))
+    lay = _Layout(layout_breaks(pieces, init.breaks), per_piece)
     yield lay, box_index(init, lay.breaks), None
     straight = geometry.ctrl.shape[0] == 1
     for rho in RAMPS:
         kb = np.unique([0.0, rho, 1.0 - rho, 1.0])
         law = path_from_knots(ramp_template(rho, kb)[:, :, None], kb)
         keep = np.concatenate([[0.0], [_inverse(law, b) for b in init.breaks[1:-1]], [1.0]])
-        lay_r = lay if straight else _Layout(layout_breaks(pieces, keep))
+        lay_r = lay if straight else _Layout(layout_breaks(pieces, keep), per_piece)
         mid = 0.5 * (lay_r.breaks[:-1] + lay_r.breaks[1:])
         box_of = tuple(int(j) for j in init.piece_of(law.eval(mid)[:, 0]))
         yield lay_r, box_of, _compose(geometry, law, lay_r.breaks)

@@ -6,7 +6,8 @@ and with the Ruckig waypoint baseline, flies each through `amplan verify` and wr
 
 Runs: flatness with feedforward none / velocity / full; the waypoint baseline at its own
 (time-optimal kinematic) durations; the baseline retimed to the flatness plan's segment
-durations (the fair comparison). A kinematic plan carries no feedforward, so its runs use the
+durations (the fair comparison), or to its own minimum where the flatness plan is faster than
+the baseline can fly (its kinematic limits are more conservative than Table I). A kinematic plan carries no feedforward, so its runs use the
 position + velocity setpoints it has ("velocity").
 """
 from __future__ import annotations
@@ -62,7 +63,8 @@ def run_study(mission_path: str | Path, out_dir: str | Path, mission_name: str |
     if wp.status != "ok":
         raise wp.error
     plans["waypoint"] = wp
-    wp_re = plan_waypoint_mission(m, durations=[s.T for s in flat.segments])
+    wp_re = plan_waypoint_mission(m, durations=[max(s.T, w.T)
+                                                for s, w in zip(flat.segments, wp.segments)])
     if wp_re.status != "ok":
         raise wp_re.error
     plans["waypoint_retimed"] = wp_re
@@ -77,6 +79,8 @@ def run_study(mission_path: str | Path, out_dir: str | Path, mission_name: str |
         rep = o.report
         runs.append({"planner": r.planner, "feedforward": r.feedforward, "label": r.label,
                      "retimed_to_flatness": r.retimed,
+                     "segments_at_own_minimum": (sum(f.T < w.T for f, w in zip(
+                         flat.segments, wp.segments)) if r.retimed else 0),
                      "duration_s": round(float(sum(s.T for s in plans[key].segments)), 3),
                      "tool_rms_m": rep["tool_rms_m"], "tool_max_m": rep["tool_max_m"],
                      "base_rms_m": rep["base_rms_m"], "base_max_m": rep["base_max_m"],
