@@ -6,7 +6,9 @@ amplan.plan.toppra_bound.toppra_duration on each optimal-mode segment path with 
 (thrust, tilt, joint-velocity, yaw-rate and base-velocity relaxations: see its docstring) and,
 for reference, without them (the planner's cross-check: thrust, tilt, joint velocities), timed
 in the same loop. Planning time per segment = timing_ms["total"] = IK + spatial +
-temporal (the temporal stage includes the 10× dense re-check).
+temporal (the temporal stage includes the optimizer, its certificate and the 10× dense
+re-checks). `optimal_over_presolve`: per segment the optimal duration over the presolve one
+(issue 13: median ≤ 0.55).
 
     .venv/bin/python benchmarks/bench_planning.py [--repeats N]
 
@@ -44,6 +46,10 @@ def run(repeats: int = 5) -> dict:
                         rec.setdefault(f"{mode}_{st}_ms", []).append(s.timing_ms[st])
                     rec[f"{mode}_T"] = s.T
                     rec[f"{mode}_binding"] = s.binding
+                    rec.setdefault(f"{mode}_optimizer_ms", []).append(s.timing_ms["optimizer"])
+                    if mode == "optimal":
+                        rec["optimizer_status"] = s.optimizer.status
+                        rec["pieces"] = s.pieces
                     if mode == "optimal":
                         T_tp, dt = timed(toppra_T, vm, m, s)
                         rec.setdefault("toppra_ms", []).append(dt * 1e3)
@@ -66,10 +72,21 @@ def run(repeats: int = 5) -> dict:
         "toppra_ms_per_segment_without_limits": median([median(r["toppra0_ms"]) for r in segs]),
         "duration_over_toppra_without_limits": median(
             [r["optimal_T"] / r["T_toppra0"] for r in segs if r.get("T_toppra0")]),
-        "plan_over_toppra_time": plan_opt / tp if plan_opt and tp else None,
+        # issue 7's ≤ 1.0 now for the presolve (the optimal mode is an offline mode, issue 13)
+        "plan_over_toppra_time": plan_pre / tp if plan_pre and tp else None,
+        "plan_over_toppra_time_optimal": plan_opt / tp if plan_opt and tp else None,
         "duration_over_toppra": over_toppra([(f"{r['mission']}/{r['name']}", r["optimal_T"],
                                               r.get("T_toppra")) for r in segs]),
         "presolve_over_optimal": median([r["presolve_T"] / r["optimal_T"] for r in segs]),
+        # issue 13: the optimal mode's duration against the presolve's, per segment
+        "optimal_over_presolve": {
+            "median": median([r["optimal_T"] / r["presolve_T"] for r in segs]),
+            "max": max(r["optimal_T"] / r["presolve_T"] for r in segs),
+            "improved": sum(r["optimizer_status"] == "improved" for r in segs),
+            "fallbacks": sorted(f"{r['mission']}/{r['name']}: {r['optimizer_status']}"
+                                for r in segs if r["optimizer_status"] != "improved"),
+            "segments": len(segs)},
+        "optimizer_ms_per_segment": median([median(r["optimal_optimizer_ms"]) for r in segs]),
         "presolve_over_optimal_stats": {
             "mean": sum(r["presolve_T"] / r["optimal_T"] for r in segs) / len(segs),
             "max": max(r["presolve_T"] / r["optimal_T"] for r in segs),
@@ -80,7 +97,8 @@ def run(repeats: int = 5) -> dict:
                       "presolve_ms": median(r["presolve_ms"]),
                       "toppra_ms": median(r["toppra_ms"]), "T_optimal": r["optimal_T"],
                       "T_presolve": r["presolve_T"], "T_toppra": r.get("T_toppra"),
-                      "binding": r["optimal_binding"]} for r in segs],
+                      "binding": r["optimal_binding"], "pieces": r["pieces"],
+                      "optimizer": r["optimizer_status"]} for r in segs],
         "repeats": repeats,
         "flatness_backend": flatmap_backend(),
     }

@@ -2,8 +2,9 @@
 
     .venv/bin/python benchmarks/run.py [-o outputs/bench] [--quick]
 
-Goals (issue 7): plan_ms_per_segment.optimal ≤ 5 ms, plan_over_toppra_time ≤ 1.0,
-duration_over_toppra ≤ 1.25, scaling at most linear. The machine may be shared: timings are
+Goals: issue 13 (the optimal mode): optimal_over_presolve median ≤ 0.55, duration_over_toppra
+median ≤ 1.3 (TOPPRA on the flown path), plan_ms_per_segment.optimal ≤ 50 ms and .presolve
+≤ 5 ms; issue 7: plan_over_toppra_time ≤ 1.0 (now for the presolve), scaling at most linear. The machine may be shared: timings are
 medians of repeated runs, comparisons ratios measured in the same run.
 """
 from __future__ import annotations
@@ -40,21 +41,25 @@ def _mcap(b: dict, what: str) -> str:
 def table(b: dict) -> str:
     p = b["plan_ms_per_segment"]
     d = b["duration_over_toppra"]
+    o2 = b["optimal_over_presolve"]
     k = b["scaling_k"]["ms_per_segment"]
     w = b["scaling_waypoints"]["total_s"]
     o = b["scaling_order"]
     j = b["jobs_speedup"]
     rows = [
-        ("plan_ms_per_segment (optimal)", _f(p["optimal"]), "≤ 5 ms"),
-        ("plan_ms_per_segment (presolve)", _f(p["presolve"]), ""),
+        ("plan_ms_per_segment (optimal)", _f(p["optimal"]), "≤ 50 ms"),
+        ("  of which the optimizer", _f(b["optimizer_ms_per_segment"]), ""),
+        ("plan_ms_per_segment (presolve)", _f(p["presolve"]), "≤ 5 ms"),
+        ("optimal_over_presolve median / max", f"{_f(o2['median'], '{:.3f}')} / "
+         f"{_f(o2['max'], '{:.3f}')} ({o2['improved']}/{o2['segments']} improved)", "≤ 0.55"),
         ("  stages, optimal: ik / spatial / temporal",
          " / ".join(_f(p["stages_optimal"][s]) for s in ("ik", "spatial", "temporal")), ""),
         ("  with the numpy flatness map (reference)",
          _f(b["numpy_reference"]["plan_ms_per_segment"]["optimal"]) +
          f" (same T and bindings: {b['numpy_reference']['durations_equal']})", ""),
         ("toppra_ms_per_segment", _f(b["toppra_ms_per_segment"]), ""),
-        ("plan_over_toppra_time", _f(b["plan_over_toppra_time"]), "≤ 1.0"),
-        ("duration_over_toppra median / max", f"{_f(d['median'])} / {_f(d['max'])}", "≤ 1.25"),
+        ("plan_over_toppra_time (presolve)", _f(b["plan_over_toppra_time"]), "≤ 1.0"),
+        ("duration_over_toppra median / max", f"{_f(d['median'])} / {_f(d['max'])}", "≤ 1.3"),
         ("presolve_over_optimal (duration)", _f(b["presolve_over_optimal"], "{:.3f}"), "≥ 1"),
         ("scaling_k ms/segment, k = " + ",".join(k), " ".join(_f(v, "{:.1f}") for v in k.values()),
          "≤ linear"),
@@ -64,7 +69,7 @@ def table(b: dict) -> str:
          " ".join(_f(v["ms_per_segment"], "{:.1f}") for v in o.values()), ""),
         ("duration_over_toppra med/max, m = " + ",".join(o),
          " ".join(_f(d["median"]) + "/" + _f(d["max"])
-                  for d in (v["duration_over_toppra"] for v in o.values())), "≤ 1.25"),
+                  for d in (v["duration_over_toppra"] for v in o.values())), ""),
         ("jobs_speedup (32 missions, 1 → 2 jobs)", _f(j.get("value")) if j.get("value") else
          f"null ({j.get('reason')})", ""),
         ("cosim_realtime_factor (whole verify)", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),

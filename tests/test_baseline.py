@@ -49,7 +49,10 @@ def baseline(name: str):
 
 @lru_cache(maxsize=None)
 def flatness(name: str):
-    res = plan_mission(mission(name), toppra=False)
+    """The flatness plan in presolve mode: every move is slower than the baseline's own minimum,
+    so the baseline can be retimed to it (the optimal mode flies faster than the baseline's
+    kinematic limits allow on some segments: test_optimal_plan_is_faster_than_the_baseline_can)."""
+    res = plan_mission(mission(name), mode="presolve", toppra=False)
     assert res.status == "ok", res.error
     return res
 
@@ -243,6 +246,22 @@ def test_durations_retime_exactly_and_respect_limits():
     for sa, sb in zip(res.plan.segments, fl.plan.segments):
         assert sa.t_move_end == pytest.approx(sb.t_move_end, abs=1e-3)
         assert sa.t_end == pytest.approx(sb.t_end, abs=1e-3)
+
+
+def test_optimal_plan_is_faster_than_the_baseline_can():
+    """The optimal mode uses the vehicle (Table I); the baseline's kinematic limits are more
+    conservative (e.g. |p̈_z| ≤ g/2): retimed to the optimal durations it is infeasible, naming
+    the segment and its limit, and the study retimes it to its own minimum there."""
+    fast = plan_mission(mission("pick_place_3dof"), toppra=False)
+    own = baseline("pick_place_3dof")
+    slower = [s.name for s, w in zip(fast.segments, own.segments) if s.T < w.T - 1e-9]
+    assert slower
+    res = plan_waypoint_mission(mission("pick_place_3dof"), durations=[s.T for s in fast.segments])
+    assert res.status == "infeasible" and res.error.waypoint == slower[0]
+    assert "shorter than the kinematic minimum" in str(res.error)
+    ok = plan_waypoint_mission(mission("pick_place_3dof"),
+                               durations=[max(s.T, w.T) for s, w in zip(fast.segments, own.segments)])
+    assert ok.status == "ok"
 
 
 def test_duration_scale_stretches_the_time_optimal_duration():

@@ -1,7 +1,8 @@
 """`make bench` keeps working: benchmarks/run.py --quick writes a complete bench.json.
 
 No timing is asserted (timings belong to the benchmarks, on a machine that may be shared); what
-is checked is that every key of issue 7 is there with a sane value, that the planner's durations
+is checked is that every key of issues 7 and 13 is there with a sane value (no optimal segment
+longer than its presolve), that the planner's durations
 equal those of the numpy flatness-map reference, and that TOPPRA bounded every segment.
 """
 from __future__ import annotations
@@ -13,7 +14,8 @@ import sys
 from conftest import ROOT
 
 KEYS = ("plan_ms_per_segment", "toppra_ms_per_segment", "plan_over_toppra_time",
-        "duration_over_toppra", "presolve_over_optimal", "scaling_k", "scaling_waypoints",
+        "duration_over_toppra", "presolve_over_optimal", "optimal_over_presolve",
+        "optimizer_ms_per_segment", "scaling_k", "scaling_waypoints",
         "scaling_order", "jobs_speedup", "cosim_realtime_factor", "mcap_fast_paths",
         "peak_rss_mb")
 
@@ -35,4 +37,7 @@ def test_quick_bench_writes_every_key(tmp_path):
     assert sorted(b["scaling_k"]["ms_per_segment"]) == [str(k) for k in range(1, 8)]
     assert b["cosim_realtime_factor"]["verify_passed"] is True
     assert b["mcap_fast_paths"]["write_identical"] is True
-    assert "plan_ms_per_segment (optimal)" in r.stdout and "≤ 5 ms" in r.stdout
+    assert "plan_ms_per_segment (optimal)" in r.stdout and "≤ 50 ms" in r.stdout
+    o = b["optimal_over_presolve"]
+    assert o["segments"] == 21 and 0 < o["median"] <= o["max"] <= 1.0
+    assert o["improved"] + len(o["fallbacks"]) == 21

@@ -88,7 +88,7 @@ def test_plan_writes_summary_and_exits_0(tmp_path):
     assert all(v is not None and v >= 0 for v in seg["margins"].values()), seg["margins"]
     assert seg["margins"][seg["binding_constraint"]] < 0.01
     assert seg["tool_error"]["position_m"] <= 1e-6 and seg["tool_error"]["orientation_rad"] <= 1e-6
-    assert set(seg["timing_ms"]) == {"ik", "spatial", "temporal", "toppra", "total"}
+    assert set(seg["timing_ms"]) == {"ik", "spatial", "temporal", "optimizer", "toppra", "total"}
     # a second run (fresh process) writes the same summary, timings aside
     out2 = tmp_path / "out2"
     r2 = amplan("plan", mission, "-o", out2, "--no-verify", "--no-plots")
@@ -98,13 +98,18 @@ def test_plan_writes_summary_and_exits_0(tmp_path):
 
 
 def test_plan_console_is_free_of_third_party_warnings(tmp_path):
-    """pick_place's gripper-only segments make TOPPRA retry numerically (it logs each retry as a
-    warning): a plain run shows amplan's lines only; -vv shows TOPPRA's too."""
+    """pick_place's gripper-only segments make TOPPRA retry numerically on the presolve path (it
+    logs each retry as a warning): a plain run shows amplan's lines only; -vv shows TOPPRA's
+    too."""
     mission = ROOT / "tasks" / "pick_place_3dof.yaml"
-    r = amplan("plan", mission, "-o", tmp_path / "out", "--no-verify", "--no-plots")
+    pre = ("--mode", "presolve")
+    r = amplan("plan", mission, "-o", tmp_path / "out", "--no-verify", "--no-plots", *pre)
     assert r.returncode == 0, r.stderr
     assert "toppra" not in r.stderr.lower() and "reduced from" not in r.stderr, r.stderr
-    r = amplan("-vv", "plan", mission, "-o", tmp_path / "out2", "--no-verify", "--no-plots")
+    r = amplan("plan", mission, "-o", tmp_path / "out1", "--no-verify", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert "toppra" not in r.stderr.lower() and "reduced from" not in r.stderr, r.stderr
+    r = amplan("-vv", "plan", mission, "-o", tmp_path / "out2", "--no-verify", "--no-plots", *pre)
     assert r.returncode == 0, r.stderr
     assert "toppra" in r.stderr
 

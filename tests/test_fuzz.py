@@ -1,6 +1,6 @@
 """Property-based fuzzing of the mission loader and the planner (issue 8).
 
-1. Random VALID missions on the shipped vehicles (positions a short hop apart, orientations
+1. Random VALID missions on the shipped vehicles (optimal or presolve mode) (positions a short hop apart, orientations
    from each vehicle's feasible task space — Case 1: rpy [0, 0.3, ψ]; Case 2: rpy [0, θ, ψ]
    with θ in the joint range; Case 3: moderate roll and pitch —, hold times, optional
    corridors and box sequences, gripper commands, random limits and planner options) load and
@@ -191,6 +191,7 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, draw
         assert res.error is None and res.plan is not None
         for s in res.segments:
             assert s.T >= 0 and math.isfinite(s.T) and s.hold_s >= 0
+            assert s.T <= s.T_presolve + 1e-9, s.name  # never longer than the presolve
             assert s.end.position_error_m < 1e-6 and s.end.orientation_error_rad < 1e-5, s.name
             if s.evaluation is not None:
                 bad = {n: g for n, g in s.evaluation.margins.items() if not g.value >= -TOL}
@@ -199,7 +200,8 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, draw
         for s in res.segments:  # independently: every dense sample, not only the refined ones
             if s.path is not None:
                 # the numpy reference: independent of the compiled map the search used
-                sc = SegmentConstraints(vm, m.limits, s.boxes or None, backend="numpy")
+                # (the corridor box of each piece: an optimal path has more pieces than boxes)
+                sc = SegmentConstraints(vm, m.limits, s.piece_boxes or None, backend="numpy")
                 dense = np.union1d(control_samples(s.T, m.rate_hz, DENSE),
                                    np.linspace(0.0, 1.0, MIN_DENSE_SAMPLES))
                 full = sc.evaluate(s.path, s.T, dense)

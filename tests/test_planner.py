@@ -38,7 +38,7 @@ MS = 1e-3
 
 # A two-segment mission for the Case 3 camera arm. Segment 1 climbs over a wall through an
 # L-shaped sequence of two boxes in the x–z plane (up the first box, then forward in the second);
-# segment 2 turns in yaw and moves the arm inside the mission corridor. The holds (0.31 s,
+# segment 2 turns in yaw and moves the arm inside the mission corridor. The holds (0.335 s,
 # 0.41 s) put segment 2's start off the 20 Hz sampling grid of the whole plan.
 CLIMB = f"""\
 name: climb and turn
@@ -54,7 +54,7 @@ waypoints:
   - name: over_the_wall
     position: [2.9, 0.0, 2.4]
     rpy: [0.0, 0.2, 0.0]
-    hold_s: 0.31
+    hold_s: 0.335
     corridor:
       - {{lo: [-1.0, -1.5, 0.8], hi: [1.0, 1.5, 3.0]}}
       - {{lo: [-1.0, -1.5, 2.0], hi: [4.0, 1.5, 3.0]}}
@@ -85,6 +85,15 @@ def climb_file(tmp_path_factory):
 def planned(climb_file):
     m = load(climb_file)
     res = plan_mission(m)
+    assert res.status == "ok", res.error
+    return m, res, VehicleModel(m.vehicle)
+
+
+@pytest.fixture(scope="module")
+def presolved(climb_file):
+    """The presolve-mode plan: it flies the spatial QP's path (the optimal mode's start)."""
+    m = load(climb_file)
+    res = plan_mission(m, mode="presolve", toppra=False)
     assert res.status == "ok", res.error
     return m, res, VehicleModel(m.vehicle)
 
@@ -318,8 +327,8 @@ def _problem(vm, seg, tilt):
 
 
 @pytest.mark.parametrize("h", [4, 2])
-def test_spatial_qp_satisfies_its_constraints(planned, h):
-    m, res, vm = planned
+def test_spatial_qp_satisfies_its_constraints(presolved, h):
+    m, res, vm = presolved
     seg = res.segments[0]
     pr = _problem(vm, seg, m.limits.tilt)
     sp = spatial.solve(pr, m.planner.order, h, m.planner.weights)
@@ -353,8 +362,8 @@ def test_spatial_qp_satisfies_its_constraints(planned, h):
 
 
 @pytest.mark.parametrize("h", [4, 2])
-def test_spatial_osqp_matches_clarabel_and_the_planner(planned, h):
-    m, res, vm = planned
+def test_spatial_osqp_matches_clarabel_and_the_planner(presolved, h):
+    m, res, vm = presolved
     seg = res.segments[0]
     pr = _problem(vm, seg, m.limits.tilt)
     a = spatial.solve(pr, m.planner.order, h, m.planner.weights, solver="OSQP")
@@ -381,8 +390,9 @@ def test_spatial_osqp_matches_clarabel_and_the_planner(planned, h):
     c = spatial.solve(pr, m.planner.order, h, m.planner.weights, mode="presolve", solver="CLARABEL")
     assert np.abs(c.path.eval(s) - b.path.eval(s)).max() > 1e-3
     if h == m.planner.hover_derivatives:  # the planner solved this very problem (with OSQP)
-        assert np.abs(seg.path.eval(s) - a.path.eval(s)).max() <= 1e-6
-        assert np.abs(seg.path.eval(s) - b.path.eval(s)).max() <= 5e-6
+        e = spatial.solve(pr, m.planner.order, h, m.planner.weights, mode="presolve", solver="OSQP")
+        assert np.abs(seg.path.eval(s) - e.path.eval(s)).max() <= 1e-6
+        assert np.abs(seg.path.eval(s) - c.path.eval(s)).max() <= 5e-6
 
 
 # =================================================================== temporal stage (§IV.D)
@@ -396,7 +406,8 @@ def test_optimal_duration_is_binding_at_one_millisecond(planned):
     for seg in _moving(res):
         T = seg.T
         assert abs(T / MS - round(T / MS)) < 1e-6  # 1 ms resolution
-        sc = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy")  # the reference
+        # the reference (the corridor box of each piece: an optimal path has more pieces)
+        sc = SegmentConstraints(vm, m.limits, seg.piece_boxes, backend="numpy")
         at = sc.evaluate(seg.path, T, control_samples(T, m.rate_hz))
         assert at.feasible, (seg.name, at.violations())
         dense = sc.evaluate(seg.path, T, control_samples(T, m.rate_hz, 10))
@@ -460,10 +471,11 @@ def test_corridor_box_sequence_is_respected_at_dense_samples(planned):
     assert not np.all(inside(line, 0) | inside(line, 1))
     # 100× control rate: the base stays in its piece's box (shrunk by d_am) ...
     s = control_samples(seg.T, m.rate_hz, 100)
-    kin = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy").evaluate(
+    kin = SegmentConstraints(vm, m.limits, seg.piece_boxes, backend="numpy").evaluate(
         seg.path, seg.T, s, False).kin
-    piece = seg.path.piece_of(s)
-    assert np.all(inside(kin.p[piece == 0], 0)) and np.all(inside(kin.p[piece == 1], 1))
+    box = np.array([0 if b is A else 1 for b in seg.piece_boxes])[seg.path.piece_of(s)]
+    assert seg.path.ctrl.shape[0] > len(seg.boxes)  # the optimizer's pieces (the test bites)
+    assert np.all(inside(kin.p[box == 0], 0)) and np.all(inside(kin.p[box == 1], 1))
     # ... and passes through the boxes in order: A only → A ∩ B → B only, never back
     inA, inB = inside(kin.p, 0), inside(kin.p, 1)
     state = np.where(inA & ~inB, 0, np.where(inA & inB, 1, 2))
@@ -499,8 +511,8 @@ waypoints:
     vm = VehicleModel(m.vehicle)
     seg = res.segments[0]
     s = control_samples(seg.T, m.rate_hz, 100)
-    ev = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy").evaluate(seg.path, seg.T, s,
-                                                                          False)
+    ev = SegmentConstraints(vm, m.limits, seg.piece_boxes, backend="numpy").evaluate(
+        seg.path, seg.T, s, False)
     assert ev.margins["corridor"].value >= 0, ev.margins["corridor"]
     # the corridor is a position constraint: the base at hover (T → ∞) is inside too, so a
     # conservative tightening never makes it what limits T
@@ -542,7 +554,7 @@ def test_summary_has_the_contract_fields(planned):
     assert d["mode"] == "optimal" and d["planner"] == "flatness"
     total = sum(s.T + s.hold_s for s in res.segments)
     assert d["total_duration_s"] == pytest.approx(total, abs=1e-3)
-    assert total == pytest.approx(0.31 + 0.41 + sum(s.T for s in res.segments))
+    assert total == pytest.approx(0.335 + 0.41 + sum(s.T for s in res.segments))
     assert [s["name"] for s in d["segments"]] == ["over_the_wall", "turn"]
     assert set(NAMES) == MARGINS
     for js, seg in zip(d["segments"], res.segments):
@@ -559,7 +571,7 @@ def test_summary_has_the_contract_fields(planned):
         assert set(js["tool_error"]) == {"position_m", "orientation_rad"}
         assert 0 <= js["tool_error"]["position_m"] <= 1e-6
         assert 0 <= js["tool_error"]["orientation_rad"] <= 1e-6
-        assert set(js["timing_ms"]) == {"ik", "spatial", "temporal", "toppra", "total"}
+        assert set(js["timing_ms"]) == {"ik", "spatial", "temporal", "optimizer", "toppra", "total"}
         assert all(isinstance(v, float) and v >= 0 for v in js["timing_ms"].values())
         assert js["timing_ms"]["total"] >= js["timing_ms"]["spatial"] + js["timing_ms"]["temporal"] - 1e-3
 
@@ -620,7 +632,9 @@ def test_sampled_plan_satisfies_every_table_I_limit(planned):
     assert np.abs(np.column_stack([roll, pitch])).max() <= lim.tilt
     # base velocity: the flatness value and a central difference of the sampled base position
     fd = (kin.p[2:] - kin.p[:-2]) * m.rate_hz / 2
-    assert np.abs(fd - kin.v[1:-1]).max() < 0.02
+    # (central difference: error ≤ Δt²/6 · max |p⃛_eb| (Taylor), the jerk the plan samples)
+    dt = 1.0 / m.rate_hz
+    assert np.abs(fd - kin.v[1:-1]).max() <= 1.5 * dt ** 2 / 6 * np.abs(p.base_jerk).max() + 1e-6
     assert np.all(np.abs(kin.v) <= lim.base_velocity + 1e-9)
     assert np.all(np.abs(kin.omega) <= lim.body_rate + 1e-9)
     assert np.all(np.abs(kin.deta) <= vm.eta_vel + 1e-9)
@@ -650,7 +664,8 @@ def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
     n = determined = 0
     for f in ("recon_4dof", "pick_place_3dof", "case2_tilt"):
         m = load_missions(ROOT / "tasks" / f"{f}.yaml")[0]
-        res = planner.plan_mission(m, toppra=False)
+        # the presolve mode flies the spatial stage's path (the optimal mode's start)
+        res = planner.plan_mission(m, mode="presolve", toppra=False)
         vm = VehicleModel(m.vehicle)
         for seg in res.segments:
             if seg.path is None:
@@ -659,7 +674,8 @@ def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():
             qb = planner._qp_boxes(vm, seg.boxes or None, s0[:3], s1[:3], seg.name, m.limits.tilt)
             pr = spatial.SpatialProblem(s0, s1, qb, vm.eta_lower, vm.eta_upper,
                                         spatial.breaks_for(s0[:3], s1[:3], qb))
-            args = (pr, m.planner.order, m.planner.hover_derivatives, m.planner.weights)
+            args = (pr, m.planner.order, m.planner.hover_derivatives, m.planner.weights,
+                    "presolve")
             osqp, exact = spatial.solve(*args, solver="OSQP"), spatial.solve(*args, solver="exact")
             assert exact.solver == "exact" and osqp.solver == "OSQP"
             np.testing.assert_allclose(exact.path.ctrl, osqp.path.ctrl, atol=1e-6)
@@ -708,7 +724,7 @@ def test_dense_check_equals_evaluating_every_dense_sample():
         res = plan_mission(m, toppra=False)
         vm = VehicleModel(m.vehicle)
         for seg in _moving(res):
-            sc = SegmentConstraints(vm, m.limits, seg.boxes or None)
+            sc = SegmentConstraints(vm, m.limits, seg.piece_boxes or None)
             for T in (seg.T, seg.T - MS):
                 got = _Search(sc, seg.path, m.rate_hz).eval(T, DENSE)
                 s = np.union1d(control_samples(T, m.rate_hz, DENSE),
@@ -721,7 +737,9 @@ def test_dense_check_equals_evaluating_every_dense_sample():
                             (seg.name, name)
                     evaluated += len(got.t)
                     total += len(s)
-    assert total and evaluated < 0.7 * total
+    # fewer: on an optimal path several margins stay near 0 over most of the move (what the
+    # optimizer is for), so most control periods are looked inside there
+    assert total and evaluated < total
 
 
 def test_refine_intervals_finds_a_dip_between_samples():

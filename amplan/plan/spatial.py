@@ -145,14 +145,48 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
     objective, NNLS calls); None if a check fails (rank, residual, bound violation > 1e-9).
     """
     from scipy.linalg import null_space
-    from scipy.optimize import nnls
 
+    P = len(problem.boxes)
+    A, Bm = _equalities(problem, m, hd)                       # (n_eq, nv), (n_eq, n_out)
+    X0 = np.linalg.lstsq(A, Bm, rcond=None)[0]                # (nv, n_out)
+    if np.abs(A @ X0 - Bm).max() > 1e-10 * max(1.0, np.abs(Bm).max()):
+        return None                                           # inconsistent ends: let OSQP say
+    Z = null_space(A)                                         # (nv, nz)
+    H, Lin = _hessian(problem, m, mode)
+    lo, hi = _bounds(problem, m)
+    X = X0.copy()
+    calls = 0
+    if Z.shape[1]:
+        got = _bounded_columns(X0, Z, H, Lin, lo, hi)
+        if got is None:
+            return None
+        X, calls = got
+    scale = max(1.0, float(np.abs(X).max()))
+    if np.any(X < lo - 1e-9 * scale) or np.any(X > hi + 1e-9 * scale):
+        return None
+    X = np.clip(X, lo, hi)
+    ctrl = X.reshape(P, m + 1, len(problem.start))
+    ctrl[0, : hd + 1] = problem.start
+    ctrl[-1, m - hd:] = problem.end
+    W = np.asarray(weights, dtype=float)
+    if mode == "optimal":
+        h = np.diff(problem.breaks)
+        D1 = diff_matrix(m, 1)
+        blk = D1.T @ gram(m - 1) @ D1
+        obj = float(sum(np.einsum("ic,ij,jc,c->", ctrl[j], blk, ctrl[j], W) / h[j] for j in range(P)))
+    else:
+        obj = float(np.sum((X - Lin) ** 2 * W[None, :]))
+    return ctrl, obj, calls
+
+
+def _equalities(problem: SpatialProblem, m: int, hd: int) -> tuple[np.ndarray, np.ndarray]:
+    """The equality rows shared by the columns (hover ends, C⁴ continuity scaled as in _Built)
+    and their right-hand sides per column: (n_eq, P·(m + 1)), (n_eq, n_out)."""
     n_out = len(problem.start)
     P = len(problem.boxes)
     nv = P * (m + 1)
     h = np.diff(problem.breaks)
     cont = min(CONTINUITY, m - 1)
-    # equality rows (shared by the columns) and their right-hand sides per column
     rows, rhs = [], []
     for i in range(hd + 1):
         r = np.zeros(nv)
@@ -174,25 +208,32 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
             r[(j + 1) * (m + 1):(j + 2) * (m + 1)] = -E0[d] * (hmin / h[j + 1]) ** d
             rows.append(r)
             rhs.append(np.zeros(n_out))
-    A, Bm = np.array(rows), np.array(rhs)                     # (n_eq, nv), (n_eq, n_out)
-    X0 = np.linalg.lstsq(A, Bm, rcond=None)[0]                # (nv, n_out)
-    if np.abs(A @ X0 - Bm).max() > 1e-10 * max(1.0, np.abs(Bm).max()):
-        return None                                           # inconsistent ends: let OSQP say
-    Z = null_space(A)                                         # (nv, nz)
-    # Hessian (per column, up to its weight) and linear term
+    return np.array(rows), np.array(rhs)
+
+
+def _hessian(problem: SpatialProblem, m: int, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """The objective per column, up to its weight: ½xᵀHx − linᵀx form as (H (nv, nv), the
+    target Lin (nv, n_out)): kinetic energy (Lin 0) or the distance to the straight line."""
+    P = len(problem.boxes)
+    nv = P * (m + 1)
+    h = np.diff(problem.breaks)
     if mode == "optimal":
         D1 = diff_matrix(m, 1)
         blk = D1.T @ gram(m - 1) @ D1
         H = np.zeros((nv, nv))
         for j in range(P):
             H[j * (m + 1):(j + 1) * (m + 1), j * (m + 1):(j + 1) * (m + 1)] = blk / h[j]
-        Lin = np.zeros((nv, n_out))
-    else:
-        H = np.eye(nv)
-        u = np.linspace(0.0, 1.0, m + 1)
-        Lin = np.vstack([problem.start[None, :] + (problem.breaks[j] + u * h[j])[:, None]
-                         * (problem.end - problem.start)[None, :] for j in range(P)])
-    # bounds per column: (lo, hi) arrays of length nv, ±inf where none
+        return H, np.zeros((nv, len(problem.start)))
+    u = np.linspace(0.0, 1.0, m + 1)
+    Lin = np.vstack([problem.start[None, :] + (problem.breaks[j] + u * h[j])[:, None]
+                     * (problem.end - problem.start)[None, :] for j in range(P)])
+    return np.eye(nv), Lin
+
+
+def _bounds(problem: SpatialProblem, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds per control point and column (nv, n_out) each, ±inf where there are none."""
+    n_out = len(problem.start)
+    nv = len(problem.boxes) * (m + 1)
     lo = np.full((nv, n_out), -np.inf)
     hi = np.full((nv, n_out), np.inf)
     for j, bx in enumerate(problem.boxes):
@@ -202,52 +243,45 @@ def _solve_exact(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray,
             lo[sl, 4:], hi[sl, 4:] = problem.eta_lo, problem.eta_hi
     lo[np.abs(lo) >= BIG / 2] = -np.inf
     hi[np.abs(hi) >= BIG / 2] = np.inf
-    X = X0.copy()
-    calls = 0
-    if Z.shape[1]:
-        Q = Z.T @ H @ Z
-        L = np.linalg.cholesky(Q)
-        Linv = np.linalg.inv(L)                               # tiny (nz ≤ P·(m + 1))
-        G = Z.T @ (H @ X0 - Lin)                              # gradient at y = 0, (nz, n_out)
-        Y = -(Linv.T @ (Linv @ G))
-        X = X0 + Z @ Y
-        tol = 1e-12
-        for c in range(n_out):
-            x = X[:, c]
-            if np.all(x >= lo[:, c] - tol) and np.all(x <= hi[:, c] + tol):
-                continue
-            fl, fu = np.isfinite(lo[:, c]), np.isfinite(hi[:, c])
-            Gc = np.vstack([Z[fl], -Z[fu]])                    # Gc y ≥ hc
-            hc = np.concatenate([lo[fl, c] - X0[fl, c], X0[fu, c] - hi[fu, c]])
-            E = Gc @ Linv.T                                    # Gc L⁻ᵀ
-            f = hc - Gc @ Y[:, c]
-            M = np.vstack([E.T, f[None, :]])
-            rhs_ = np.zeros(M.shape[0])
-            rhs_[-1] = 1.0
-            try:
-                w, _ = nnls(M, rhs_, maxiter=50 * M.shape[1])
-            except RuntimeError:
-                return None
-            calls += 1
-            r = M @ w - rhs_
-            if abs(r[-1]) < 1e-12:
-                return None                                   # incompatible bounds: OSQP decides
-            z = -r[:-1] / r[-1]
-            Y[:, c] = Y[:, c] + Linv.T @ z
-            X[:, c] = X0[:, c] + Z @ Y[:, c]
-    scale = max(1.0, float(np.abs(X).max()))
-    if np.any(X < lo - 1e-9 * scale) or np.any(X > hi + 1e-9 * scale):
-        return None
-    X = np.clip(X, lo, hi)
-    ctrl = X.reshape(P, m + 1, n_out)
-    ctrl[0, : hd + 1] = problem.start
-    ctrl[-1, m - hd:] = problem.end
-    W = np.asarray(weights, dtype=float)
-    if mode == "optimal":
-        obj = float(sum(np.einsum("ic,ij,jc,c->", ctrl[j], blk, ctrl[j], W) / h[j] for j in range(P)))
-    else:
-        obj = float(np.sum((X - Lin) ** 2 * W[None, :]))
-    return ctrl, obj, calls
+    return lo, hi
+
+
+def _bounded_columns(X0, Z, H, Lin, lo, hi) -> tuple[np.ndarray, int] | None:
+    """Per column the minimizer over x = x0 + Z y: unconstrained, or (when it violates a bound)
+    by the least-distance problem through NNLS. (X (nv, n_out), NNLS calls) or None."""
+    from scipy.optimize import nnls
+
+    Q = Z.T @ H @ Z
+    L = np.linalg.cholesky(Q)
+    Linv = np.linalg.inv(L)                                   # tiny (nz ≤ P·(m + 1))
+    G = Z.T @ (H @ X0 - Lin)                                  # gradient at y = 0, (nz, n_out)
+    Y = -(Linv.T @ (Linv @ G))
+    X = X0 + Z @ Y
+    tol, calls = 1e-12, 0
+    for c in range(X.shape[1]):
+        x = X[:, c]
+        if np.all(x >= lo[:, c] - tol) and np.all(x <= hi[:, c] + tol):
+            continue
+        fl, fu = np.isfinite(lo[:, c]), np.isfinite(hi[:, c])
+        Gc = np.vstack([Z[fl], -Z[fu]])                        # Gc y ≥ hc
+        hc = np.concatenate([lo[fl, c] - X0[fl, c], X0[fu, c] - hi[fu, c]])
+        E = Gc @ Linv.T                                        # Gc L⁻ᵀ
+        f = hc - Gc @ Y[:, c]
+        M = np.vstack([E.T, f[None, :]])
+        rhs_ = np.zeros(M.shape[0])
+        rhs_[-1] = 1.0
+        try:
+            w, _ = nnls(M, rhs_, maxiter=50 * M.shape[1])
+        except RuntimeError:
+            return None
+        calls += 1
+        r = M @ w - rhs_
+        if abs(r[-1]) < 1e-12:
+            return None                                       # incompatible bounds: OSQP decides
+        z = -r[:-1] / r[-1]
+        Y[:, c] = Y[:, c] + Linv.T @ z
+        X[:, c] = X0[:, c] + Z @ Y[:, c]
+    return X, calls
 
 
 def _determined(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray, mode: str,
