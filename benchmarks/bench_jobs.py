@@ -13,7 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from common import ROOT, TASKS, median, shipped_copy, timed
+from common import MODE, ROOT, TASKS, median, shipped_copy, timed
 
 N_MISSIONS = 32
 
@@ -42,6 +42,7 @@ def _run(tmp: Path, repeats: int = 1) -> dict:
         for jobs in (1, 2):  # interleaved: both see the same machine load
             out = tmp / f"out_j{jobs}_{rep}"
             cmd = [sys.executable, "-m", "amplan.cli", "plan", str(src), "-o", str(out),
+                   "--mode", MODE["value"],
                    "--no-verify", "--no-plots", "--jobs", str(jobs)]
             r, dt = timed(subprocess.run, cmd, capture_output=True, text=True, cwd=ROOT)
             if r.returncode != 0:

@@ -11,6 +11,8 @@ limits), the median T and T_toppra, and what binds T (SegmentResult.binding), co
 """
 from __future__ import annotations
 
+import dataclasses
+
 import argparse
 import json
 import tempfile
@@ -51,7 +53,8 @@ def _durations_by_order(missions, m_: int) -> dict:
     rows, binding, not_ok = [], {}, []
     for mis in missions:
         mo = with_order(mis, m_, _hover(m_))
-        res = plan_mission(mo, toppra=False)
+        # the order is the presolve path's: the optimal mode flies degree-9 C⁴ pieces anyway
+        res = plan_mission(mo, mode="presolve", toppra=False)
         if res.status != "ok":
             not_ok.append(f"{mis.name}: {res.status} ({res.error})")
             continue
@@ -126,7 +129,9 @@ def _run(tmp: Path, repeats: int = 3) -> dict:
         mfile = tmp / f"m{m_}.yaml"
         mfile.write_text(generated_mission(PLANTS / "am4dof_camera.yaml", 4, f"scaling m{m_}",
                                            order=m_, hover=h))
-        orders[m_] = {"ms_per_segment": _per_segment_ms(load(mfile), repeats),
+        mo = load(mfile)
+        orders[m_] = {"ms_per_segment": _per_segment_ms(dataclasses.replace(
+                          mo, planner=dataclasses.replace(mo.planner, mode="presolve")), repeats),
                       "hover_derivatives": h,
                       "duration_over_toppra": None}
         orders[m_]["duration_over_toppra"], seg_T[m_] = _durations_by_order(shipped, m_)

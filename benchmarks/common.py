@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# the planner mode of the scaling, --jobs and memory benchmarks: the product default, or the
+# presolve in a quick smoke run (run.py --quick), where the optimal mode's cost would dominate
+MODE = {"value": "optimal"}
 TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
 PLANTS = ROOT / "plants"
 
@@ -161,7 +164,7 @@ start:
 limits:
   corridor: {{lo: [-6.0, -4.0, 0.5], hi: [2.0, 4.0, 3.5]}}
 planner:
-  mode: optimal
+  mode: {MODE["value"]}
   order: {order}
   hover_derivatives: {hover}
 waypoints:

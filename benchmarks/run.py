@@ -23,7 +23,7 @@ import bench_mcap  # noqa: E402
 import bench_memory  # noqa: E402
 import bench_planning  # noqa: E402
 import bench_scaling  # noqa: E402
-from common import ROOT, machine  # noqa: E402
+from common import MODE, ROOT, machine  # noqa: E402
 
 SCHEMA = "amplan.bench/1"
 
@@ -89,11 +89,14 @@ def table(b: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(ROOT / "outputs" / "bench"))
-    ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    ap.add_argument("--quick", action="store_true",
+                    help="fewer repeats, presolve mode for scaling/--jobs/memory (a smoke run)")
     a = ap.parse_args(argv)
     rep = 1 if a.quick else 5
+    if a.quick:  # a smoke run: the scaling, --jobs and memory benchmarks plan in presolve mode
+        MODE["value"] = "presolve"
     t0 = time.time()
-    b: dict = {"schema": SCHEMA, "machine": machine(),
+    b: dict = {"schema": SCHEMA, "machine": machine(), "scaling_mode": MODE["value"],
                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0))}
     print("planning vs TOPPRA …", file=sys.stderr)
     b.update(bench_planning.run(repeats=rep))

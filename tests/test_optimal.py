@@ -199,7 +199,10 @@ def test_plan_verify_plots_inspect_compare_and_study_on_multi_piece_segments(tmp
     assert r.returncode == 0, r.stdout + r.stderr
     r = amplan("compare", pre, opt)
     assert r.returncode in (0, 1), r.stdout + r.stderr
-    assert "duration" not in "".join(l for l in r.stdout.splitlines() if "regress" in l.lower())
+    lines = r.stdout.splitlines()
+    move = [line.split() for line in lines if " move_duration_s " in line]
+    assert move and move[0][4] == "improvement", r.stdout
+    assert not any("duration_s" in line and " regression " in line for line in lines), r.stdout
     r = amplan("feedforward-study", ROOT / "tasks" / "case1_boom.yaml", "-o", tmp_path / "study")
     assert r.returncode == 0, r.stderr
     study = json.loads((tmp_path / "study" / "compare.json").read_text())

@@ -47,9 +47,9 @@ log = logging.getLogger(__name__)
 NE = KNOT_DERIVS
 SAMPLES_PER_PIECE = 16     # dense samples per piece at which every constraint is evaluated
 COARSE = 8                 # … in the first phase (then SAMPLES_PER_PIECE for FINE_ITERATIONS)
-FINE_ITERATIONS = 4
+FINE_ITERATIONS = 3
 SELECT_BELOW = 0.4         # margins below this are linearized
-MAX_ITERATIONS = 30
+MAX_ITERATIONS = 20
 PIECES = 8                 # pieces of an optimal path
 MIN_TRUST = 1e-3
 GAIN_TOL = 1e-3           # converged: two steps inside the trust region gaining less
@@ -259,9 +259,11 @@ class _Scp:
     """The SCP of one segment on a fixed layout (see the module docstring)."""
 
     def __init__(self, sc: SegmentConstraints, par: _Param, weights: np.ndarray, w_energy: float,
-                 lay: _Layout | None = None):
-        """lay: the samples (default the parametrization's layout; same breaks)."""
+                 lay: _Layout | None = None, tol: float = 1e-3):
+        """lay: the samples (default the parametrization's layout; same breaks); tol: of the
+        feasibility boundaries in log T."""
         self.sc, self.par, self.lay = sc, par, par.lay if lay is None else lay
+        self.tol = tol
         self.w = float(w_energy)
         self.evaluations = 0
         W = np.asarray(weights, dtype=float)
@@ -296,21 +298,28 @@ class _Scp:
 
     def min_margin(self, zj: np.ndarray, T: float) -> float:
         tab = self.table(zj, T)
+        self._last = (T, tab)
         return -np.inf if tab is None else float(tab.min())
 
-    def boundary(self, zj: np.ndarray, T0: float, tol: float = 1e-4) -> float | None:
+    def boundary(self, zj: np.ndarray, T0: float, tol: float | None = None) -> float | None:
         """The smallest T (about T0, within a factor 8) at which every margin at the dense
-        samples is ≥ 0 (regula falsi in log T), or None."""
+        samples is ≥ 0, or None: the root of μ(log T) = min margin by regula falsi (Illinois),
+        bracketed from T0 by steps that follow a 1/T² scaling of the worst margin."""
         f = lambda lt: self.min_margin(zj, math.exp(lt))  # noqa: E731
-        a = b = math.log(T0)
+        tol = self.tol if tol is None else tol
+        l0 = math.log(T0)
+        a = b = l0
         fa = fb = f(a)
-        step = 0.02
+        if not np.isfinite(fa):
+            fa = -1.0
+        # first step: where the worst margin would reach 0 if it scaled as 1/T²
+        step = min(max(abs(0.5 * math.log(max(1.0 - fa, 1e-3))), 2 * tol), 0.5) * 1.05
         if fb >= 0:
             while fa >= 0:
                 b, fb = a, fa
                 a -= step
                 step *= 2
-                if a < math.log(T0) - 2.1:
+                if a < l0 - 2.1:
                     return math.exp(b)
                 fa = f(a)
         else:
@@ -318,13 +327,13 @@ class _Scp:
                 a, fa = b, fb
                 b += step
                 step *= 2
-                if b > math.log(T0) + 2.1:
+                if b > l0 + 2.1:
                     return None
                 fb = f(b)
         side = 0
         while b - a > tol:
             c = b - fb * (b - a) / (fb - fa) if np.isfinite(fa) and fb != fa else 0.5 * (a + b)
-            if not a < c < b:
+            if not a + 0.1 * tol < c < b - 0.1 * tol:
                 c = 0.5 * (a + b)
             fc = f(c)
             if fc >= 0:
@@ -337,7 +346,10 @@ class _Scp:
                 if side == -1:
                     fb *= 0.5
                 side = -1
-        return math.exp(b)
+        T = math.exp(b)
+        if self._last[0] != T:   # keep the table at the boundary for the next linearization
+            self.min_margin(zj, T)
+        return T
 
     def inside(self, x: np.ndarray) -> bool:
         """Every piece's control points within its box and the joint limits (1e-9)."""
@@ -465,11 +477,13 @@ class _Scp:
         T = self.best_T(x, T_b)
         J = self.J(x, T)
         r, small, it, status = R0, 0, 0, "iteration limit"
+        tab_next = None
         nx = self.par.nx
         while it < max_iter:
             it += 1
             zj = self.zjets(x)
-            tab = self.table(zj, T)
+            tab = tab_next if tab_next is not None else self.table(zj, T)
+            tab_next = None
             lin = None if tab is None else self.linearize(x, T, zj, tab)
             if lin is None:
                 status = "stalled: singular linearization"
@@ -485,6 +499,7 @@ class _Scp:
                         J2 = self.J(x2, T2)
                         if J2 < J * (1 - 1e-7):
                             gain = (J - J2) / J
+                            tab_next = self._last[1] if self._last[0] == T2 else None
                             inner = np.abs(d[:nx]).max() < 0.9 * r  # not held by the trust region
                             x, T, J = x2, T2, J2
                             r = min(2.0 * r, 2.0)
@@ -556,7 +571,7 @@ def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: P
     x, T, status, it = scp.run(x0, T0, max_iter)
     if T is not None:
         fine = _Scp(scp.sc, scp.par, weights, objective.kinetic_energy,
-                    _Layout(scp.lay.breaks, SAMPLES_PER_PIECE))
+                    _Layout(scp.lay.breaks, SAMPLES_PER_PIECE), tol=2e-4)
         fine.evaluations = scp.evaluations
         x, T, status, it2 = fine.run(x, T, FINE_ITERATIONS)
         it, scp = it + it2, fine
