@@ -27,8 +27,9 @@ JERK_H = 1e-4  # s, central-difference step for the base jerk
 class OptimizerInfo:
     """What the optimal mode's optimizer did for one segment (summary.json `optimizer`).
 
-    status: "improved" (its path is flown), "fallback: …" (the presolve path is flown at its
-    exact dilation, and why), or "presolve mode". proposed_T: its duration before the
+    status: "improved" (its path is flown), "fallback: …" (its start, the presolve path or on
+    several boxes the kinetic-energy path, is flown at its exact dilation; and why), or
+    "presolve mode". proposed_T: its duration before the
     certificate (s). improvement: 1 − T/T_presolve of the flown segment."""
 
     name: str
@@ -217,7 +218,8 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
     flown = _Flown(sp.path, tr.T, tr.evaluation, tr.binding,
                    OptimizerInfo("none", "presolve mode"))
     if mode == "optimal":
-        flown = _optimize(vm, mission, sc, boxes, qp_boxes, sp.path, tr, s0, s1)
+        start = _best_start(vm, mission, sc, problem, flown, name)
+        flown = _optimize(vm, mission, sc, boxes, qp_boxes, start, tr.T_presolve, s0, s1)
     t2 = time.perf_counter()
     T_tp, ttp = None, 0.0
     if toppra:  # TOPPRA's bound on the path that is flown
@@ -245,37 +247,54 @@ class _Flown:
     boxes: tuple[Box, ...] | None = None   # one per piece (None: the segment's)
 
 
+def _best_start(vm: VehicleModel, mission: Mission, sc: SegmentConstraints,
+                problem: spatial.SpatialProblem, presolve: _Flown, name: str) -> _Flown:
+    """The optimizer's start and fallback: the presolve path at its exact dilation, or, where
+    the corridor leaves the spatial QP freedom (several boxes), the kinetic-energy path
+    (eq. 14a) at its exact dilation when that is shorter."""
+    opts = mission.planner
+    if len(problem.boxes) == 1:
+        return presolve
+    ke = spatial.solve(problem, opts.order, opts.hover_derivatives, opts.weights,
+                       mode="optimal", waypoint=name)
+    tr = temporal.solve(vm, sc, ke.path, mission.rate_hz, "optimal", name, T_toppra=None)
+    if tr.T < presolve.T:
+        return _Flown(ke.path, tr.T, tr.evaluation, tr.binding, presolve.info)
+    return presolve
+
+
 def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes, qp_boxes,
-              init: PiecewisePath, tr: temporal.TemporalResult, s0: np.ndarray,
-              s1: np.ndarray) -> _Flown:
+              init: _Flown, T_presolve: float, s0: np.ndarray, s1: np.ndarray) -> _Flown:
     """Optimal mode: the optimizer's path (trajopt) once the certificate (temporal.certify, the
     exact dilation and the dense re-check) has found its duration, when its objective is
-    smaller than the presolve path's at its exact dilation (the fallback, flown otherwise)."""
+    smaller than the start's (`_best_start`: the presolve path, or the kinetic-energy path, at
+    its exact dilation), which is flown otherwise."""
     opts = mission.planner
     w = opts.objective.kinetic_energy
     t0 = time.perf_counter()
+
     def keep(status: str, **kw) -> _Flown:
         info = OptimizerInfo("scp", f"fallback: {status}",
-                             improvement=1.0 - tr.T / tr.T_presolve,
+                             improvement=1.0 - init.T / T_presolve,
                              ms=(time.perf_counter() - t0) * 1e3, **kw)
-        return _Flown(init, tr.T, tr.evaluation, tr.binding, info)
+        return _Flown(init.path, init.T, init.evaluation, init.binding, info)
 
-    res = trajopt.optimize(sc, s0, s1, init, tr.T, qp_boxes, vm.eta_lower, vm.eta_upper,
+    res = trajopt.optimize(sc, s0, s1, init.path, init.T, qp_boxes, vm.eta_lower, vm.eta_upper,
                            opts.weights, opts.objective)
     stats = dict(iterations=res.iterations, evaluations=res.evaluations)
     if res.path is None:
         return keep(res.status, **stats)
     stats["proposed_T"] = res.T
     Q = speed_energy(res.path, opts.weights)
-    cert = temporal.certify(res.constraints, res.path, mission.rate_hz, res.T, tr.T_presolve,
+    cert = temporal.certify(res.constraints, res.path, mission.rate_hz, res.T, T_presolve,
                             T_objective=math.sqrt(w * Q) if w > 0 else 0.0)
     if cert is None:
         return keep("its path has no certified duration up to the presolve's", **stats)
     J_opt = cert.T + w * Q / cert.T
-    J_fb = tr.T + w * speed_energy(init, opts.weights) / tr.T
+    J_fb = init.T + w * speed_energy(init.path, opts.weights) / init.T
     if not J_opt < J_fb:
         return keep(f"no improvement (objective {J_opt:.4g} against {J_fb:.4g})", **stats)
-    info = OptimizerInfo("scp", "improved", improvement=1.0 - cert.T / tr.T_presolve,
+    info = OptimizerInfo("scp", "improved", improvement=1.0 - cert.T / T_presolve,
                          ms=(time.perf_counter() - t0) * 1e3, **stats)
     return _Flown(res.path, cert.T, cert.evaluation, cert.binding, info, res.constraints.boxes)
 
