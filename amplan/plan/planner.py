@@ -218,8 +218,8 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
     flown = _Flown(sp.path, tr.T, tr.evaluation, tr.binding,
                    OptimizerInfo("none", "presolve mode"))
     if mode == "optimal":
-        start = _best_start(vm, mission, sc, problem, flown, name)
-        flown = _optimize(vm, mission, sc, boxes, qp_boxes, start, tr.T_presolve, s0, s1)
+        init = _best_start(vm, mission, sc, problem, flown, name)
+        flown = _optimize(vm, mission, sc, boxes, qp_boxes, init, tr.T_presolve, s0, s1)
     t2 = time.perf_counter()
     T_tp, ttp = None, 0.0
     if toppra:  # TOPPRA's bound on the path that is flown
