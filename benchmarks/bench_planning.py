@@ -125,12 +125,19 @@ def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
     got = json.loads(proc.stdout)
     assert got["flatness_backend"] == "numpy"
 
-    def key(segs):
-        return {(s["mission"], s["segment"]): (s["T_optimal"], s["T_presolve"], s["binding"])
-                for s in segs}
+    def key(segs, what):
+        return {(s["mission"], s["segment"]): tuple(s[k] for k in what) for s in segs}
 
+    a = key(segments, ("T_optimal", "binding"))
+    b = key(got["segments"], ("T_optimal", "binding"))
+    # the presolve exactly; the optimal mode's SCP can turn the maps' 1e-13 differences into
+    # another path (each certified on its own): how many are equal, and the largest difference
     return {"plan_ms_per_segment": got["plan_ms_per_segment"],
-            "durations_equal": key(segments) == key(got["segments"])}
+            "durations_equal": key(segments, ("T_presolve",)) == key(got["segments"],
+                                                                      ("T_presolve",)),
+            "optimal_equal_segments": sum(a[k] == b.get(k) for k in a),
+            "optimal_max_relative_difference": max(
+                abs(a[k][0] - b[k][0]) / a[k][0] for k in a if k in b)}
 
 
 if __name__ == "__main__":

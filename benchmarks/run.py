@@ -56,7 +56,9 @@ def table(b: dict) -> str:
          " / ".join(_f(p["stages_optimal"][s]) for s in ("ik", "spatial", "temporal")), ""),
         ("  with the numpy flatness map (reference)",
          _f(b["numpy_reference"]["plan_ms_per_segment"]["optimal"]) +
-         f" (same T and bindings: {b['numpy_reference']['durations_equal']})", ""),
+         f" (presolve T equal: {b['numpy_reference']['durations_equal']}; optimal T equal on "
+         f"{b['numpy_reference']['optimal_equal_segments']}, within "
+         f"{100 * b['numpy_reference']['optimal_max_relative_difference']:.1f} %)", ""),
         ("toppra_ms_per_segment", _f(b["toppra_ms_per_segment"]), ""),
         ("plan_over_toppra_time (presolve)", _f(b["plan_over_toppra_time"]), "≤ 1.0"),
         ("duration_over_toppra median / max", f"{_f(d['median'])} / {_f(d['max'])}", "≤ 1.3"),

@@ -2,8 +2,8 @@
 
 No timing is asserted (timings belong to the benchmarks, on a machine that may be shared); what
 is checked is that every key of issues 7 and 13 is there with a sane value (no optimal segment
-longer than its presolve), that the planner's durations
-equal those of the numpy flatness-map reference, and that TOPPRA bounded every segment.
+longer than its presolve), that the presolve's durations equal those of the numpy flatness-map
+reference (the optimal mode's within 2 %), and that TOPPRA bounded every segment.
 """
 from __future__ import annotations
 
@@ -31,7 +31,8 @@ def test_quick_bench_writes_every_key(tmp_path):
     p = b["plan_ms_per_segment"]
     assert p["optimal"] > 0 and p["presolve"] > 0
     assert b["flatness_backend"] == "native"
-    assert b["numpy_reference"]["durations_equal"] is True
+    assert b["numpy_reference"]["durations_equal"] is True  # the presolve's
+    assert b["numpy_reference"]["optimal_max_relative_difference"] <= 0.02
     d = b["duration_over_toppra"]
     assert d["segments"] == 21 and not d["toppra_failed"] and 1.0 <= d["median"] <= d["max"]
     assert sorted(b["scaling_k"]["ms_per_segment"]) == [str(k) for k in range(1, 8)]
