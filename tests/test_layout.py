@@ -135,9 +135,7 @@ def test_no_function_longer_than_the_limit():
 
 #: Functions still over the limit, each being split by the work that owns its module; this set
 #: only shrinks (a name here that is no longer long fails the test below).
-PENDING_SPLITS = {
-    "amplan.plan.spatial._solve_exact",
-}
+PENDING_SPLITS: set[str] = set()
 
 
 def test_pending_splits_are_still_pending():
