@@ -159,12 +159,15 @@ SHORT = LONG.replace(f"{10.0 + 0.38}", f"{2.0 + 0.38}")
 
 
 def test_kinetic_energy_weight_lengthens_the_plan_and_lowers_its_energy(tmp_path):
-    """J = T + w·E: a larger w is worth a longer, lower-energy flight (cruise near 1/√w m/s)."""
+    """J = T + w·E: a larger w is worth a longer, lower-energy flight (cruise near 1/√w m/s).
+    From the default weight (time-optimal: 10 m/s is above the 1 m/s limit) to weights whose
+    cruise speed is below the limit (w > 1), where the energy term sets the duration; all of
+    them below the presolve duration (2.46 × 2 m / 1 m/s), which caps T."""
     f = tmp_path / "short.yaml"
     f.write_text(SHORT)
     (m,) = load_missions(f)
     out = []
-    for w in (0.01, 1.0, 2.0, 4.0):
+    for w in (0.01, 2.0, 3.0, 4.0):
         mw = replace(m, planner=replace(m.planner, objective=Objective(w)))
         res = plan_mission(mw, toppra=False)
         assert res.status == "ok", res.error

@@ -651,8 +651,11 @@ def test_sampled_plan_satisfies_every_table_I_limit(planned):
     # mission corridor on the base, shrunk by d_am
     c = lim.corridor
     assert np.all(kin.p >= c.lo + vm.desc.d_am - 1e-9) and np.all(kin.p <= c.hi - vm.desc.d_am + 1e-9)
-    # the limits are reached: the plan is time-optimal, not merely safe
-    assert np.abs(kin.v).max() > 0.99 * lim.base_velocity.min()
+    # a limit is reached: the plan is time-optimal, not merely safe (the optimal mode's
+    # segments are bound by body torque or base velocity)
+    used = max(np.abs(kin.v).max() / lim.base_velocity.min(),
+               float(np.max(np.abs(inp.tau_b) / vm.desc.body_torque_max)))
+    assert used > 0.99
 
 
 def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():

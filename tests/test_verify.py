@@ -41,7 +41,9 @@ def test_verify_json_contract(runs, plan_file):
 def test_full_feedforward_flies_the_plan_within_tolerance(runs):
     r = runs["full"].report
     assert runs["full"].passed, r["failures"]
-    assert r["tool_rms_m"] < 0.02 and r["final_tool_error_m"] < 0.01
+    # within the mission's tolerances (the optimal mode flies at the limits: its tracking is
+    # not the presolve's ~10 mm), and settled at the end of the hold
+    assert r["tool_rms_m"] < r["tolerances"]["tool_rms_m"] and r["final_tool_error_m"] < 0.01
     assert r["rotor_saturation_s"] == 0.0
 
 
