@@ -489,16 +489,17 @@ def junit_xml(outcomes: Sequence[MissionOutcome], wall_s: float | None = None,
     fails = sum(1 for o in outcomes if o.status != "error" and failure_text(o) is not None)
     errors = sum(1 for o in outcomes if o.status == "error")
     total = sum(o.timings.get("wall_s", 0.0) for o in outcomes) if wall_s is None else wall_s
+    # attributes as the Jenkins xUnit schema (junit-10.xsd) allows them: no `skipped` on
+    # testsuites, no `file` on testcase (the mission file is in system-out)
     attrs = {"tests": str(len(outcomes)), "failures": str(fails), "errors": str(errors),
-             "skipped": "0", "time": f"{total:.3f}"}
+             "time": f"{total:.3f}"}
     root = ET.Element("testsuites", {"name": "amplan", **attrs})
     ts = ET.SubElement(root, "testsuite", {
-        "name": suite, **attrs, "hostname": socket.gethostname(),
+        "name": suite, **attrs, "skipped": "0", "hostname": socket.gethostname(),
         "timestamp": datetime.now(timezone.utc).replace(microsecond=0).isoformat()})
     for o in outcomes:
         tc = ET.SubElement(ts, "testcase", {"classname": f"amplan.{o.vehicle}", "name": o.name,
-                                            "time": f"{o.timings.get('wall_s', 0.0):.3f}",
-                                            "file": o.file})
+                                            "time": f"{o.timings.get('wall_s', 0.0):.3f}"})
         why = failure_text(o)
         if why is not None:
             kind = ("error" if o.status == "error" else

@@ -143,6 +143,13 @@ def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float
     return _linear_constraint(params)
 
 
+def yaw_rate_bound(body_rate, tilt: float) -> float:
+    """The yaw-rate relaxation (module docstring): |ψ̇| ≤ (ω_y,max sin t + ω_z,max)/cos t (rad/s)
+    for |φ|, |θ| ≤ t and |ω_i| ≤ body_rate_i."""
+    w = np.asarray(body_rate, dtype=float)
+    return float((w[1] * math.sin(tilt) + w[2]) / math.cos(tilt))
+
+
 def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
                     gridpoints: int = 201, limits=None) -> float | None:
     """Minimum-time duration (s) of the path under the relaxed constraints, or None on failure.
@@ -160,9 +167,7 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
         vlim[4:, 0] = -vm.eta_vel
         vlim[4:, 1] = vm.eta_vel
     if limits is not None:
-        w = np.asarray(limits.body_rate, dtype=float)
-        t = float(limits.tilt)
-        yaw_rate = (w[1] * math.sin(t) + w[2]) / math.cos(t)
+        yaw_rate = yaw_rate_bound(limits.body_rate, limits.tilt)
         vlim[3] = (-yaw_rate, yaw_rate)
     grid = np.unique(np.concatenate([np.linspace(0, 1, gridpoints), path.breaks]))
     for caps in CAPS:
