@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amplan.verify.run import run_verify
+from amplan.export import read_mcap
+from amplan.verify.cosim import InitialState, PlantSim
+from amplan.verify.run import CONTROL_HZ, Gains, run_verify
 
 from conftest import plan_to_mcap, short_move_mission
 MISSION = short_move_mission("short_move", 1.0)
@@ -38,13 +40,86 @@ def test_verify_json_contract(runs, plan_file):
     assert rep == runs["full"].report
 
 
-def test_full_feedforward_flies_the_plan_within_tolerance(runs):
+def _delay(m, rate_hz: float) -> float:
+    """The effective input delay of the flown loop (s): the rotors' first-order lag, half a
+    setpoint period of zero-order hold, one control period."""
+    return m.vehicle.rotor_time_constant + 0.5 / rate_hz + 1.0 / CONTROL_HZ
+
+
+def test_full_feedforward_flies_the_plan_within_tolerance(runs, plan_file):
+    """With full feedforward the tracking error comes from the input delay alone: the plant
+    flies the plan about δ late (rotor lag, setpoint hold, control period), so the error is at
+    most δ·|v_tool| — the feedback only reduces it. The final error, after the 1 s hold, is a
+    settled hover."""
+    m, path = plan_file
     r = runs["full"].report
     assert runs["full"].passed, r["failures"]
     # within the mission's tolerances (the optimal mode flies at the limits: its tracking is
     # not the presolve's ~10 mm), and settled at the end of the hold
     assert r["tool_rms_m"] < r["tolerances"]["tool_rms_m"] and r["final_tool_error_m"] < 0.01
+    rec = read_mcap(path)
+    speed = np.linalg.norm(np.gradient(rec.tool_position, rec.t, axis=0), axis=1)
+    d = _delay(m, rec.rate_hz)
+    assert r["tool_rms_m"] <= d * float(np.sqrt(np.mean(speed ** 2))), (r, d)
+    assert r["tool_max_m"] <= d * float(speed.max()), (r, d)
     assert r["rotor_saturation_s"] == 0.0
+
+
+def _open_loop(path, fmu, rate_hz: float, window: float):
+    """The FMU fed the plan's own rotor thrusts and joint efforts (zero-order hold at the
+    setpoint rate, steps of the control period), no controller: base and tool positions at
+    the plan's sample times t ≤ window (linear between steps, as verify samples)."""
+    rec = read_mcap(path)
+    init = InitialState(p=rec.base_position[0], quat=rec.base_quat[0], v=rec.base_velocity[0],
+                        omega=rec.body_rates[0], eta=rec.joint_position[0],
+                        deta=rec.joint_velocity[0], rotor_thrust=rec.rotor_thrust[0])
+    dt = 1.0 / CONTROL_HZ
+    steps = int(np.ceil(window / dt)) + 1
+    t, base, tool = [0.0], [rec.base_position[0]], [rec.tool_position[0]]
+    with PlantSim(fmu, initial_state=init) as sim:
+        for n in range(steps):
+            i = min(int(np.floor(n * dt * rate_hz + 1e-9)), rec.n_samples - 1)
+            sim.step(dt, rec.rotor_thrust[i], rec.joint_effort[i])
+            st = sim.state()
+            t.append((n + 1) * dt)
+            base.append(st.p)
+            tool.append(st.tool_position)
+    sel = rec.t <= window
+    ts = rec.t[sel]
+    interp = [np.column_stack([np.interp(ts, t, np.array(x)[:, d]) for d in range(3)])
+              for x in (base, tool)]
+    return ts, interp[0] - rec.base_position[sel], interp[1] - rec.tool_position[sel], rec
+
+
+def test_feedforward_alone_flies_the_plan_open_loop(tmp_path):
+    """The physics oracle of the feedforward: with every feedback gain at ~0, `verify --
+    feedforward full` sends the planned inputs (thrust vector, body torques, joint efforts)
+    and nothing else, so the FMU must fly as it does when fed the plan's rotor thrusts and
+    efforts directly — and that follows the plan, up to the input delay, over a short window
+    (open loop, the attitude is marginally stable: errors grow after a few tenths of a second).
+    A feedforward term dropped or wrong (e.g. the body torques) shows at once."""
+    m, path = plan_to_mcap(tmp_path, "ol", short_move_mission("open_loop", 0.0))
+    off = 1e-9
+    gains = Gains(pos_wn=off, pos_zeta=0.0, pos_ki=off, settle_s=0.0, att_wn=off,
+                  att_zeta=0.0, joint_wn=off, joint_zeta=0.0)
+    vo = run_verify(path, None, mission=m, feedforward="full", gains=gains)
+    window = 0.5
+    ts, base_ol, tool_ol, rec = _open_loop(path, vo.report["plant"], m.rate_hz, window)
+    sel = vo.tracking.t <= window
+    np.testing.assert_allclose(vo.tracking.t[sel], ts)
+    # verify's commands are f = D⁺[F_ff·R e3, τ_ff]: the thrust projected on the actual
+    # attitude, |F|·cos(attitude error) — second order in an error of ≤ 0.02 rad here (2e-4 of
+    # the thrust, ≤ 0.3 mm over 0.5 s): the two flights coincide to well under 1 mm
+    assert np.abs(vo.tracking.base_error[sel] - base_ol).max() < 1e-3
+    assert np.abs(vo.tracking.tool_error[sel] - tool_ol).max() < 1e-3
+    # and they follow the plan up to the input delay δ (plan(t − δ) vs plan(t): ≤ δ·|v|) over
+    # the first 0.3 s, before the open-loop drift adds its share
+    speed = np.linalg.norm(np.gradient(rec.tool_position, rec.t, axis=0), axis=1)
+    early = ts <= 0.3
+    bound = _delay(m, rec.rate_hz) * float(speed[: early.sum()].max())
+    assert np.linalg.norm(tool_ol[early], axis=1).max() <= bound, bound
+    moved = np.linalg.norm(rec.tool_position[early.sum() - 1] - rec.tool_position[0])
+    assert moved > 2 * bound   # the plan moves: following it is not trivial
 
 
 def test_feedforward_ordering_like_the_paper(runs):
