@@ -24,7 +24,7 @@ from amplan.mission import load_missions, parse_missions
 from amplan.plan.planner import plan_mission
 from amplan.vehicle.model import VehicleModel
 from amplan.yamlio import parse_yaml
-from conftest import ROOT, model
+from conftest import ROOT, G, model
 
 PLANTS = ROOT / "plants"
 
@@ -362,7 +362,7 @@ waypoints: [{{name: level, position: [0.4, 0.0, 1.4], rpy: [0, 0.0, 0]}}]
 
 def test_rotor_thrust_at_hover_diagnosis(tmp_path):
     weak = vehicle_variant(tmp_path, "quad_boom", "max_thrust: 18.0", "max_thrust: 7.3")
-    _, res = plan(f"""\
+    m, res = plan(f"""\
 name: heavy
 plant: {weak}
 start: {{base_position: [0, 0, 1.5]}}
@@ -370,8 +370,19 @@ waypoints: [{{name: a, position: [1, 0, 1.5], rpy: [0, 0.3, 0]}}]
 """)
     e = res.error
     assert res.status == "infeasible"
-    assert_diagnosis(e, e.constraint, "at", "allowed")
-    assert e.constraint in ("rotor_thrust", "total_thrust", "body_torque"), str(e)
+    # by hand: at hover (level, at rest) the rotors hold the weight and put no moment about
+    # the CoM: Σ f_i = m g, Σ f_i (x_i − c) × e3 = 0, Σ spin_i f_i = 0 (no yaw moment). The
+    # boom's CoM sits 2 cm ahead, so the front rotors carry more than W/4 = 6.86 N.
+    desc = m.vehicle
+    A = np.array([[1.0] * 4, [r.position[1] - desc.base.com[1] for r in desc.rotors],
+                  [r.position[0] - desc.base.com[0] for r in desc.rotors],
+                  [r.spin for r in desc.rotors]])
+    f = np.linalg.solve(A, [desc.base.mass * G, 0.0, 0.0, 0.0])
+    worst = int(np.argmax(f))
+    assert f[worst] > 7.3 and f.sum() < 4 * 7.3   # one rotor short, the total enough
+    assert_diagnosis(e, "rotor_thrust", "at the start hover", "allowed")
+    assert f"rotor {worst + 1} needs {f[worst]:.2f} N" in e.detail, e.detail
+    assert "allowed [0, 7.30] N" in e.detail
 
 
 def test_base_outside_its_box_at_the_waypoint_diagnosis():

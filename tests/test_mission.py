@@ -380,6 +380,9 @@ CASES = [
     ("plant: ../plants/am4dof_camera.yaml", "plant: ../plants/nope.yaml", "plant", "readable"),
     ("plant: ../plants/am4dof_camera.yaml", "plant: 3", "plant", "path"),
     ("name: recon test", "name: '...'", "name", "at least one character"),
+    ("name: recon test", "name: " + "n" * 201, "name", "at most 200 characters"),
+    ("  tool_max_m: 0.2", "  tool_max_m: 0.2\n  base_max_m: 0.04\n  base_rms_m: 0.05",
+     "verify.base_rms_m", "≤ base_max_m = 0.04", "base_rms_m: 0.05"),
     ("name: recon test", "name: 42", "name", "string"),
     ("name: recon test", "nmae: recon test", "nmae", "did you mean 'name'"),
     ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 0.7]", "start.base_position",
@@ -507,13 +510,29 @@ def test_unreadable_and_malformed_files(root, tmp_path):
 
 # ---------------------------------------------------------------------------------- helpers
 
-@given(st.text(max_size=30))
+def test_name_of_200_characters_is_accepted(root):
+    """The limit is inclusive: 200 characters load (and name the output folder as they are)."""
+    (m,) = load_missions(write(root, edit(BASE, "name: recon test", "name: " + "n" * 200)))
+    assert m.name == m.safe_name == "n" * 200
+
+
+def test_rms_equal_to_max_is_accepted(root):
+    text = edit(BASE, "  tool_max_m: 0.2", "  tool_max_m: 0.2\n  base_max_m: 0.05\n  base_rms_m: 0.05")
+    (m,) = load_missions(write(root, text))
+    assert m.verify.base_rms_m == m.verify.base_max_m == 0.05
+
+
+@given(st.text(max_size=30) | st.from_regex(r"\.{0,3}[A-Za-z0-9._ /\\é-]{0,12}", fullmatch=True))
 @settings(max_examples=100, deadline=None)
 def test_safe_name_property(name):
     s = safe_name(name)
     assert all(ch.isascii() and (ch.isalnum() or ch in "._-") for ch in s)
     assert not s.startswith(".") and s not in (".", "..")
-    assert len(s) == len(name) - (len(name) - len(name.lstrip("."))) or not s
+    # position by position: the name without its leading dots, each unsafe character → '_'
+    rest = name.lstrip(".")
+    assert len(s) == len(rest)
+    for got, ch in zip(s, rest):
+        assert got == (ch if ch.isascii() and (ch.isalnum() or ch in "._-") else "_"), (name, s)
 
 
 @given(st.tuples(*[st.floats(-4, 4)] * 3))
