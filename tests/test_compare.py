@@ -230,3 +230,42 @@ def test_wrongly_typed_values_are_schema_errors_not_no_difference(baseline, new,
     r = compare(baseline, new)
     assert r.exit_code == 2, r.output
     assert f"{path}: {field}: expected" in r.output, r.output
+
+# every quantity the README lists as a regression when it grows: (file, path to the value)
+GROWING = [("summary.json", ("total_duration_s",)), ("summary.json", ("move_duration_s",)),
+           ("summary.json", ("segments", 1, "duration_s")), ("verify.json", ("tool_rms_m",)),
+           ("verify.json", ("tool_max_m",)), ("verify.json", ("base_rms_m",))]
+
+
+def _metric(path) -> str:
+    if path[0] == "segments":
+        return "segment w2 duration_s"
+    return path[0]
+
+
+@pytest.mark.parametrize("file, path", GROWING, ids=[p[-1] for _, p in GROWING])
+def test_each_listed_metric_is_checked_both_ways(baseline, new, file, path):
+    """Each metric alone: +5 % (beyond rtol 2 %) is a regression naming it, −5 % an
+    improvement, +1 % nothing (within rtol)."""
+    from amplan.report.compare import IMPROVEMENT, REGRESSION, compare_dirs
+
+    target = new / "hop_a" / file
+    base = json.loads(target.read_text())
+    v = base
+    for p in path:
+        v = v[p]
+    metric = ("verify " if file == "verify.json" else "") + _metric(path)
+
+    def scaled(factor):
+        def fn(d):
+            x = d
+            for p in path[:-1]:
+                x = x[p]
+            x[path[-1]] = v * factor
+        edit(target, fn)
+        return compare_dirs(baseline, new)
+
+    for factor, kind in ((1.05, REGRESSION), (0.95, IMPROVEMENT), (1.01, None)):
+        got = [(c.mission, c.metric, c.kind) for c in scaled(factor).changes]
+        want = [("hop_a", metric, kind)] if kind else []
+        assert got == want, (factor, got)
