@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo clean plants bench compare fuzz
+.PHONY: install test demo clean plants bench compare fuzz mutation
 
 install: $(STAMP)
 
@@ -38,5 +38,10 @@ compare: install
 fuzz: install
 	AMPLAN_FUZZ_PROFILE=fuzz $(BIN)/python -m pytest tests/test_fuzz.py --hypothesis-show-statistics
 
+# Mutation testing of the core modules (mutmut; README "Testing"): all of them, or MODULES="junit
+# compare" (keys in tests/mutation.py), BUDGET=seconds per module. Not part of `make test`.
+mutation: install
+	$(BIN)/python tests/mutation.py $(MODULES) $(if $(BUDGET),--budget $(BUDGET))
+
 clean:
-	rm -rf $(VENV) outputs plants/build build *.egg-info .pytest_cache
+	rm -rf $(VENV) outputs plants/build build *.egg-info .pytest_cache mutants

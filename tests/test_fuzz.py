@@ -40,6 +40,7 @@ from conftest import FUZZ_PROFILE, ROOT
 PROFILE = settings.get_profile(FUZZ_PROFILE)
 FILE = str(ROOT / "tests" / "fuzz_mission.yaml")  # never written: plant paths are absolute
 ALLOWED_CONSTRAINTS = set(NAMES) | {"orientation", "corridor"}
+RATE_LIMITS = {"tilt", "base_velocity", "body_rate", "joint_velocity"}
 
 # Per shipped vehicle: start joints (each a (lo, hi) range, or a tuple of choices) and the
 # reachable tool orientations as (roll, pitch) ranges; yaw is free for every vehicle.
@@ -84,15 +85,18 @@ def _orientation(draw, spec, anywhere: bool = False) -> dict:
 
 
 @st.composite
-def valid_missions(draw, vehicle: str | None = None) -> tuple[str, dict]:
+def valid_missions(draw, vehicle: str | None = None, stress: bool | None = None) -> tuple[str, dict]:
     """(vehicle name, mission data) of a valid 1–2 waypoint mission (plain YAML data).
 
-    One mission in four is a "stress" mission: possibly unreachable orientations, corridor
-    boxes only just wider than the loader's 2·d_am minimum, a small tilt limit — valid input
-    that may well be infeasible (the planner must then name why)."""
+    One mission in four (stress None: drawn) is a "stress" mission: possibly unreachable
+    orientations, corridor boxes only just wider than the loader's 2·d_am minimum, a small tilt
+    limit — valid input that may well be infeasible (the planner must then name why). The others
+    are feasible by construction: reachable orientations a short hop apart, boxes 1.3 m around
+    the path, limits a slow enough flight meets."""
     vehicle = vehicle or draw(st.sampled_from(sorted(VEHICLES)))
     spec = VEHICLES[vehicle]
-    stress = draw(st.integers(0, 3)) == 0
+    if stress is None:
+        stress = draw(st.integers(0, 3)) == 0
     margin = draw(_num(0.6, MARGIN)) if stress else MARGIN
 
     def orientation():
@@ -182,7 +186,12 @@ def _finite(obj, where: str) -> None:
 @settings(PROFILE)
 @given(st.data())
 def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, drawing):
-    _, data = drawing.draw(valid_missions(vehicle), label="mission")
+    """A mission feasible by construction must plan (a planner that wrongly rejected it would
+    pass a weaker property); a stress mission plans or names a constraint that no slower flight
+    can meet: never a rate limit (velocities, body rates and tilt vanish as T grows; T_MAX =
+    600 s is far slower than any limit drawn here)."""
+    stress = drawing.draw(st.integers(0, 3), label="stress") == 0
+    _, data = drawing.draw(valid_missions(vehicle, stress), label="mission")
     (m,) = _load(data)  # a valid mission: loading must not raise
     res = plan_mission(m, toppra=False)  # must not raise either: infeasibility is a status
     names = [w.name for w in m.waypoints]
@@ -217,8 +226,10 @@ def test_random_valid_missions_plan_or_name_the_binding_constraint(vehicle, draw
     else:
         err = res.error
         event(f"infeasible ({err.constraint})")
+        assert stress, f"a feasible mission was rejected: {err}"
         assert res.status == "infeasible" and isinstance(err, InfeasibleError)
         assert err.constraint in ALLOWED_CONSTRAINTS, str(err)
+        assert err.constraint not in RATE_LIMITS, str(err)
         assert err.detail.strip(), str(err)
         assert err.waypoint in names or err.waypoint == "start" or \
             err.waypoint.split("/gripper_")[0] in names, str(err)

@@ -1,0 +1,131 @@
+"""`make mutation`: mutation testing of amplan's core modules with mutmut (not part of `make test`).
+
+    .venv/bin/python tests/mutation.py [MODULE ...] [--budget SECONDS] [--children N]
+
+MODULE is one of the keys of MODULES (default: all). Each module's mutants are run with
+`mutmut run <patterns>` (mutmut forks one process per mutant from a warm pytest session and runs
+only the selected tests of pyproject.toml's [tool.mutmut] that execute the mutated function, up to
+the first failure), then every module's result is read back with `mutmut results --all true` and
+summarized in outputs/mutation/score.json and outputs/mutation/survivors.txt:
+
+    score = killed / (killed + survived)      (timeouts count as killed, mutants no selected
+                                                test executes as survived; not yet run: left out)
+
+--budget stops a module's run after that many seconds (what was not run is reported as not
+checked, and the next `make mutation` goes on from the cache: mutmut keeps every verdict in
+mutants/ until the source or the tests change).
+"""
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MUTMUT = [sys.executable, "-m", "mutmut"]
+
+# module key → mutant name patterns (mutmut names functions x_<name>, methods xǁClassǁ<name>)
+MODULES = {
+    "atomic": ["amplan.atomic.*"],
+    "junit": ["amplan.batch.x_junit_xml__mutmut_*", "amplan.batch.x_failure_text__mutmut_*",
+              "amplan.batch.x_write_junit__mutmut_*"],
+    "compare": ["amplan.report.compare.*"],
+    "ros": ["amplan.export.ros.*"],
+    "toppra_bound": ["amplan.plan.toppra_bound.*"],
+    "vehicle_loader": ["amplan.vehicle.loader.*"],
+    "mission_loader": ["amplan.mission.loader.*"],
+    "flatness": ["amplan.dynamics.flatness.*"],
+    "constraints": ["amplan.plan.constraints.*"],
+    "temporal": ["amplan.plan.temporal.*"],
+}
+KILLED = {"killed", "timeout", "caught by type check", "segfault"}
+SURVIVED = {"survived", "no tests", "suspicious"}
+
+
+def results() -> dict[str, str]:
+    """Every mutant's status, from mutmut's cache."""
+    out = subprocess.run(MUTMUT + ["results", "--all", "true"], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout
+    got = {}
+    for line in out.splitlines():
+        name, sep, status = line.strip().rpartition(": ")
+        if sep:
+            got[name] = status
+    return got
+
+
+def select(statuses: dict[str, str], patterns: list[str]) -> dict[str, str]:
+    return {k: v for k, v in statuses.items() if any(fnmatch.fnmatchcase(k, p) for p in patterns)}
+
+
+def run_module(key: str, budget: float | None, children: int) -> float:
+    t0 = time.monotonic()
+    cmd = MUTMUT + ["run", "--max-children", str(children), *MODULES[key]]
+    print(f"== {key}: {' '.join(MODULES[key])}", flush=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL)
+    try:
+        proc.wait(timeout=budget)
+    except subprocess.TimeoutExpired:
+        proc.terminate()
+        proc.wait()
+        print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
+    return time.monotonic() - t0
+
+
+def summary(keys: list[str], seconds: dict[str, float]) -> dict:
+    statuses = results()
+    rows = {}
+    for key in keys:
+        mine = select(statuses, MODULES[key])
+        c = Counter(mine.values())
+        killed = sum(c[s] for s in KILLED)
+        survived = sum(c[s] for s in SURVIVED)
+        rows[key] = {"mutants": len(mine), "killed": killed, "survived": survived,
+                     "not_checked": c["not checked"],
+                     "score": round(killed / (killed + survived), 4) if killed + survived else None,
+                     "seconds": round(seconds.get(key, 0.0), 1),
+                     "survivors": sorted(k for k, v in mine.items() if v in SURVIVED)}
+    k = sum(r["killed"] for r in rows.values())
+    s = sum(r["survived"] for r in rows.values())
+    return {"modules": rows, "killed": k, "survived": s,
+            "score": round(k / (k + s), 4) if k + s else None}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", metavar="MODULE", help=", ".join(MODULES))
+    ap.add_argument("--budget", type=float, default=None, help="seconds per module")
+    ap.add_argument("--children", type=int, default=2, help="mutants run in parallel")
+    ap.add_argument("--report", action="store_true", help="only summarize the cached results")
+    a = ap.parse_args()
+    unknown = [m for m in a.modules if m not in MODULES]
+    if unknown:
+        ap.error(f"unknown module {unknown[0]!r}: expected one of {', '.join(MODULES)}")
+    keys = a.modules or list(MODULES)
+    seconds = {} if a.report else {k: run_module(k, a.budget, a.children) for k in keys}
+    res = summary(keys, seconds)
+    out = ROOT / "outputs" / "mutation"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "score.json").write_text(json.dumps(res, indent=2) + "\n")
+    lines = []
+    print(f"{'module':16s} {'mutants':>8s} {'killed':>7s} {'survived':>9s} {'unchecked':>10s} "
+          f"{'score':>7s} {'s':>7s}")
+    for key, r in res["modules"].items():
+        score = f"{100 * r['score']:.1f}%" if r["score"] is not None else "-"
+        print(f"{key:16s} {r['mutants']:8d} {r['killed']:7d} {r['survived']:9d} "
+              f"{r['not_checked']:10d} {score:>7s} {r['seconds']:7.0f}")
+        lines += [f"{key}: {name}" for name in r["survivors"]]
+    total = f"{100 * res['score']:.1f}%" if res["score"] is not None else "-"
+    print(f"{'all':16s} {'':8s} {res['killed']:7d} {res['survived']:9d} {'':10s} {total:>7s}")
+    (out / "survivors.txt").write_text("\n".join(lines) + "\n")
+    print(f"survivors: {out / 'survivors.txt'} (mutmut show NAME prints one)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
