@@ -43,8 +43,13 @@ MODULES = {
     "constraints": ["amplan.plan.constraints.*"],
     "temporal": ["amplan.plan.temporal.*"],
 }
-KILLED = {"killed", "timeout", "caught by type check", "segfault"}
-SURVIVED = {"survived", "no tests", "suspicious"}
+# Detected: a test failed, or the mutant made the test process hang (timeout), crash (segfault)
+# or end by a signal it should have deferred ("suspicious": an unknown exit status; "interrupted":
+# pytest stopped by a KeyboardInterrupt — the atomic-write tests send SIGINT/SIGTERM to
+# themselves, and a mutant that does not defer them ends the run that way).
+KILLED = {"killed", "timeout", "caught by type check", "segfault", "suspicious",
+          "check was interrupted by user"}
+SURVIVED = {"survived", "no tests"}
 
 
 def results() -> dict[str, str]:
@@ -67,13 +72,18 @@ def run_module(key: str, budget: float | None, children: int) -> float:
     t0 = time.monotonic()
     cmd = MUTMUT + ["run", "--max-children", str(children), *MODULES[key]]
     print(f"== {key}: {' '.join(MODULES[key])}", flush=True)
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL)
-    try:
-        proc.wait(timeout=budget)
-    except subprocess.TimeoutExpired:
-        proc.terminate()
-        proc.wait()
-        print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
+    log = ROOT / "outputs" / "mutation" / f"{key}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "wb") as f:
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
+        try:
+            proc.wait(timeout=budget)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            proc.wait()
+            print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
+    if proc.returncode:
+        print(f"   mutmut exited with {proc.returncode}: see {log}", flush=True)
     return time.monotonic() - t0
 
 

@@ -64,11 +64,13 @@ def test_a_signal_while_writing_waits_for_the_cleanup(tmp_path, sig, exc):
     target = tmp_path / "f.txt"
     target.write_text("old")
     before = signal.getsignal(sig)
+    went_on = []
     with pytest.raises(exc) as ei:
         with atomic_path(target) as tmp:
             tmp.write_text("new")
             os.kill(os.getpid(), sig)           # recorded, not acted on
-            tmp.write_text("newer")             # the body goes on
+            went_on.append(tmp.read_text())     # the body goes on
+    assert went_on == ["new"]
     assert target.read_text() == "old" and _names(tmp_path) == ["f.txt"]
     if exc is Terminated:
         assert ei.value.signum == sig and ei.value.code == 128 + sig
@@ -87,6 +89,14 @@ def test_check_interrupt_stops_a_long_writer_early(tmp_path):
                 written.append(i)
     assert written == [0, 1, 2] and _names(tmp_path) == []
     check_interrupt()   # nothing pending outside a write: a no-op
+    # raised once: a writer that handles it may go on, and the file is then published
+    with atomic_path(target) as tmp:
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            check_interrupt()
+        check_interrupt()
+        tmp.write_text("done")
+    assert target.read_text() == "done"
 
 
 def test_nested_deferral_acts_once_on_the_first_signal_at_the_outer_end():

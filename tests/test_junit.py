@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import re
 import string
+from datetime import datetime, timedelta
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from amplan.batch import BatchOptions, BatchResult, MissionOutcome, junit_xml, run_batch, write_junit
+from amplan.batch import (BatchOptions, BatchResult, MissionOutcome, junit_xml, outcome_line,
+                          run_batch, write_junit)
 from amplan.mission import load_missions
 from conftest import DATA, ROOT, short_move_mission, write_weak_shoulder_mission
 
@@ -54,21 +56,30 @@ def batch(tmp_path_factory):
     quick = BatchOptions(output=out, verify=False, plots=False, toppra=False)
     first = run_batch([missions["ok"], missions["weak_mission"], missions["crash"]], quick)
     second = run_batch(load_missions(tight), BatchOptions(output=out, plots=False, toppra=False))
-    outcomes = first.outcomes + second.outcomes
-    xml = junit_xml(outcomes, 12.5)
-    return {o.name: o for o in outcomes}, xml, _validate(xml)
+    return {o.name: o for o in first.outcomes + second.outcomes}
+
+
+def _report(outcomes: dict):
+    """The report of the batch (each test writes its own), parsed and validated."""
+    xml = junit_xml(list(outcomes.values()), 12.5)
+    return outcomes, xml, _validate(xml)
 
 
 def test_report_of_a_real_batch_is_valid_for_jenkins(batch):
-    outcomes, _, doc = batch
+    outcomes, _, doc = _report(batch)
     assert [o.status for o in outcomes.values()] == ["ok", "infeasible", "error", "ok"]
     assert outcomes["tight"].verify_passed is False
     assert doc.tag == "testsuites" and len(doc) == 1
+    assert doc.get("name") == "amplan" and doc[0].get("name") == "amplan.plan"
+    assert doc[0].get("skipped") == "0" and doc[0].get("hostname")
+    stamp = datetime.fromisoformat(doc[0].get("timestamp"))    # UTC, whole seconds
+    assert stamp.utcoffset() == timedelta(0) and stamp.microsecond == 0
+    assert "." not in doc[0].get("timestamp")
 
 
 def test_counts_are_the_elements(batch):
     """tests / failures / errors on testsuites and testsuite are the counts of the elements."""
-    _, _, doc = batch
+    _, _, doc = _report(batch)
     suite = doc[0]
     for el in (doc, suite):
         assert int(el.get("tests")) == len(suite.findall("testcase")) == 4
@@ -78,13 +89,17 @@ def test_counts_are_the_elements(batch):
 
 
 def test_each_outcome_is_the_element_a_ci_server_tells_apart(batch):
-    outcomes, _, doc = batch
+    outcomes, _, doc = _report(batch)
     cases = {tc.get("name"): tc for tc in doc.iter("testcase")}
     assert list(cases) == ["fine", "weak shoulder", "crash", "tight"]
     for name, tc in cases.items():
-        assert tc.get("classname") == f"amplan.{outcomes[name].vehicle}"
-        assert float(tc.get("time")) == pytest.approx(outcomes[name].timings["wall_s"], abs=1e-3)
-        assert len(tc.findall("system-out")) == 1
+        o = outcomes[name]
+        assert tc.get("classname") == f"amplan.{o.vehicle}"
+        assert float(tc.get("time")) == pytest.approx(o.timings["wall_s"], abs=1e-3)
+        (out,) = tc.findall("system-out")
+        assert out.text == "\n".join([outcome_line(o)] + ([o.segment_table] if o.segment_table
+                                                           else [])) + "\n"
+    assert outcomes["fine"].segment_table in cases["fine"].find("system-out").text
     assert cases["fine"].find("failure") is None and cases["fine"].find("error") is None
     (crash,) = cases["crash"].findall("error")
     assert cases["crash"].find("failure") is None
@@ -96,10 +111,12 @@ def test_each_outcome_is_the_element_a_ci_server_tells_apart(batch):
     (ver,) = cases["tight"].findall("failure")
     assert ver.get("type") == "verify"
     assert re.search(r"tool_rms_m \d+\.\d{4} m > 0\.0000 m", ver.get("message")), ver.get("message")
+    for el in (crash, inf, ver):
+        assert el.text == el.get("message")
 
 
 def test_write_junit_writes_the_same_bytes(batch, tmp_path):
-    outcomes, xml, _ = batch
+    outcomes, xml, _ = _report(batch)
 
     result = BatchResult(tuple(outcomes.values()), 12.5, "in-process")
     path = write_junit(tmp_path / "sub" / "j.xml", result)
@@ -150,6 +167,8 @@ def test_any_names_and_messages_give_a_valid_report(cases):
     for el, (_, k, msg) in zip(cases_el, cases):
         kids = [c.tag for c in el if c.tag != "system-out"]
         assert kids == ({"ok": [], "error": ["error"]}.get(k, ["failure"])), (k, kids)
+        if k != "ok":
+            assert el[0].get("type") == k and el[0].text == el[0].get("message")
         if k in ("infeasible", "error"):
             assert el[0].get("message") == msg
         if k == "verify":
@@ -162,3 +181,17 @@ def test_printable_names_survive_unchanged():
     name = string.printable.strip()
     doc = _validate(junit_xml([_outcome(name, "ok", None)]))
     assert doc[0][0].get("name") == name
+
+
+def test_text_is_utf8_and_a_missing_wall_time_is_zero():
+    """Non-ASCII names are written as UTF-8 (not character references); an outcome without a
+    wall time (a mission that crashed before timing) counts 0 s; the suite's time is the sum
+    of its cases unless the batch's wall time is given."""
+    crashed = MissionOutcome("vol über Zürich", "n", "f.yaml", "quad", "error", 1,
+                             message="RuntimeError: ü")
+    xml = junit_xml([crashed, _outcome("b", "ok", True)])
+    assert "vol über Zürich".encode("utf-8") in xml and b"&#" not in xml
+    doc = _validate(xml)
+    assert [c.get("time") for c in doc.iter("testcase")] == ["0.000", "0.250"]
+    assert doc.get("time") == doc[0].get("time") == "0.250"
+    assert _validate(junit_xml([crashed], wall_s=3.0)).get("time") == "3.000"

@@ -1,0 +1,226 @@
+"""`amplan compare`'s rules one by one, on summaries written here (the README's rules are the
+oracle): what is a regression, an improvement or a note, with which detail, and the table."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from amplan.errors import InputError
+from amplan.report.compare import (IMPROVEMENT, NOTE, REGRESSION, MissionRun, comparison_table,
+                                   compare_dirs, compare_runs, read_runs)
+
+
+def summary(status="ok", total=10.0, move=8.0, segments=None, infeasible=None) -> dict:
+    d = {"schema": "amplan.summary/1", "status": status, "total_duration_s": total,
+         "move_duration_s": move,
+         "segments": segments if segments is not None else [
+             {"name": "a", "duration_s": 4.0, "margins": {"tilt": 0.5, "corridor": None}},
+             {"name": "b", "duration_s": 4.0, "margins": {"tilt": 0.02}}]}
+    if infeasible:
+        d["infeasible"] = infeasible
+    return d
+
+
+def verify(passed=True, rms=0.01, mx=0.03, base=0.008, failures=()) -> dict:
+    return {"schema": "amplan.verify/1", "passed": passed, "tool_rms_m": rms, "tool_max_m": mx,
+            "base_rms_m": base, "failures": list(failures)}
+
+
+def run(name="m", s=None, v=None) -> dict:
+    return {name: MissionRun(name, Path(name), s if s is not None else summary(), v)}
+
+
+def changes(base, new, **kw):
+    return [(c.mission, c.metric, c.kind, c.detail)
+            for c in compare_runs(base, new, **kw).changes]
+
+
+def test_identical_runs_have_no_changes():
+    assert changes(run(v=verify()), run(v=verify())) == []
+
+
+@pytest.mark.parametrize("b, n, kind, detail", [
+    (10.0, 10.3, REGRESSION, "+3.0% (> 2.0%)"),
+    (10.0, 9.7, IMPROVEMENT, "-3.0%"),
+    (10.0, 10.2, None, None),                    # exactly rtol: within
+    (10.0, 10.2 + 2e-6, REGRESSION, "+2.0% (> 2.0%)"),
+    (0.0, 0.0, None, None),
+    (0.0, 1e-7, None, None),                     # below atol
+    (0.0, 1e-3, REGRESSION, "new > 0 (> 2.0%)"),
+])
+def test_durations_grow_beyond_rtol_plus_atol(b, n, kind, detail):
+    got = changes(run(s=summary(total=b)), run(s=summary(total=n)))
+    assert got == ([("m", "total_duration_s", kind, detail)] if kind else [])
+
+
+def test_non_numbers_are_not_compared():
+    for bad in (None, "10", True, math.inf, math.nan):
+        assert changes(run(s=summary(total=10.0)), run(s=summary(total=bad))) == []
+        assert changes(run(s=summary(total=bad)), run(s=summary(total=10.0))) == []
+
+
+def test_rtol_and_atol_are_the_callers():
+    b, n = run(s=summary(total=10.0)), run(s=summary(total=10.4))
+    assert changes(b, n, rtol=0.05) == []
+    assert changes(b, n, rtol=0.01)[0][3] == "+4.0% (> 1.0%)"
+    assert changes(b, n, rtol=0.0, atol=0.5) == []
+    for rtol, atol in ((-0.1, 0.0), (0.0, -1.0), (math.nan, 0.0)):
+        with pytest.raises(InputError, match=r"--rtol/--atol: expected ≥ 0"):
+            compare_runs(b, n, rtol=rtol, atol=atol)
+
+
+def test_margins():
+    segs = lambda t: [{"name": "a", "duration_s": 4.0, "margins": {"tilt": t}}]  # noqa: E731
+    assert changes(run(s=summary(segments=segs(0.5))), run(s=summary(segments=segs(0.45)))) == [
+        ("m", "segment a margin tilt", REGRESSION, "dropped by 0.050 (> 0.02)")]
+    assert changes(run(s=summary(segments=segs(0.5))), run(s=summary(segments=segs(0.48)))) == []
+    assert changes(run(s=summary(segments=segs(0.01))), run(s=summary(segments=segs(-0.001)))) == [
+        ("m", "segment a margin tilt", REGRESSION, "margin now negative (violated)")]
+    # already negative in the baseline: only a drop counts; a rise is no change
+    assert changes(run(s=summary(segments=segs(-0.01))), run(s=summary(segments=segs(-0.02)))) == []
+    assert changes(run(s=summary(segments=segs(0.1))), run(s=summary(segments=segs(0.9)))) == []
+    assert changes(run(s=summary(segments=segs(None))), run(s=summary(segments=segs(0.1)))) == []
+
+
+def test_status_changes():
+    bad = summary("infeasible", infeasible={"waypoint": "w2", "constraint": "tilt",
+                                            "detail": "too steep"})
+    assert changes(run(), run(s=bad)) == [
+        ("m", "status", REGRESSION, "waypoint 'w2': tilt: too steep")]
+    assert changes(run(), run(s=summary("infeasible"))) == [("m", "status", REGRESSION, "")]
+    assert changes(run(s=bad), run()) == [("m", "status", IMPROVEMENT, "now feasible")]
+    assert changes(run(s=bad), run(s=summary("error"))) == [("m", "status", NOTE, "")]
+    # not both ok: durations are not compared, segments still are
+    assert changes(run(s=bad), run(s=summary("infeasible", total=99.0))) == []
+
+
+def test_segments_added_and_removed_are_notes():
+    one = summary(segments=[{"name": "a", "duration_s": 4.0, "margins": {}}])
+    two = summary(segments=[{"name": "a", "duration_s": 4.0, "margins": {}},
+                            {"name": "c", "duration_s": 1.0}, "junk"])
+    assert changes(run(s=one), run(s=two)) == [("m", "segment c", NOTE, "segment added")]
+    assert changes(run(s=two), run(s=one)) == [("m", "segment c", NOTE, "segment removed")]
+    slow = summary(segments=[{"name": "a", "duration_s": 5.0}])
+    assert changes(run(s=one), run(s=slow)) == [
+        ("m", "segment a duration_s", REGRESSION, "+25.0% (> 2.0%)")]
+
+
+def test_verification():
+    assert changes(run(v=verify()), run(v=verify(False, failures=["tool_rms_m 0.1 m > 0.05 m"]))) \
+        == [("m", "verify passed", REGRESSION, "tool_rms_m 0.1 m > 0.05 m")]
+    assert changes(run(v=verify()), run(v=verify(False))) == [
+        ("m", "verify passed", REGRESSION, "failed")]
+    assert changes(run(v=verify(False)), run(v=verify())) == [
+        ("m", "verify passed", IMPROVEMENT, "now passes")]
+    for key, kw in (("tool_rms_m", {"rms": 0.02}), ("tool_max_m", {"mx": 0.06}),
+                    ("base_rms_m", {"base": 0.016})):
+        assert changes(run(v=verify()), run(v=verify(**kw))) == [
+            ("m", f"verify {key}", REGRESSION, "+100.0% (> 2.0%)")]
+        assert changes(run(v=verify(**kw)), run(v=verify())) == [
+            ("m", f"verify {key}", IMPROVEMENT, "-50.0%")]
+    assert changes(run(v=verify()), run()) == [
+        ("m", "verify.json", NOTE, "not verified in the new run")]
+    assert changes(run(), run(v=verify())) == [
+        ("m", "verify.json", NOTE, "not verified in the baseline")]
+
+
+def test_missions_missing_and_new():
+    base = {**run("a"), **run("b")}
+    new = {**run("b"), **run("c", s=summary("infeasible"))}
+    cmp = compare_runs(base, new, baseline_dir=Path("B"), new_dir=Path("N"))
+    assert cmp.missions == ("a", "b", "c")
+    assert [(c.mission, c.metric, c.baseline, c.new, c.kind, c.detail) for c in cmp.changes] == [
+        ("a", "mission", "present", "missing", REGRESSION, "no summary.json in the new run"),
+        ("c", "mission", "missing", "present", NOTE, "new mission (infeasible)")]
+    assert [c.mission for c in cmp.regressions] == ["a"] and cmp.improvements == ()
+    assert (cmp.baseline, cmp.new, cmp.rtol, cmp.atol) == (Path("B"), Path("N"), 0.02, 1e-6)
+
+
+def test_table():
+    base = {**run("alpha", s=summary(total=10.0)), **run("b", s=summary(total=10.0)),
+            **run("z", s=summary(total=10.0))}
+    new = {**run("alpha", s=summary(total=11.0)), **run("b", s=summary(total=9.0)),
+           **run("z", s=summary(total=10.0))}
+    text = comparison_table(compare_runs(base, new, baseline_dir=Path("B"), new_dir=Path("N")))
+    lines = text.splitlines()
+    assert lines[0] == "compare B → N (rtol 0.02)"
+    assert lines[1].split() == ["mission", "metric", "baseline", "new", "verdict", "detail"]
+    assert lines[2].split() == ["alpha", "total_duration_s", "10", "11", "regression", "+10.0%",
+                                "(>", "2.0%)"]
+    assert lines[3].split() == ["b", "total_duration_s", "10", "9", "improvement", "-10.0%"]
+    # columns line up: the metric starts where the header's does
+    assert lines[2].index("total_duration_s") == lines[1].index("metric")
+    assert lines[2].index("regression") == lines[3].index("improvement") == lines[1].index("verdict")
+    assert lines[-2] == "3 missions: 1 with regressions (alpha), 1 with improvements, 1 unchanged"
+    assert lines[-1] == "REGRESSION"
+    same = comparison_table(compare_runs(run(), run()))
+    assert same.splitlines()[1:] == ["no differences beyond the tolerance",
+                                     "1 missions: 0 with regressions, 0 with improvements, 1 unchanged",
+                                     "OK"]
+    note = comparison_table(compare_runs(run(s=summary(status=None)), run()))
+    row = note.splitlines()[2].split()
+    assert row[:5] == ["m", "status", "-", "ok", "improvement"]   # None prints as '-'
+    assert note.splitlines()[-2].endswith("1 with improvements, 0 unchanged")
+
+
+def test_values_print_with_four_significant_digits():
+    text = comparison_table(compare_runs(run(v=verify(rms=0.0123456)), run(v=verify(rms=0.5))))
+    row = next(ln for ln in text.splitlines() if "verify tool_rms_m" in ln).split()
+    assert row[3:5] == ["0.01235", "0.5"]
+
+
+def _write(folder: Path, name: str, doc) -> None:
+    (folder / name).mkdir(parents=True, exist_ok=True)
+    (folder / name / "summary.json").write_text(doc if isinstance(doc, str) else json.dumps(doc))
+
+
+def test_reading_folders(tmp_path):
+    _write(tmp_path / "b", "m", summary())
+    (tmp_path / "b" / "m" / "verify.json").write_text(json.dumps(verify()))
+    (tmp_path / "b" / "stray.txt").write_text("x")
+    (tmp_path / "b" / "empty").mkdir()
+    runs = read_runs(tmp_path / "b")
+    assert list(runs) == ["m"] and runs["m"].verify["tool_rms_m"] == 0.01
+    assert runs["m"].folder == tmp_path / "b" / "m" and runs["m"].summary["status"] == "ok"
+    with pytest.raises(InputError, match="no such folder"):
+        read_runs(tmp_path / "nowhere")
+    with pytest.raises(InputError, match="found a file"):
+        read_runs(tmp_path / "b" / "stray.txt")
+    with pytest.raises(InputError, match=r"expected <mission>/summary.json files .* found none"):
+        read_runs(tmp_path / "b" / "empty")
+
+
+def test_every_unreadable_file_is_listed(tmp_path):
+    _write(tmp_path / "x", "bad_json", "{")
+    _write(tmp_path / "x", "list", "[1]")
+    _write(tmp_path / "x", "other", {"schema": "amplan.other/1"})
+    _write(tmp_path / "x", "good", summary())
+    (tmp_path / "x" / "good" / "verify.json").write_text(json.dumps({"schema": "nope"}))
+    (tmp_path / "x" / "binary").mkdir()
+    (tmp_path / "x" / "binary" / "summary.json").write_bytes(b"\xff\xfe{")
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "x")
+    msg = str(ei.value)
+    probs = ei.value.problems
+    assert len(probs) == 5, msg
+    assert "bad_json/summary.json" in msg and "invalid JSON" in msg
+    assert "list/summary.json" in msg and "'list'" in msg
+    assert "schema: expected 'amplan.summary/1', found 'amplan.other/1'" in msg
+    assert "verify.json" in msg and "expected 'amplan.verify/1', found 'nope'" in msg
+    bad = next(p for p in probs if "bad_json" in p.file)
+    assert bad.line == 1
+    # both folders' problems at once
+    with pytest.raises(InputError) as ei:
+        compare_dirs(tmp_path / "x", tmp_path / "missing")
+    assert "invalid JSON" in str(ei.value) and "no such folder" in str(ei.value)
+
+
+def test_compare_dirs_reads_and_compares(tmp_path):
+    _write(tmp_path / "b", "m", summary(total=10.0))
+    _write(tmp_path / "n", "m", summary(total=12.0))
+    cmp = compare_dirs(tmp_path / "b", tmp_path / "n", rtol=0.1, atol=0.0)
+    assert (cmp.baseline, cmp.new, cmp.rtol, cmp.atol) == (tmp_path / "b", tmp_path / "n", 0.1, 0.0)
+    assert [(c.metric, c.kind) for c in cmp.changes] == [("total_duration_s", REGRESSION)]
