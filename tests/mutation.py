@@ -82,8 +82,9 @@ def run_module(key: str, budget: float | None, children: int) -> float:
             proc.terminate()
             proc.wait()
             print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
-    if proc.returncode:
-        print(f"   mutmut exited with {proc.returncode}: see {log}", flush=True)
+        else:
+            if proc.returncode:   # e.g. the selected tests fail without mutants: nothing to run
+                raise SystemExit(f"mutmut exited with {proc.returncode}: see {log}")
     return time.monotonic() - t0
 
 

@@ -63,6 +63,9 @@ def test_two_writers_get_their_own_temporary_and_the_last_rename_wins(tmp_path):
 def test_a_signal_while_writing_waits_for_the_cleanup(tmp_path, sig, exc):
     target = tmp_path / "f.txt"
     target.write_text("old")
+    # from the default disposition (a run under nohup starts with SIGHUP ignored, which
+    # atomic_path rightly leaves alone)
+    outer = signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
     before = signal.getsignal(sig)
     went_on = []
     with pytest.raises(exc) as ei:
@@ -75,6 +78,7 @@ def test_a_signal_while_writing_waits_for_the_cleanup(tmp_path, sig, exc):
     if exc is Terminated:
         assert ei.value.signum == sig and ei.value.code == 128 + sig
     assert signal.getsignal(sig) == before     # the handler is restored
+    signal.signal(sig, outer)
 
 
 def test_check_interrupt_stops_a_long_writer_early(tmp_path):
