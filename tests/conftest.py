@@ -139,9 +139,9 @@ waypoints:
 """
 
 
-def plan_to_mcap(folder: Path, key: str, text: str):
-    """Mission text → folder/<key>.yaml, planned (no TOPPRA) and written to folder/<key>.mcap:
-    (mission, mcap path)."""
+def plan_to_mcap(folder: Path, key: str, text: str, options=None):
+    """Mission text → folder/<key>.yaml, planned (no TOPPRA) and written to folder/<key>.mcap
+    (export options: the mission's unless given): (mission, mcap path)."""
     from amplan.export import write_mcap
     from amplan.mission import load_missions
     from amplan.plan.planner import plan_mission
@@ -151,7 +151,8 @@ def plan_to_mcap(folder: Path, key: str, text: str):
     m = load_missions(folder / f"{key}.yaml")[0]
     res = plan_mission(m, toppra=False)
     assert res.status == "ok", res.error
-    return m, write_mcap(res.plan, VehicleModel(m.vehicle), folder / f"{key}.mcap", mission=m)
+    return m, write_mcap(res.plan, VehicleModel(m.vehicle), folder / f"{key}.mcap", mission=m,
+                         options=options)
 
 
 def _register_fuzz_profiles() -> str:

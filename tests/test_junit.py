@@ -195,3 +195,13 @@ def test_text_is_utf8_and_a_missing_wall_time_is_zero():
     assert [c.get("time") for c in doc.iter("testcase")] == ["0.000", "0.250"]
     assert doc.get("time") == doc[0].get("time") == "0.250"
     assert _validate(junit_xml([crashed], wall_s=3.0)).get("time") == "3.000"
+
+
+def test_a_failure_without_a_message_still_says_what_failed():
+    outs = [MissionOutcome("a", "a", "f", "v", "infeasible", 1),
+            MissionOutcome("b", "b", "f", "v", "error", 1),
+            MissionOutcome("c", "c", "f", "v", "ok", 1, verify_passed=False)]
+    doc = _validate(junit_xml(outs))
+    got = [(tc[0].tag, tc[0].get("message")) for tc in doc.iter("testcase")]
+    assert got == [("failure", "infeasible"), ("error", "error"),
+                   ("failure", "verification failed: tolerance exceeded")]

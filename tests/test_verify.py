@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from amplan.export import read_mcap
+from amplan.mission.types import ExportOptions
 from amplan.verify.cosim import InitialState, PlantSim
 from amplan.verify.run import CONTROL_HZ, Gains, run_verify
 
@@ -98,7 +99,9 @@ def test_feedforward_alone_flies_the_plan_open_loop(tmp_path):
     efforts directly — and that follows the plan, up to the input delay, over a short window
     (open loop, the attitude is marginally stable: errors grow after a few tenths of a second).
     A feedforward term dropped or wrong (e.g. the body torques) shows at once."""
-    m, path = plan_to_mcap(tmp_path, "ol", short_move_mission("open_loop", 0.0))
+    # no lead-in or tail: open loop, a hover of a few seconds would drift before the move
+    m, path = plan_to_mcap(tmp_path, "ol", short_move_mission("open_loop", 0.0),
+                           ExportOptions(lead_in_s=0.0, tail_s=0.0))
     off = 1e-9
     gains = Gains(pos_wn=off, pos_zeta=0.0, pos_ki=off, settle_s=0.0, att_wn=off,
                   att_zeta=0.0, joint_wn=off, joint_zeta=0.0)
