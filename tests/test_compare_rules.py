@@ -224,3 +224,44 @@ def test_compare_dirs_reads_and_compares(tmp_path):
     cmp = compare_dirs(tmp_path / "b", tmp_path / "n", rtol=0.1, atol=0.0)
     assert (cmp.baseline, cmp.new, cmp.rtol, cmp.atol) == (tmp_path / "b", tmp_path / "n", 0.1, 0.0)
     assert [(c.metric, c.kind) for c in cmp.changes] == [("total_duration_s", REGRESSION)]
+
+
+def _full(base, new):
+    return [(c.metric, c.baseline, c.new, c.kind, c.detail)
+            for c in compare_runs(base, new).changes]
+
+
+def test_notes_carry_what_was_there_before_and_now():
+    """The table's baseline / new columns of every kind of note and of the verdict changes."""
+    one = summary(segments=[{"name": "a", "duration_s": 4.0}])
+    two = summary(segments=[{"name": "a", "duration_s": 4.0}, {"name": "c", "duration_s": 1.0}])
+    assert _full(run(s=two), run(s=one)) == [
+        ("segment c", "present", "missing", NOTE, "segment removed")]
+    assert _full(run(s=one), run(s=two)) == [
+        ("segment c", "missing", "present", NOTE, "segment added")]
+    assert _full(run(v=verify()), run()) == [
+        ("verify.json", "present", "missing", NOTE, "not verified in the new run")]
+    assert _full(run(), run(v=verify())) == [
+        ("verify.json", "missing", "present", NOTE, "not verified in the baseline")]
+    assert _full(run(v=verify()), run(v=verify(False, failures=["x 1 m > 0.5 m", "y"]))) == [
+        ("verify passed", True, False, REGRESSION, "x 1 m > 0.5 m; y")]
+    assert _full(run(v=verify(False)), run(v=verify())) == [
+        ("verify passed", False, True, IMPROVEMENT, "now passes")]
+    assert _full(run(s=summary(total=10.0)), run(s=summary(total=11.0))) == [
+        ("total_duration_s", 10.0, 11.0, REGRESSION, "+10.0% (> 2.0%)")]
+
+
+def test_segments_are_compared_one_by_one():
+    """A segment missing from the new run does not stop the comparison of the next ones; no
+    segment list at all is no segment; added/removed segments are noted only between two
+    feasible runs."""
+    base = summary(segments=[{"name": "a", "duration_s": 4.0}, {"name": "b", "duration_s": 4.0}])
+    new = summary(segments=[{"name": "b", "duration_s": 5.0}])
+    assert [(m, k) for m, _, _, k, _ in _full(run(s=base), run(s=new))] == [
+        ("segment a", NOTE), ("segment b duration_s", REGRESSION)]
+    bare = {k: v for k, v in summary().items() if k != "segments"}
+    assert _full(run(s=bare), run(s=bare)) == []
+    assert [m for m, *_ in _full(run(s=bare), run(s=summary()))] == ["segment a", "segment b"]
+    infeasible = dict(new, status="infeasible")
+    assert [m for m, *_ in _full(run(s=base), run(s=infeasible))] == ["status",
+                                                                      "segment b duration_s"]
