@@ -26,10 +26,16 @@ from amplan.mission.types import Limits
 from amplan.plan.poly import PiecewisePath
 from amplan.plan.toppra_bound import (CAPS, _base_velocity_constraint, _cone_constraint,
                                       _path_class, cap_cost, toppra_duration, yaw_rate_bound)
+
+
+def test_the_caps_are_the_documented_ones():
+    assert CAPS[0] == (1e3, 1e6) and cap_cost(*CAPS[0]) == pytest.approx(CAPS_COST, rel=1e-12)
 from amplan.vehicle import VehicleModel, load_vehicle
 from conftest import ROOT, G, com_offset, model
 
 TILT = 0.45
+# what the ṡ/s̈ caps (1e3 1/s, 1e6 1/s²) may cost, by hand: 1/ṡ_max + 2 ṡ_max/s̈_max = 3 ms
+CAPS_COST = 1.0 / 1e3 + 2.0 * 1e3 / 1e6
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +116,7 @@ def test_time_optimal_line_matches_the_closed_form(centred, vmax):
     # TOPPRA's collocation on 201 grid points enforces the limits at grid points only, and ṡ²
     # is piecewise linear: its optimum may differ from the continuous one by about one grid
     # step (0.5 %) at each of the (at most three) switches; the caps cost ≤ cap_cost (3 ms).
-    tol = 3 * 0.005 * T_star + cap_cost(*CAPS[0])
+    tol = 3 * 0.005 * T_star + CAPS_COST
     assert T <= T_star + tol, (T, T_star)       # a lower bound never exceeds the optimum
     assert T >= T_star - tol, (T, T_star)       # and every relaxation is there
 
@@ -136,7 +142,7 @@ def test_time_optimal_line_under_the_thrust_ball(centred):
     lp = linprog([0, 0, -1], A_ub=F, b_ub=h, bounds=[(0, 0), (0, 0), (None, None)])
     assert lp.status == 0 and f_over_m <= -lp.fun <= f_over_m / math.cos(math.pi / 4)
     T_relaxed = bang_bang(-lp.fun - G, G)
-    tol = 2 * 0.005 * T_true + cap_cost(*CAPS[0])   # two switches of the 201-point grid
+    tol = 2 * 0.005 * T_true + CAPS_COST   # two switches of the 201-point grid
     assert T_relaxed - tol <= T <= T_true + tol, (T, T_relaxed, T_true)
 
 
@@ -158,7 +164,7 @@ def test_yaw_and_joint_velocity_limits_bound_a_pure_turn():
     T_joint = 0.5 / float(vm.eta_vel[0])
     # ψ at its rate limit all along is a cruise at constant rate: a velocity-only problem has
     # no acceleration limit except through thrust/tilt, which a turn in place does not engage
-    assert T == pytest.approx(max(T_yaw, T_joint), rel=0.02, abs=cap_cost(*CAPS[0]))
+    assert T == pytest.approx(max(T_yaw, T_joint), rel=0.02, abs=CAPS_COST)
 
 
 # ------------------------------------------------------------------------ 2. relaxations
