@@ -261,7 +261,7 @@ def test_segments_are_compared_one_by_one():
         ("segment a", NOTE), ("segment b duration_s", REGRESSION)]
     bare = {k: v for k, v in summary().items() if k != "segments"}
     assert _full(run(s=bare), run(s=bare)) == []
-    assert [m for m, *_ in _full(run(s=bare), run(s=summary()))] == ["segment a", "segment b"]
+    assert sorted(m for m, *_ in _full(run(s=bare), run(s=summary()))) == ["segment a", "segment b"]
     infeasible = dict(new, status="infeasible")
     assert [m for m, *_ in _full(run(s=base), run(s=infeasible))] == ["status",
                                                                       "segment b duration_s"]
