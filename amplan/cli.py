@@ -360,6 +360,10 @@ def vehicle(vehicle):
     s = hover_summary(vm)
     s["thrust_bounds_lemma2_N"] = list(vm.thrust_bounds_tightened)
     s["d_com_m"] = vm.d_com.tolist()
+    from .vehicle.geometry import reach
+
+    s["reach_m"] = reach(vm)[0].round(4).tolist()  # from the base origin along x_b, y_b, z_b
+    s["geometry"] = list(vm.geometry.groups)
     echo(json.dumps(s, indent=2))
 
 

@@ -3,7 +3,7 @@ total mission time against the number of waypoints. Generated vehicles and missi
 common.py) are written to a temporary folder.
 
 Per order m, also the durations on the shipped missions (tasks/*.yaml) replanned at that order
-(hover derivatives h = min(4, (m − 1) // 2)): T / T_toppra over their moving segments, as in
+(hover derivatives h = 4): T / T_toppra over their moving segments, as in
 bench_planning's duration_over_toppra (TOPPRA on each segment's own path with the mission's
 limits), the median T and T_toppra, and what binds T (SegmentResult.binding), counted.
 
@@ -23,7 +23,7 @@ from common import (PLANTS, TASKS, generated_mission, load, median, moving, over
 
 KS = (1, 2, 3, 4, 5, 6, 7)
 WAYPOINTS = (1, 4, 16, 64)
-ORDERS = (5, 7, 9, 11, 13, 15)
+ORDERS = (9, 11, 13, 15)  # a hover end needs 4 zero derivatives: m ≥ 9
 
 
 def _per_segment_ms(m, repeats: int) -> float:
@@ -40,7 +40,7 @@ def _per_segment_ms(m, repeats: int) -> float:
 
 
 def _hover(m_: int) -> int:
-    return min(4, (m_ - 1) // 2)
+    return 4  # hover ends: σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0 at every order
 
 
 def _durations_by_order(missions, m_: int) -> dict:
@@ -118,7 +118,7 @@ def _run(tmp: Path, repeats: int = 3) -> dict:
                                 "per_waypoint_ms": {str(n): v / n * 1e3 for n, v in wp.items()},
                                 "fit": _linearity(list(wp), list(wp.values())),
                                 "note": "plan_mission wall time (toppra off), sampling included"}
-    # polynomial order m (hover derivatives h = min(4, (m − 1) // 2)), 4 waypoints; durations
+    # polynomial order m (hover derivatives h = 4), 4 waypoints; durations
     # on the shipped missions at that order (deterministic: planned once)
     from amplan.mission.types import PlannerOptions
 

@@ -7,6 +7,7 @@ base:
   mass: 2.80
   inertia: [0.031, 0.040, 0.060]
   com: [0.02, 0.0, -0.01]
+  size: [0.22, 0.22, 0.14]
 rotors:
   layout: x
   count: 4
@@ -14,10 +15,12 @@ rotors:
   max_thrust: 18.0
   moment_ratio: 0.016
   time_constant: 0.03
+  prop_radius: 0.16
 body_torque_max: [1.0, 1.0, 0.15]
 tool:
   name: camera
   kind: camera
   parent: base
   origin: {xyz: [0.38, 0.0, -0.05], rpy: [0.0, 0.3, 0.0]}
+  size: [0.03, 0.09, 0.03]
 d_am: [0.55, 0.45, 0.25]

@@ -2,7 +2,8 @@
 # The camera tool sits ~0.4 m ahead of the base (arm straight); tool x = optical axis, so each
 # view points the tool at the pillar with a small pitch down (+pitch = nose down in FLU/ZYX).
 # The pillar occupies x ∈ [2.5, 3.5], y ∈ [−0.5, 0.5]; the segments that go around it use box
-# sequences (L-shaped paths) that keep the base ≥ d_am = 0.5 m away from it.
+# sequences (L-shaped paths) 0.3–0.7 m clear of it, which hold the whole vehicle (rotors, arm,
+# camera).
 # Draft geometry: positions to be tuned once IK runs.
 name: recon_4dof
 plant: ../plants/am4dof_camera.yaml

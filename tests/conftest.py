@@ -88,6 +88,49 @@ def tool_pose(desc, eta):
     return R @ desc.tool.origin_R, p + R @ desc.tool.origin_p
 
 
+def solid_points(vm, eta, n: int = 1024):
+    """Points on the surface of every solid of vm.geometry, in B, at one configuration η, from
+    `fk` (not vdyn): a capsule as its two end spheres (n directions each: within ~2π/n of the
+    exact extent, amplan's closed form), a disc as the rims of its two faces (4n points), a box
+    as its 8 corners (exact). → list of (group index, points (M, 3))."""
+    from amplan.vehicle.geometry import CAPSULE, DISC
+
+    frames, _ = fk(vm.desc, eta)
+    k = np.arange(n) + 0.5
+    polar, azim = np.arccos(1 - 2 * k / n), np.pi * (1 + 5 ** 0.5) * k
+    sphere = np.column_stack([np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar),
+                              np.cos(polar)])               # a Fibonacci sphere
+    a = np.linspace(0, 2 * np.pi, 4 * n, endpoint=False)
+    out = []
+    for sol in vm.geometry.solids:
+        R, p = (np.eye(3), np.zeros(3)) if sol.frame < 0 else frames[sol.frame]
+        if sol.kind == CAPSULE:
+            pts = np.vstack([x + sol.r * sphere for x in (sol.a, sol.b)])
+        elif sol.kind == DISC:
+            nrm = sol.M[:, 0]
+            u = np.cross(nrm, [1.0, 0, 0] if abs(nrm[0]) < 0.9 else [0, 1.0, 0])
+            u /= np.linalg.norm(u)
+            v = np.cross(nrm, u)
+            rim = sol.r * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+            pts = np.vstack([sol.a + rim + sol.t * nrm, sol.a + rim - sol.t * nrm])
+        else:  # a box: its 8 corners (a box's extent along any direction is at a corner)
+            corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T
+            pts = sol.a + corners @ sol.M.T
+        out.append((sol.group, p + pts @ R.T))
+    return out
+
+
+def vehicle_bounds(vm, R, p, eta, n: int = 1024):
+    """Per solid group, (lo, hi) (G, 3) of the whole vehicle in E at base pose (R, p) and joints
+    η, from `solid_points` (independent of amplan.vehicle.geometry's closed forms)."""
+    G = len(vm.geometry.groups)
+    lo, hi = np.full((G, 3), np.inf), np.full((G, 3), -np.inf)
+    for g, pts in solid_points(vm, eta, n):
+        w = p + pts @ np.asarray(R).T
+        lo[g], hi[g] = np.minimum(lo[g], w.min(axis=0)), np.maximum(hi[g], w.max(axis=0))
+    return lo, hi
+
+
 # Hypothesis profiles of the property tests (tests/test_fuzz.py): "ci" (default, in `make test`:
 # a few dozen examples per test, derandomized so CI runs are reproducible) and "fuzz"
 # (`make fuzz`: ≥ 2,000 examples per test). Selected with AMPLAN_FUZZ_PROFILE.
@@ -137,6 +180,18 @@ waypoints:
     rpy: [0.0, 0.3, 0.4]
     hold_s: {hold_s}
 """
+
+
+def plan_shipped(name: str):
+    """tasks/<name>.yaml planned without TOPPRA: (mission, PlanResult, VehicleModel); ok."""
+    from amplan.mission import load_missions
+    from amplan.plan.planner import plan_mission
+    from amplan.vehicle.model import VehicleModel
+
+    m = load_missions(ROOT / "tasks" / f"{name}.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    assert res.status == "ok", res.error
+    return m, res, VehicleModel(m.vehicle)
 
 
 def plan_to_mcap(folder: Path, key: str, text: str, options=None):

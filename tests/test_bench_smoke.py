@@ -34,7 +34,8 @@ def test_quick_bench_writes_every_key(tmp_path):
     assert b["numpy_reference"]["durations_equal"] is True  # the presolve's
     assert b["numpy_reference"]["optimal_max_relative_difference"] <= 0.02
     d = b["duration_over_toppra"]
-    assert d["segments"] == 21 and not d["toppra_failed"] and 1.0 <= d["median"] <= d["max"]
+    assert d["segments"] == 26 and not d["toppra_failed"]  # the shipped missions' moves
+    assert 1.0 <= d["median"] <= d["max"]
     assert sorted(b["scaling_k"]["ms_per_segment"]) == [str(k) for k in range(1, 8)]
     assert b["cosim_realtime_factor"]["verify_passed"] is True
     assert b["mcap_fast_paths"]["write_identical"] is True

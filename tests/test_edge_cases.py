@@ -398,13 +398,17 @@ waypoints:
 """)
     e = res.error
     assert_diagnosis(e, "corridor", "at the waypoint (end of the segment)", "set box 1 hi.x to")
-    # the arm holds the camera 0.43 m ahead: the base at x = 1.171 is 0.121 m beyond 1.55 − d_am
-    assert "is 0.121 m outside corridor box 1 on x" in e.detail, e.detail
-    assert "set box 1 hi.x to 1.671" in e.detail
+    # the whole vehicle at hover: the camera mount's tube (radius 0.025 m) ends at the tool
+    # frame, at the waypoint x = 1.6, so it reaches 1.625, 0.075 m beyond 1.55 (the camera's
+    # box is 0.025 m deep along x); the base (x = 1.171) with its rotors (0.177 + 0.16 m) fits
+    assert "the vehicle's camera_mount reaches 0.075 m beyond corridor box 1 on x" in e.detail, \
+        e.detail
+    assert "set box 1 hi.x to 1.625" in e.detail
 
 
 def test_box_too_narrow_for_the_arm_com_diagnosis():
-    """1.05 m on y passes the loader (≥ 2·d_am = 1.0 m) but not the d_CoM margin."""
+    """1.05 m on y passes the loader (the base with its rotors fits: ≥ 0.705 m) but not the QP's
+    margin (twice the vehicle's reach from its CoM)."""
     _, res = plan("""\
 name: narrow
 plant: am4dof_camera.yaml
@@ -537,8 +541,8 @@ waypoints: [{name: a, position: [1.5, 0.0, 1.4], rpy: [0, 0.3, 0]}]
         "tilt": ("pitch", r"pitch 0\.42 rad, limit 0\.35 rad"),
         "rotor_thrust": ("rotor 3 max", r"rotor 3 needs 21\.6 N, allowed \[0, 18\] N"),
         "total_thrust": ("min", r"total thrust -14\.4 N, allowed \(0, 72\] N"),
-        "corridor": ("z lower", r"the base.s d_am ellipsoid leaves corridor box 1 by 0\.250 m on "
-                                r"z lower"),
+        "corridor": ("z lower (forearm)", r"the vehicle.s forearm leaves corridor box 1 by "
+                                          r"0\.250 m on z lower"),
     }
     assert set(cases) == set(NAMES)
     for name, (label, want) in cases.items():

@@ -214,7 +214,7 @@ def test_round_trip_every_topic_with_anyreader(case):
     np.testing.assert_array_equal([m.position for m in sp], ned(plan.kin.p).astype(f32))
     np.testing.assert_array_equal([m.velocity for m in sp], ned(plan.kin.v).astype(f32))
     np.testing.assert_array_equal([m.acceleration for m in sp], ned(plan.kin.a).astype(f32))
-    np.testing.assert_array_equal([m.jerk for m in sp], ned(plan.base_jerk).astype(f32))
+    assert np.isnan([m.jerk for m in sp]).all()   # not controlled (README, "Method")
     np.testing.assert_array_equal([m.yaw for m in sp],
                                   wrap(np.pi / 2 - plan.kin.rpy[:, 2]).astype(f32))
     np.testing.assert_array_equal(
@@ -257,7 +257,7 @@ def test_read_mcap_returns_the_plan(case):
     np.testing.assert_array_equal(rec.base_acceleration, plan.kin.a)
     np.testing.assert_allclose(rec.body_rates, plan.kin.omega, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.body_angular_acceleration, plan.kin.alpha, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(rec.base_jerk, plan.base_jerk, rtol=1e-6, atol=1e-6)
+    assert np.isnan(rec.base_jerk).all()   # the PX4 jerk: not controlled
     assert rec.joint_names == tuple(vm.desc.joint_names)
     np.testing.assert_array_equal(rec.joint_position, plan.kin.eta)
     np.testing.assert_array_equal(rec.joint_velocity, plan.kin.deta)
@@ -333,7 +333,7 @@ def test_ned_consistency_between_topics(case):
     np.testing.assert_array_equal([m.velocity for m in sp], swap(v_enu))
     a_enu = np.array([xyz(m.accel.linear) for m in acc])
     np.testing.assert_array_equal([m.acceleration for m in sp], swap(a_enu))
-    np.testing.assert_array_equal([m.jerk for m in sp], swap(plan.base_jerk))
+    assert np.isnan([m.jerk for m in sp]).all()
     # yaw from the base_pose quaternion (ZYX yaw of R), then π/2 − ψ wrapped to (−π, π]
     q = np.array([xyzw(m.pose.orientation) for m in pose])
     x, y, z, w = q.T

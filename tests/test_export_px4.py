@@ -62,7 +62,7 @@ def test_lead_in_hovers_at_the_start_with_the_heartbeat(tmp_path):
     start = np.float32([plan.kin.p[0][1], plan.kin.p[0][0], -plan.kin.p[0][2]])
     for m in sp[:n_lead]:
         np.testing.assert_array_equal(m.position, start)
-        assert not np.any(m.velocity) and not np.any(m.acceleration) and not np.any(m.jerk)
+        assert not np.any(m.velocity) and not np.any(m.acceleration) and np.isnan(m.jerk).all()
         assert m.yawspeed == 0
     assert [m.position.tolist() for m in sp[n_lead:n_lead + 3]] == \
         [np.float32(ros.enu_to_ned(p)).tolist() for p in plan.kin.p[:3]]
@@ -369,10 +369,12 @@ def test_vehicle_size_fields_shape_the_geometry(tmp_path):
     from amplan.vehicle.urdf import vehicle_urdf
 
     text = (ROOT / CAMERA).read_text()
-    text = text.replace("  com: [-0.04, 0.0, 0.0]", "  com: [-0.04, 0.0, 0.0]\n  size: [0.3, 0.2, 0.1]")
-    text = text.replace("link: {name: forearm, mass: 0.14,", "link: {name: forearm, radius: 0.03, mass: 0.14,")
-    text = text.replace("  kind: camera\n", "  kind: camera\n  size: [0.03, 0.12, 0.03]\n")
-    text = text.replace("  first_spin: ccw", "  first_spin: ccw\n  prop_radius: 0.16")
+    for old, new in (("size: [0.22, 0.22, 0.14]", "size: [0.3, 0.2, 0.1]"),
+                     ("link: {name: forearm, radius: 0.03,", "link: {name: forearm, radius: 0.03,"),
+                     ("size: [0.025, 0.09, 0.025]", "size: [0.03, 0.12, 0.03]"),
+                     ("prop_radius: 0.16", "prop_radius: 0.16")):
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
     (tmp_path / "v.yaml").write_text(text)
     urdf = vehicle_urdf(load_vehicle(tmp_path / "v.yaml"))
     model = pin.buildModelFromXML(urdf)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
+from functools import lru_cache
 
 import numpy as np
 import pytest
@@ -45,18 +46,27 @@ RATE_LIMITS = {"tilt", "base_velocity", "body_rate", "joint_velocity"}
 # Per shipped vehicle: start joints (each a (lo, hi) range, or a tuple of choices) and the
 # reachable tool orientations as (roll, pitch) ranges; yaw is free for every vehicle.
 VEHICLES = {
-    "quad_boom": dict(joints=(), roll=(0.0, 0.0), pitch=(0.3, 0.3), d_am=(0.55, 0.45, 0.25),
+    "quad_boom": dict(joints=(), roll=(0.0, 0.0), pitch=(0.3, 0.3),
                       limits=()),
     "quad_1dof": dict(joints=((-0.8, 1.0),), roll=(0.0, 0.0), pitch=(-1.2, 1.4),
-                      d_am=(0.55, 0.55, 0.25), limits=((-1.2, 1.4),)),
+                      limits=((-1.2, 1.4),)),
     "am4dof_camera": dict(joints=((-0.4, 0.4), (0.2, 1.0), (-0.8, 0.2), (-0.5, 0.5)),
-                          roll=(-0.6, 0.6), pitch=(-0.6, 1.0), d_am=(0.5, 0.5, 0.3),
+                          roll=(-0.6, 0.6), pitch=(-0.6, 1.0),
                           limits=((-1.6, 1.6), (-2.0, 2.0), (-1.8, 1.8), (-2.6, 2.6))),
     "am3dof_gripper": dict(joints=((0.8, 1.6), (-0.2, 0.6), (-0.5, 0.5), (0.005, 0.04, 0.02)),
-                           roll=(-0.6, 0.6), pitch=(0.0, 1.57), d_am=(0.5, 0.5, 0.3),
+                           roll=(-0.6, 0.6), pitch=(0.0, 1.57),
                            limits=((-0.5, 2.0), (-2.2, 2.2), (-2.6, 2.6), (0.0, 0.04))),
 }
 MARGIN = 1.3  # m: corridor boxes extend this far around the points they must contain
+
+
+@lru_cache(maxsize=None)
+def clearance(vehicle: str):
+    """(lower, upper, width) of the vehicle's base at hover (the loader's corridor minimum)."""
+    from amplan.vehicle import load_vehicle
+    from amplan.vehicle.geometry import base_clearance
+
+    return base_clearance(load_vehicle(ROOT / "plants" / f"{vehicle}.yaml"))
 
 
 def _num(lo: float, hi: float, digits: int = 3):
@@ -89,10 +99,10 @@ def valid_missions(draw, vehicle: str | None = None, stress: bool | None = None)
     """(vehicle name, mission data) of a valid 1–2 waypoint mission (plain YAML data).
 
     One mission in four (stress None: drawn) is a "stress" mission: possibly unreachable
-    orientations, corridor boxes only just wider than the loader's 2·d_am minimum, a small tilt
-    limit — valid input that may well be infeasible (the planner must then name why). The others
-    are feasible by construction: reachable orientations a short hop apart, boxes 1.3 m around
-    the path, limits a slow enough flight meets."""
+    orientations, corridor boxes only just wider than the loader's minimum (the base with its
+    rotors), a small tilt limit — valid input that may well be infeasible (the planner must then
+    name why). The others are feasible by construction: reachable orientations a short hop apart,
+    boxes 1.3 m around the path, limits a slow enough flight meets."""
     vehicle = vehicle or draw(st.sampled_from(sorted(VEHICLES)))
     spec = VEHICLES[vehicle]
     if stress is None:
@@ -156,9 +166,9 @@ def valid_missions(draw, vehicle: str | None = None, stress: bool | None = None)
     if limits:
         data["limits"] = limits
     if draw(st.booleans()):
-        order = draw(st.integers(6, 11))
+        order = draw(st.integers(9, 11))
         planner = {"mode": draw(st.sampled_from(["optimal", "presolve"])), "order": order,
-                   "hover_derivatives": draw(st.integers(1, min(4, (order - 1) // 2)))}
+                   "hover_derivatives": draw(st.integers(4, (order - 1) // 2))}
         if draw(st.booleans()):
             planner["weights"] = {"position": draw(_num(0.2, 2.0)), "yaw": draw(_num(0.05, 1.0)),
                                   "joints": draw(_num(0.1, 2.0))}
@@ -396,13 +406,13 @@ def invalid_edits(draw, vehicle: str | None = None):
                                st.text(max_size=8).filter(lambda s: s not in options),
                                st.integers(), st.none(), st.booleans()))
     elif kind == "order":
-        value = draw(st.one_of(st.integers(max_value=3), st.integers(min_value=21),
-                               _num(4.1, 19.9).filter(lambda x: x != int(x)), _WRONG_TYPE))
+        value = draw(st.one_of(st.integers(max_value=8), st.integers(min_value=21),
+                               _num(9.1, 19.9).filter(lambda x: x != int(x)), _WRONG_TYPE))
     elif kind == "hover":
-        value = draw(st.one_of(st.integers(max_value=0), st.integers(min_value=5), _WRONG_TYPE,
-                               st.just(4)))
-        if value == 4:  # ≤ (order − 1)/2 fails for order < 9
-            data.setdefault("planner", {})["order"] = draw(st.integers(4, 8))
+        value = draw(st.one_of(st.integers(max_value=3), st.integers(min_value=10), _WRONG_TYPE,
+                               st.just(5)))
+        if value == 5:  # ≤ (order − 1)/2 fails for order < 11
+            data.setdefault("planner", {})["order"] = draw(st.integers(9, 10))
             expect = "(order − 1)/2"
     elif kind == "rms_above_max":
         mx = draw(_num(0.02, 0.3))
@@ -428,8 +438,8 @@ def invalid_edits(draw, vehicle: str | None = None):
         axis = draw(st.integers(0, 2))
         lo = list(b["lo"])
         hi = list(b["hi"])
-        hi[axis] = round(lo[axis] + draw(_num(0.05, 0.95)) * 2 * spec["d_am"][axis], 3)
-        value, expect = {"lo": lo, "hi": hi}, "2·d_am"
+        hi[axis] = round(lo[axis] + draw(_num(0.05, 0.95)) * float(clearance(vehicle)[2][axis]), 3)
+        value, expect = {"lo": lo, "hi": hi}, "must fit at hover"
     elif kind == "box_reversed":
         b = _get(data, path)
         value = {"lo": b["hi"], "hi": b["lo"]}
@@ -480,7 +490,8 @@ def invalid_edits(draw, vehicle: str | None = None):
         c = data["limits"]["corridor"]
         axis = draw(st.integers(0, 2))
         value = list(start["base_position"])
-        value[axis] = round(c["hi"][axis] + draw(_num(-spec["d_am"][axis] + 0.01, 2.0)), 3)
+        value[axis] = round(c["hi"][axis] + draw(_num(-float(clearance(vehicle)[1][axis]) + 0.01, 2.0)),
+                            3)
         expect = "mission corridor"
     elif kind == "wp_name":
         value = draw(st.one_of(st.sampled_from(["", "   "]), st.integers(), st.none(),

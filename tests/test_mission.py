@@ -35,7 +35,7 @@ limits:
 planner:
   mode: presolve
   order: 9
-  hover_derivatives: 3
+  hover_derivatives: 4
   weights: {position: [1.0, 1.0, 2.0], yaw: 0.2, joints: [0.5, 0.5, 0.4, 0.3]}
 verify:
   feedforward: velocity
@@ -137,7 +137,7 @@ def test_valid_mission_values(root):
     np.testing.assert_allclose(m.limits.base_velocity, [1, 1, 0.5])
     np.testing.assert_allclose(m.limits.body_rate, [1.5, 1.5, 1.5])
     assert m.limits.tilt == pytest.approx(0.3)
-    assert (m.planner.mode, m.planner.order, m.planner.hover_derivatives) == ("presolve", 9, 3)
+    assert (m.planner.mode, m.planner.order, m.planner.hover_derivatives) == ("presolve", 9, 4)
     np.testing.assert_allclose(m.planner.weights, [1, 1, 2, 0.2, 0.5, 0.5, 0.4, 0.3])
     assert m.verify.feedforward == "velocity" and m.verify.tool_max_m == 0.2
     assert m.verify.tool_rms_m == 0.05  # default kept
@@ -334,7 +334,8 @@ CASES = [
     ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
      "  corridor: {lo: [-2.0, -3.0, 0.5]}", "limits.corridor.hi", "required"),
     ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
-     "  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 1.0]}", "limits.corridor", "2·d_am"),
+     "  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 0.6]}", "limits.corridor",
+     "must fit at hover"),
     ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
      "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 0.5]}", "waypoints[1].corridor[1].hi", "lo < hi"),
     ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
@@ -343,7 +344,8 @@ CASES = [
      "      - {lo: [1.9, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}", "waypoints[1].corridor[1]",
      "overlap with the previous box"),
     ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
-     "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -2.5, 3.0]}", "waypoints[1].corridor[1]", "2·d_am"),
+     "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -2.5, 3.0]}", "waypoints[1].corridor[1]",
+     "must fit at hover"),
     ("    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}",
      "    corridor: {lo: [7.0, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}", "waypoints[2].corridor",
      "intersects the mission corridor"),
@@ -362,9 +364,13 @@ CASES = [
     ("  base_velocity: [1.0, 1.0, 0.5]", "  base_velocity: [1.0, 1.0]", "limits.base_velocity", "3"),
     ("  body_rate: 1.5", "  body_rate: -1", "limits.body_rate", "> 0"),
     ("  body_rate: 1.5", "  body_rate: true", "limits.body_rate", None),
-    ("  hover_derivatives: 3", "  hover_derivatives: 5", "planner.hover_derivatives", None),
-    ("  order: 9", "  order: 6", "planner.hover_derivatives", "(order − 1)/2 = 2",
-     "hover_derivatives: 3"),
+    ("  hover_derivatives: 4", "  hover_derivatives: 5", "planner.hover_derivatives",
+     "(order − 1)/2 = 4"),
+    ("  hover_derivatives: 4", "  hover_derivatives: 2", "planner.hover_derivatives",
+     "σ⁽³⁾ = σ⁽⁴⁾ = 0"),
+    ("  hover_derivatives: 4", "  hover_derivatives: 3", "planner.hover_derivatives",
+     "Lemma 1"),
+    ("  order: 9", "  order: 7", "planner.order", "[9, 20]"),
     ("  order: 9", "  order: 3", "planner.order", "integer"),
     ("  order: 9", "  order: 9.5", "planner.order", "integer"),
     ("  order: 9", "  order: 21", "planner.order", None),
@@ -385,10 +391,10 @@ CASES = [
      "verify.base_rms_m", "≤ base_max_m = 0.04", "base_rms_m: 0.05"),
     ("name: recon test", "name: 42", "name", "string"),
     ("name: recon test", "nmae: recon test", "nmae", "did you mean 'name'"),
-    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 0.7]", "start.base_position",
+    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 0.55]", "start.base_position",
      "mission corridor"),
     ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [-1.8, 0.0, 1.5]", "start.base_position",
-     "d_am"),
+     "the base's reach at hover"),
     ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 1.5]\n  tool: {position: [0, 0, 1]}",
      "start.base_position", "not both"),
     ("  yaw: 0.1", "  yaw: north", "start.yaw", "number"),
@@ -591,9 +597,9 @@ EDITS = {
     ("limits", "body_rate"): st.one_of(_NONPOS, st.lists(st.floats(0.1, 3), min_size=4, max_size=5)),
     ("limits", "corridor"): _bad_box(),
     ("planner", "mode"): st.text(max_size=8).filter(lambda s: s not in ("optimal", "presolve")),
-    ("planner", "order"): st.one_of(st.integers(max_value=3), st.integers(min_value=21),
-                                    st.floats(4.1, 19.9), _not_number()),
-    ("planner", "hover_derivatives"): st.one_of(st.integers(max_value=0), st.integers(min_value=5),
+    ("planner", "order"): st.one_of(st.integers(max_value=8), st.integers(min_value=21),
+                                    st.floats(9.1, 19.9), _not_number()),
+    ("planner", "hover_derivatives"): st.one_of(st.integers(max_value=3), st.integers(min_value=5),
                                                 _not_number()),
     ("planner", "weights", "yaw"): _NONPOS,
     ("planner", "weights", "joints"): st.one_of(_NONPOS, st.lists(st.floats(0.1, 1), min_size=1,

@@ -31,10 +31,22 @@ from test_vdyn import synthetic_vehicle
 REL = 1e-11
 
 
+def asymmetric_limits():
+    """am4dof_camera with velocity and effort limits that are pairs [lower, upper]."""
+    from amplan.vehicle import VehicleModel
+    from amplan.vehicle.loader import parse_vehicle
+    from amplan.yamlio import parse_yaml
+
+    text = (ROOT / "plants" / "am4dof_camera.yaml").read_text()
+    text = text.replace("velocity: 5.5, effort: 6.0}", "velocity: [-2.0, 5.5], effort: [-3.0, 6.0]}")
+    text = text.replace("velocity: 5.5, effort: 2.5}", "velocity: [-5.5, 1.5], effort: [-2.5, 0.8]}")
+    return VehicleModel(parse_vehicle(parse_yaml(text, "asymmetric.yaml")))
+
+
 def vehicles():
     rng = np.random.default_rng(77)
-    return [(n, model(n)) for n in PLANTS] + [(f"synthetic_k{k}", synthetic_vehicle(rng, k))
-                                              for k in (0, 1, 3, 7)]
+    return ([(n, model(n)) for n in PLANTS] + [("asymmetric_limits", asymmetric_limits())]
+            + [(f"synthetic_k{k}", synthetic_vehicle(rng, k)) for k in (0, 1, 3, 7)])
 
 
 VEHICLES = vehicles()
@@ -144,7 +156,7 @@ def test_table_margins_equal_the_per_constraint_reduction():
 @pytest.mark.parametrize("name", ["quad_boom", "am4dof_camera"])
 def test_singularities_are_reported_alike(name):
     """Free fall (p̈_z + g ≤ 0) and non-finite jets give the same Evaluation in both backends:
-    −inf tilt and total-thrust margins at the same sample."""
+    a −inf total-thrust margin at the same sample."""
     vm = model(name)
     rng = np.random.default_rng(3)
     path = random_path(rng, vm, 1)
@@ -161,7 +173,10 @@ def test_singularities_are_reported_alike(name):
         (a, ah, pa), (b, bh, pb) = evs
         assert pa is None and pb is None, what
         assert a.margins == b.margins and ah.margins == bh.margins, what
-        assert a.margins["tilt"].value == -np.inf, what
+        # free fall is named by the total thrust at its minimum (a non-finite jet: no state)
+        assert a.margins["total_thrust"].value == -np.inf, what
+        assert a.margins["total_thrust"].detail == ("min" if what == "free fall" else
+                                                    "NaN or inf in σ-jets"), what
     with pytest.raises(SingularityError):
         partial_kinematics(vm, FlatJets(s, *path_jets(falling, s, 1.0)))
 

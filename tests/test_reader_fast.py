@@ -71,7 +71,8 @@ def _assert_same(name: str, x, y) -> None:
         elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             assert isinstance(x, np.ndarray) and isinstance(y, np.ndarray), f.name
             assert (x.dtype, x.shape) == (y.dtype, y.shape), f.name
-            assert np.array_equal(x, y), f.name
+            # the same bytes (NaN is data: the PX4 jerk is NaN, not controlled)
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f.name
             if x.dtype == object:
                 assert x.tolist() == y.tolist(), f.name
             else:
@@ -208,7 +209,7 @@ def assert_same_plan(a, b) -> None:
     for k, x in without_path(a).items():
         y = getattr(b, k)
         if isinstance(x, np.ndarray):
-            assert x.dtype == y.dtype and np.array_equal(x, y), k
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), k
         elif isinstance(x, dict) and any(isinstance(v, np.ndarray) for v in x.values()):
             assert list(x) == list(y) and all(np.array_equal(x[j], y[j]) for j in x), k
         else:

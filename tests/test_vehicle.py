@@ -59,7 +59,8 @@ def test_shipped_vehicle_mass_properties(name):
 
 def test_shipped_masses_are_the_documented_ones():
     assert {n: round(model(n).m_t, 12) for n in PLANTS} == {
-        "am3dof_gripper": 3.2, "am4dof_camera": 3.2, "quad_1dof": 3.15, "quad_boom": 2.8}
+        "am3dof_gripper": 3.2, "am4dof_camera": 3.2, "hex_2dof_camera": 4.05, "quad_1dof": 3.15,
+        "quad_boom": 2.8}
 
 
 @pytest.mark.parametrize("name", PLANTS)
@@ -108,23 +109,34 @@ def test_generated_rotor_layouts(count, layout):
     assert d.rotor_time_constant == 0.02  # the default
 
 
+def _realizable(vm, w) -> bool:
+    """Independent oracle: an LP (HiGHS) for some f in [0, f_max] with D f = w."""
+    from scipy.optimize import linprog
+
+    n = len(vm.f_max)
+    r = linprog(np.zeros(n), A_eq=vm.allocation, b_eq=w, bounds=list(zip(np.zeros(n), vm.f_max)),
+                method="highs")
+    return r.status == 0
+
+
 @pytest.mark.parametrize("name", PLANTS)
 def test_tightened_thrust_bounds_are_tight_and_sufficient(name):
+    """Lemma 2's interval: every torque of the box realizable inside it (an LP per corner),
+    some corner not just outside; on a quadrotor it is the paper's D⁺ = D⁻¹ interval."""
     vm = model(name)
     lo, hi = vm.thrust_bounds_tightened
     assert 0 <= lo < vm.hover_thrust < hi <= vm.f_max.sum()
     tmax = vm.desc.body_torque_max
     corners = [np.array(s) * tmax for s in itertools.product([-1, 1], repeat=3)]
-
-    def rotor_range(ft):
-        fs = np.array([vm.allocation_pinv @ np.r_[ft, t] for t in corners])
-        return fs.min(), (fs - vm.f_max).max()
-
-    for ft in np.linspace(lo, hi, 7):
-        fmin, over = rotor_range(ft)
-        assert fmin >= -1e-9 and over <= 1e-9
-    assert rotor_range(lo * (1 - 1e-6))[0] < 0  # tight: just outside, some rotor goes negative
-    assert rotor_range(hi * (1 + 1e-6))[1] > 0
+    for ft in np.linspace(lo, hi, 5):
+        assert all(_realizable(vm, np.r_[ft, t]) for t in corners), ft
+    assert not all(_realizable(vm, np.r_[lo * (1 - 1e-4), t]) for t in corners)
+    assert not all(_realizable(vm, np.r_[hi * (1 + 1e-4), t]) for t in corners)
+    if vm.desc.n_rotors == 4:  # the paper's formula: f_i = a_i f_t + b_iᵀτ, f = D⁻¹w
+        P = np.linalg.inv(vm.allocation)
+        shift = np.abs(P[:, 1:]) @ tmax
+        assert lo == pytest.approx(np.max(shift / P[:, 0]), rel=1e-12)
+        assert hi == pytest.approx(np.min((vm.f_max - shift) / P[:, 0]), rel=1e-12)
 
 
 def max_abs_com(vm, rng):
@@ -180,7 +192,7 @@ def test_load_vehicle_names_the_file_on_disk(tmp_path):
 
 
 # ------------------------------------------------------------------ validation messages
-J0 = "      link: {name: upper_arm, mass: 0.16, com: [0.07, 0, 0], inertia: [5.0e-5, 2.8e-4, 2.8e-4]}"
+J0 = "      link: {name: upper_arm, radius: 0.03, mass: 0.16, com: [0.07, 0, 0], inertia: [5.0e-5, 2.8e-4, 2.8e-4]}"
 BAD = [
     # id, old text, new text, field, expected ⊂, found ⊂, line marker (default: new text)
     ("negative mass", "mass: 2.75", "mass: -1", "base.mass", "a number > 0", "-1", None),
@@ -200,7 +212,7 @@ BAD = [
      "arm.joints[1].limits", "lower < upper", "lower 1 ≥ upper 1", None),
     ("unknown rotor key", "time_constant: 0.03", "time_constant: 0.03\n  firts_spin: ccw",
      "rotors.firts_spin", "did you mean 'first_spin'?", "unknown key 'firts_spin'", "firts_spin"),
-    ("unknown top key", "d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, 0.50, 0.30]\ngripers: {}",
+    ("unknown top key", "d_am: [0.50, 0.50, 0.49]", "d_am: [0.50, 0.50, 0.49]\ngripers: {}",
      "gripers", "did you mean 'gripper'?", "unknown key 'gripers'", "gripers"),
     ("unknown joint key", "      origin: {xyz: [0.14, 0.0, 0.0]}\n      limits: {lower: -2.2",
      "      origin: {xyz: [0.14, 0.0, 0.0]}\n      limit: 1\n      limits: {lower: -2.2",
@@ -245,15 +257,28 @@ BAD = [
      "arm.joints[0].link.com[0]", "a finite number", "-inf", None),
     ("integer too large for a float", "mass: 2.75", "mass: 1" + "0" * 400, "base.mass",
      "a finite number > 0", "an integer of 401 digits", None),
-    ("negative d_am", "d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, -0.50, 0.30]", "d_am[1]",
+    ("negative d_am", "d_am: [0.50, 0.50, 0.49]", "d_am: [0.50, -0.50, 0.49]", "d_am[1]",
      "a number > 0", "-0.5", None),
     ("zero velocity limit", "velocity: 0.1", "velocity: 0", "arm.joints[3].limits.velocity",
      "a number > 0", "0", None),
     ("short body_torque_max", "body_torque_max: [1.5, 1.5, 0.15]", "body_torque_max: [1.5, 1.5]",
      "body_torque_max", "a list of 3 items", "2 items", None),
     ("missing base mass", "  mass: 2.75\n", "", "base.mass", "this required field", "nothing", "base:"),
-    ("missing d_am", "d_am: [0.50, 0.50, 0.30]\n", "", "d_am", "this required field", "nothing",
-     "name:"),
+    ("missing tool", "tool:\n  name: gripper\n  kind: gripper", "old_tool:\n  name: gripper\n"
+     "  kind: gripper", "tool", "this required field", "nothing", "name: am3dof_gripper"),
+    ("negative link radius", J0, J0.replace("radius: 0.03", "radius: -0.03"),
+     "arm.joints[0].link.radius", "a number > 0", "-0.03", None),
+    ("negative prop radius", "prop_radius: 0.16", "prop_radius: -0.16", "rotors.prop_radius",
+     "a number > 0", "-0.16", None),
+    ("base size", "size: [0.22, 0.22, 0.14]", "size: [0.22, 0.22]", "base.size",
+     "a list of 3 items", "2 items", None),
+    ("huge tool size", "size: [0.08, 0.08, 0.04]", "size: [0.08, 80, 0.04]", "tool.size",
+     "a size in (0, 10] m", "a list of 3", None),
+    ("collinear rotors", "layout: x\n  count: 4\n  arm_length: 0.25",
+     "layout: explicit\n  positions:\n    - {position: [0.2, 0, 0], spin: ccw}\n"
+     "    - {position: [0.1, 0, 0], spin: cw}\n    - {position: [-0.1, 0, 0], spin: ccw}\n"
+     "    - {position: [-0.2, 0, 0], spin: cw}", "rotors", "an allocation matrix of rank 4",
+     "rank 3", "rotors:"),
     ("missing effort", "velocity: 5.5, effort: 2.5}", "velocity: 5.5}",
      "arm.joints[2].limits.effort", "this required field", "nothing", None),
     ("missing max_thrust", "  max_thrust: 18.0\n", "", "rotors.max_thrust", "this required field",
@@ -309,7 +334,7 @@ def test_all_problems_are_reported_at_once():
             .replace("moment_ratio: 0.016", "moment_ratio: 0.016\n  heigth: 0.0")
             .replace("joint: gripper_finger", "joint: finger")
             .replace("inertia: [1.0e-4, 6.0e-5, 1.0e-4]", "inertia: [1.0e-4, 6.0e-5, 1.0]")
-            .replace("d_am: [0.50, 0.50, 0.30]", "d_am: [0.50, .nan, 0.30]"))
+            .replace("d_am: [0.50, 0.50, 0.49]", "d_am: [0.50, .nan, 0.49]"))
     with pytest.raises(VehicleError) as ei:
         parse_text(text)
     fields = [p.field for p in ei.value.problems]

@@ -97,8 +97,20 @@ def test_nan_trajectory_setpoint_fails_verify(plan_file, tmp_path):
     assert "Traceback" not in r.stderr and not (tmp_path / "v.json").exists()
     assert f"{SP}.position[0]: nan at t = -3.000 s (sample 0, phase lead_in)" in r.stderr
     n = read_mcap(bad).n_samples
-    for field in ("velocity", "acceleration", "jerk", "yaw", "yawspeed"):
+    for field in ("velocity", "acceleration", "yaw", "yawspeed"):
         assert f"{SP}.{field}" in r.stderr and f"{n} of {n} samples not finite" in r.stderr
+    # a NaN jerk is "not controlled" (what amplan writes); a partly NaN one is not
+    assert f"{SP}.jerk" not in r.stderr
+
+
+def test_a_partly_nan_jerk_fails_verify(plan_file, tmp_path):
+    _, path = plan_file
+
+    def half(i, msg):
+        msg.jerk = np.array([np.nan, 0.0, 0.0], dtype=np.float32)
+
+    r = _verify_cli(_edit_setpoints(path, tmp_path / "jerk.mcap", half), tmp_path)
+    assert r.returncode == 1 and f"{SP}.jerk[0]: nan at t = -3.000 s" in r.stderr, r.stderr
 
 
 def test_one_perturbed_setpoint_is_a_mismatch(plan_file, tmp_path):

@@ -145,9 +145,14 @@ def reference_errors(mission, mcap: Path, ff: str, mass_scale=1.0, inertia_scale
             iR = np.minimum(np.maximum(iR + eR * dt, -iR_max), iR_max)
             tau = -KR @ eR - Kw @ ew - KRi @ iR
             tau = tau + (tau_ff[i] if tau_ff is not None else _cross3(w, J @ w))
-            cmd = Dp @ np.concatenate([[f_t], tau])
-            clipped = np.minimum(np.maximum(cmd, 0.0), fmax)
-            saturated = bool(np.any(np.abs(clipped - cmd) > 1e-9))
+            wrench = np.concatenate([[f_t], tau])
+            cmd = Dp @ wrench
+            # within the limits D⁺w; else the allocation of the exact test, the yaw giving way
+            # first (vehicle.allocation, tested in tests/test_allocation.py)
+            if np.all((cmd >= -1e-9) & (cmd <= fmax + 1e-9)):
+                clipped, saturated = cmd, False
+            else:
+                clipped, saturated = vm.alloc.allocate_saturated(wrench)
             if k:
                 ejp = eta_d[i] - s.eta
                 ejv = deta_d[i] - s.deta

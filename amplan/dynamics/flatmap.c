@@ -9,18 +9,22 @@
  * prismatic and tilted joints. Built and loaded by amplan/native/flatmap.py (gcc, cached).
  *
  * Layout of the parameters (packed by flatmap.py, `_pack`):
- *   ints  I: k, nrot, nbox, revolute[k]
+ *   ints  I: k, nrot, nbox, nhalf, nsolid, ngroup, revolute[k]
  *   reals P: G, m_t (vehicle), m_t (chain), free-fall tolerance, base mass, base CoM (3),
  *            base inertia (9, row-major); per joint: R0a (3), R0 (9), R0K (9), R0K2 (9), p0 (3),
- *            mass, CoM (3), inertia (9); allocation pinv (nrot × 4); f_max (nrot); Σ f_max;
- *            τ_b max (3); η lower, upper, velocity, effort (k each); tilt; base velocity (3);
- *            body rate (3); boxes nbox × (lo (3), hi (3), half (3)) already tightened by d_am.
+ *            mass, CoM (3), inertia (9); the facets of the rotors' wrench zonotope nhalf × (u (4),
+ *            b) (vehicle.allocation: rotor margin = b − u·[f_t, τ_b]); Σ f_max;
+ *            τ_b max (3); η lower, upper, velocity lower, upper, effort lower, upper (k each);
+ *            tilt; base velocity (3);
+ *            body rate (3); boxes nbox × (lo (3), hi (3), half (3)) as the mission gives them;
+ *            the vehicle's solids nsolid × (frame, kind, group, a (3), b (3), M (9, row-major),
+ *            r, t) (vehicle.geometry).
  * Path: X (P pieces, m + 1, 5·n_out) the stacked control points of σ_u … σ_u'''' (w.r.t. s),
  * breaks (P + 1). n_out = 4 + k: CoM position (3), yaw, joints.
  * Tables (row-major, one row per sample), columns as the labels of the numpy reference:
- *   kin: corridor (6, if nbox) | joint position (2k) | joint velocity (k) | tilt (2) |
- *        base velocity (3) | body rate (3)
- *   inp: rotor thrust (2·nrot) | total thrust (2) | body torque (3) | joint torque (k)
+ *   kin: corridor (6 per solid group, if nbox) | joint position (2k) | joint velocity (k) |
+ *        tilt (2) | base velocity (3) | body rate (3)
+ *   inp: rotor thrust (nhalf) | total thrust (2) | body torque (3) | joint torque (k)
  * Return: 0, or 1 (a non-finite σ-jet; *bad = its sample) or 2 (free fall: p̈_z + g ≤ tol·g;
  * *bad = the first such sample), the checks in the order of the reference.
  */
@@ -28,23 +32,29 @@
 #include <stddef.h>
 
 #define MAXK 32
+#define MAXG (MAXK + 2)
 #define JSTRIDE 46
+#define PSTRIDE 20
 
 typedef struct {
-    int k, nrot, nbox;
+    int k, nrot, nbox, nhalf, nsolid, ngroup;
     const int *rev;
     double g, m_t, m_chain, ff_tol, mb;
-    const double *cb, *Ib, *joints, *pinv, *f_max, *tau_max, *lower, *upper, *vel, *effort,
-        *base_vel, *body_rate, *boxes;
+    const double *cb, *Ib, *joints, *half, *tau_max, *lower, *upper, *vel_lo, *vel_hi, *eff_lo,
+        *eff_hi,
+        *base_vel, *body_rate, *boxes, *solids;
     double ft_max, tilt;
 } Veh;
 
 static void unpack(const int *I, const double *P, Veh *v) {
-    int k = I[0], nrot = I[1];
+    int k = I[0];
     v->k = k;
-    v->nrot = nrot;
+    v->nrot = I[1];
     v->nbox = I[2];
-    v->rev = I + 3;
+    v->nhalf = I[3];
+    v->nsolid = I[4];
+    v->ngroup = I[5];
+    v->rev = I + 6;
     v->g = P[0];
     v->m_t = P[1];
     v->m_chain = P[2];
@@ -55,10 +65,8 @@ static void unpack(const int *I, const double *P, Veh *v) {
     const double *q = P + 17;
     v->joints = q;
     q += JSTRIDE * k;
-    v->pinv = q;
-    q += 4 * nrot;
-    v->f_max = q;
-    q += nrot;
+    v->half = q;
+    q += 5 * v->nhalf;
     v->ft_max = *q++;
     v->tau_max = q;
     q += 3;
@@ -66,9 +74,13 @@ static void unpack(const int *I, const double *P, Veh *v) {
     q += k;
     v->upper = q;
     q += k;
-    v->vel = q;
+    v->vel_lo = q;
     q += k;
-    v->effort = q;
+    v->vel_hi = q;
+    q += k;
+    v->eff_lo = q;
+    q += k;
+    v->eff_hi = q;
     q += k;
     v->tilt = *q++;
     v->base_vel = q;
@@ -76,6 +88,8 @@ static void unpack(const int *I, const double *P, Veh *v) {
     v->body_rate = q;
     q += 3;
     v->boxes = q;
+    q += 9 * v->nbox;
+    v->solids = q;
 }
 
 /* joint j's fields */
@@ -167,6 +181,106 @@ static void path_jet(const double *X, const double *breaks, int npieces, int j, 
     }
     for (int d = 1; d < 5; d++)
         for (int c = 0; c < nout; c++) jet[d * nout + c] *= scale[d];
+}
+
+/* the margin of x in [lo, hi] (lo < 0 < hi), each side over its own limit (constraints.py
+ * range_margin): (hi − x)/hi for x ≥ 0, (x − lo)/(−lo) below */
+static inline double range_margin(double x, double lo, double hi) {
+    double a = (x - lo) / (-lo), b = (hi - x) / hi;
+    return a < b ? a : b;
+}
+
+/* per solid group, the smallest and largest world coordinate of its solids (vehicle.geometry
+ * world_bounds): R (row-major R_eb), pos (p_eb), Rj / pj the joint frames in B */
+static void solid_bounds(const Veh *v, const double *R, const double *pos, double Rj[][9],
+                         double pj[][3], double lo[][3], double hi[][3]) {
+    double FR[MAXK + 1][9], Fp[MAXK + 1][3]; /* world frames, B first, computed when first used */
+    int have[MAXK + 1];
+    for (int f = 0; f <= v->k; f++) have[f] = 0;
+    double last_n[3] = {0.0, 0.0, 0.0}, last_e[3] = {0.0, 0.0, 0.0};
+    const double *last_M = NULL; /* a disc's extents are reused for the next one alike */
+    double prev_c[3] = {0.0, 0.0, 0.0};
+    int last_f = -2;
+    for (int g = 0; g < v->ngroup; g++)
+        for (int i = 0; i < 3; i++) {
+            lo[g][i] = INFINITY;
+            hi[g][i] = -INFINITY;
+        }
+    for (int n = 0; n < v->nsolid; n++) {
+        const double *sd = v->solids + PSTRIDE * n;
+        int frame = (int)sd[0], kind = (int)sd[1], g = (int)sd[2];
+        const double *a = sd + 3, *b = sd + 6, *M = sd + 9;
+        double r = sd[18], t = sd[19], c[3], l[3], h[3];
+        int f = frame + 1;
+        if (!have[f]) {
+            if (frame < 0) {
+                for (int i = 0; i < 9; i++) FR[0][i] = R[i];
+                for (int i = 0; i < 3; i++) Fp[0][i] = pos[i];
+            } else {
+                mm3(R, Rj[frame], FR[f]);
+                mv3(R, pj[frame], Fp[f]);
+                for (int i = 0; i < 3; i++) Fp[f][i] += pos[i];
+            }
+            have[f] = 1;
+        }
+        const double *Rf = FR[f], *pf = Fp[f];
+        if (a[0] == 0.0 && a[1] == 0.0 && a[2] == 0.0) {
+            for (int i = 0; i < 3; i++) c[i] = pf[i];
+        } else {
+            mv3(Rf, a, c);
+            for (int i = 0; i < 3; i++) c[i] += pf[i];
+        }
+        if (kind == 2) { /* capsule; t < 0: its end b is the previous solid's centre */
+            double e[3];
+            if (b[0] == a[0] && b[1] == a[1] && b[2] == a[2]) {
+                for (int i = 0; i < 3; i++) e[i] = c[i];
+            } else if (t < 0.0) {
+                for (int i = 0; i < 3; i++) e[i] = prev_c[i];
+            } else {
+                mv3(Rf, b, e);
+                for (int i = 0; i < 3; i++) e[i] += pf[i];
+            }
+            for (int i = 0; i < 3; i++) {
+                l[i] = (c[i] < e[i] ? c[i] : e[i]) - r;
+                h[i] = (c[i] > e[i] ? c[i] : e[i]) + r;
+            }
+        } else if (kind == 1) { /* disc: normal = column 0 of M */
+            double ext[3];
+            if (last_M != NULL && last_f == frame && M[0] == last_M[0] && M[3] == last_M[3] &&
+                M[6] == last_M[6] && r == last_n[0] && t == last_n[1]) {
+                for (int i = 0; i < 3; i++) ext[i] = last_e[i];
+            } else {
+                double nl[3] = {M[0], M[3], M[6]}, nw[3];
+                mv3(Rf, nl, nw);
+                for (int i = 0; i < 3; i++) {
+                    double q = 1.0 - nw[i] * nw[i];
+                    ext[i] = r * sqrt(q > 0.0 ? q : 0.0) + t * fabs(nw[i]);
+                    last_e[i] = ext[i];
+                }
+                last_M = M;
+                last_f = frame;
+                last_n[0] = r;
+                last_n[1] = t;
+            }
+            for (int i = 0; i < 3; i++) {
+                l[i] = c[i] - ext[i];
+                h[i] = c[i] + ext[i];
+            }
+        } else { /* box: W = Rf M (world half-edges), extent Σ_j |W_ij| */
+            double W[9];
+            mm3(Rf, M, W);
+            for (int i = 0; i < 3; i++) {
+                double ext = fabs(W[3 * i]) + fabs(W[3 * i + 1]) + fabs(W[3 * i + 2]);
+                l[i] = c[i] - ext;
+                h[i] = c[i] + ext;
+            }
+        }
+        for (int i = 0; i < 3; i++) {
+            if (l[i] < lo[g][i]) lo[g][i] = l[i];
+            if (h[i] > hi[g][i]) hi[g][i] = h[i];
+            prev_c[i] = c[i];
+        }
+    }
 }
 
 /* stage 1 and (inputs) stage 2 of one sample from its jet; writes the tables' rows */
@@ -276,14 +390,18 @@ static void sample(const Veh *v, const double *jet, int nout, int box, int stage
         int col = 0;
         if (v->nbox) {
             const double *bx = v->boxes + 9 * box;
-            for (int i = 0; i < 3; i++) kr[col++] = (pos[i] - bx[i]) / bx[6 + i];
-            for (int i = 0; i < 3; i++) kr[col++] = (bx[3 + i] - pos[i]) / bx[6 + i];
+            double glo[MAXG][3], ghi[MAXG][3];
+            solid_bounds(v, R, pos, Rj, p, glo, ghi);
+            for (int g = 0; g < v->ngroup; g++) {
+                for (int i = 0; i < 3; i++) kr[col++] = (glo[g][i] - bx[i]) / bx[6 + i];
+                for (int i = 0; i < 3; i++) kr[col++] = (bx[3 + i] - ghi[g][i]) / bx[6 + i];
+            }
         }
         for (int j = 0; j < k; j++)
             kr[col++] = (eta[j] - v->lower[j]) / ((v->upper[j] - v->lower[j]) / 2);
         for (int j = 0; j < k; j++)
             kr[col++] = (v->upper[j] - eta[j]) / ((v->upper[j] - v->lower[j]) / 2);
-        for (int j = 0; j < k; j++) kr[col++] = (v->vel[j] - fabs(deta[j])) / v->vel[j];
+        for (int j = 0; j < k; j++) kr[col++] = range_margin(deta[j], v->vel_lo[j], v->vel_hi[j]);
         double sp = R[6];
         if (sp > 1.0) sp = 1.0;
         if (sp < -1.0) sp = -1.0;
@@ -403,25 +521,22 @@ static void sample(const Veh *v, const double *jet, int nout, int box, int stage
     for (int i = 0; i < 3; i++) tau_b[i] = Nb[i] + (k ? SN[i] : 0.0);
     double f_t = v->m_t * n;
     int col = 0;
-    const int nr = v->nrot;
-    double fr[64];
-    for (int i = 0; i < nr; i++) {
-        const double *row = v->pinv + 4 * i;
-        fr[i] = f_t * row[0] + tau_b[0] * row[1] + tau_b[1] * row[2] + tau_b[2] * row[3];
+    /* rotor thrust: some allocation within [0, f_max] (the facets of the wrench zonotope) */
+    for (int h = 0; h < v->nhalf; h++) {
+        const double *u = v->half + 5 * h;
+        ir[col++] = u[4] - (u[0] * f_t + u[1] * tau_b[0] + u[2] * tau_b[1] + u[3] * tau_b[2]);
     }
-    for (int i = 0; i < nr; i++) ir[col++] = fr[i] / v->f_max[i];
-    for (int i = 0; i < nr; i++) ir[col++] = (v->f_max[i] - fr[i]) / v->f_max[i];
     ir[col++] = f_t / v->ft_max;
     ir[col++] = (v->ft_max - f_t) / v->ft_max;
     for (int i = 0; i < 3; i++) ir[col++] = (v->tau_max[i] - fabs(tau_b[i])) / v->tau_max[i];
-    for (int j = 0; j < k; j++) ir[col++] = (v->effort[j] - fabs(tau_eta[j])) / v->effort[j];
+    for (int j = 0; j < k; j++) ir[col++] = range_margin(tau_eta[j], v->eff_lo[j], v->eff_hi[j]);
 }
 
 int amplan_columns(const int *I, int *nkin, int *ninp) {
-    int k = I[0], nrot = I[1], nbox = I[2];
-    *nkin = (nbox ? 6 : 0) + 3 * k + 8;
-    *ninp = 2 * nrot + 5 + k;
-    return k <= MAXK && nrot <= 64;
+    int k = I[0], nbox = I[2], nhalf = I[3], ngroup = I[5];
+    *nkin = (nbox ? 6 * ngroup : 0) + 3 * k + 8;
+    *ninp = nhalf + 5 + k;
+    return k <= MAXK && ngroup <= MAXG && nhalf > 0;
 }
 
 /* stage: bit 0 the kinematic table, bit 1 the input table; bit 2: jets are given (not

@@ -34,14 +34,16 @@ log = logging.getLogger(__name__)
 SOURCE = Path(__file__).with_name("flatmap.c")
 CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-fno-fast-math", "-ffp-contract=off")
 JSTRIDE = 46  # reals per joint in the parameter block (flatmap.c)
+PSTRIDE = 20  # reals per solid of the vehicle's geometry (flatmap.c, vehicle.geometry)
 NON_FINITE = 1  # return codes of amplan_flatmap
 FREE_FALL = 2
 
-MAX_JOINTS, MAX_ROTORS = 32, 64  # flatmap.c's MAXK and its rotor buffer
+MAX_JOINTS = 32  # flatmap.c's MAXK
 
 
 class TooLarge(ValueError):
-    """A vehicle beyond flatmap.c's fixed sizes: SegmentConstraints uses the numpy map."""
+    """A vehicle beyond flatmap.c's fixed sizes (joints), or whose rotor allocation has too
+    many facets to tabulate: SegmentConstraints uses the numpy map."""
 
 
 _LIB: ctypes.CDLL | None = None
@@ -151,11 +153,16 @@ class FlatMap:
     def __init__(self, lib: ctypes.CDLL, vm, limits, box_lo, box_hi, box_half):
         d = vm.desc
         vd = vm.vdyn
+        alloc, geom = vm.alloc, vm.geometry
+        if alloc.U is None:
+            raise TooLarge(f"the compiled flatness map needs the facets of the rotor allocation "
+                           f"({len(vm.f_max)} rotors have too many)")
         k, nrot = vm.k, len(vm.f_max)
         nbox = 0 if box_lo is None else len(box_lo)
+        nhalf, nsolid, ngroup = len(alloc.b), len(geom.solids), len(geom.groups)
         self.lib, self.k, self.n_out = lib, k, 4 + k
-        self.ints = np.array([k, nrot, nbox, *[int(j.revolute) for j in vd.joints]],
-                             dtype=np.intc)
+        self.ints = np.array([k, nrot, nbox, nhalf, nsolid, ngroup,
+                              *[int(j.revolute) for j in vd.joints]], dtype=np.intc)
         from .flatness import FREE_FALL_TOL, G
 
         P = [G, vm.m_t, vd.m_t, FREE_FALL_TOL, vd.base_mass, *vd.base_com,
@@ -163,18 +170,21 @@ class FlatMap:
         for j in vd.joints:
             P += [*j.R0a, *j.R0.ravel(), *j.R0K.ravel(), *j.R0K2.ravel(), *j.p0, j.mass, *j.com,
                   *j.inertia.ravel()]
-        P += [*vm.allocation_pinv.ravel(), *vm.f_max, float(vm.f_max.sum()),
-              *d.body_torque_max, *vm.eta_lower, *vm.eta_upper, *vm.eta_vel, *vm.eta_effort,
+        P += [*np.column_stack([alloc.U, alloc.b]).ravel(), float(vm.f_max.sum()),
+              *d.body_torque_max, *vm.eta_lower, *vm.eta_upper, *vm.eta_vel_lo, *vm.eta_vel_hi,
+              *vm.eta_effort_lo, *vm.eta_effort_hi,
               limits.tilt, *limits.base_velocity, *limits.body_rate]
         if nbox:
             for lo, hi, half in zip(box_lo, box_hi, box_half):
                 P += [*lo, *hi, *half]
+        P += [*geom.packed().ravel()]
         self.params = np.ascontiguousarray(P, dtype=float)
-        assert len(self.params) == 17 + JSTRIDE * k + 5 * nrot + 4 + 4 * k + 7 + 9 * nbox
+        assert len(self.params) == (17 + JSTRIDE * k + 5 * nhalf + 4 + 6 * k + 7 + 9 * nbox
+                                    + PSTRIDE * nsolid)
         nk, ni = ctypes.c_int(), ctypes.c_int()
         if not lib.amplan_columns(self.ints.ctypes.data, ctypes.byref(nk), ctypes.byref(ni)):
-            raise TooLarge(f"the compiled flatness map takes at most {MAX_JOINTS} joints and "
-                           f"{MAX_ROTORS} rotors (this vehicle: {k} joints, {nrot} rotors)")
+            raise TooLarge(f"the compiled flatness map takes at most {MAX_JOINTS} joints "
+                           f"(this vehicle: {k})")
         self.n_kin, self.n_inp = nk.value, ni.value
         self._bad = ctypes.c_int()
 

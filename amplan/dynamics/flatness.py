@@ -75,7 +75,8 @@ class FlatKinematics:
 @dataclass(frozen=True, eq=False)
 class FlatInputs:
     """Inputs: total thrust f_t (N,) N, body torque τ_b (N, 3) N·m, joint efforts τ_η (N, k),
-    rotor thrusts f (N, 2n) N, and the RNEA base-force residual across z_b relative to f_t (N,)."""
+    rotor thrusts f (N, 2n) N (the minimum-norm allocation within [0, f_max] where one exists,
+    `Allocation.allocate`), and the RNEA base-force residual across z_b relative to f_t (N,)."""
 
     f_t: np.ndarray
     tau_b: np.ndarray
@@ -322,7 +323,7 @@ def inputs(vm: VehicleModel, kin: FlatKinematics, backend: str = "vdyn") -> Flat
     lateral = np.hypot(tau[:, 0], tau[:, 1]) / f_t
     thrust_res = np.abs(tau[:, 2] - f_t) / f_t
     tau_b = tau[:, 3:6]
-    rotor = np.column_stack([f_t, tau_b]) @ vm.allocation_pinv.T
+    rotor = vm.alloc.allocate(np.column_stack([f_t, tau_b]))
     return FlatInputs(f_t=f_t, tau_b=tau_b, tau_eta=tau[:, 6:], rotor_thrust=rotor,
                       lateral_residual=lateral, thrust_residual=thrust_res)
 
@@ -356,7 +357,7 @@ def hover_inputs(vm: VehicleModel, eta: np.ndarray, psi: float = 0.0) -> FlatInp
     tau = np.array(pin.rnea(vm.model, vm.data, q, zero, zero))[None, :]
     f_t = np.array([vm.m_t * G])
     tau_b = tau[:, 3:6]
-    rotor = np.column_stack([f_t, tau_b]) @ vm.allocation_pinv.T
+    rotor = vm.alloc.allocate(np.column_stack([f_t, tau_b]))
     return FlatInputs(f_t=f_t, tau_b=tau_b, tau_eta=tau[:, 6:], rotor_thrust=rotor,
                       lateral_residual=np.hypot(tau[:, 0], tau[:, 1]) / f_t,
                       thrust_residual=np.abs(tau[:, 2] - f_t) / f_t)

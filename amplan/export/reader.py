@@ -98,7 +98,8 @@ class PlanRecording:
     base_position, base_velocity, base_acceleration (N, 3) in world; base_quat (N, 4) xyzw;
     base_angular_velocity, base_angular_acceleration (N, 3) in world (as written);
     body_rates, body_angular_acceleration (N, 3) in base_link (Rᵀ·world vector).
-    base_jerk (N, 3) ENU, from the PX4 jerk (float32 precision).
+    base_jerk (N, 3) ENU, from the PX4 jerk (float32 precision; NaN: not controlled, what amplan
+    writes).
     px4_*: the TrajectorySetpoint fields as written (NED, float32 values); px4_timestamp_us (N,).
     joint_position, joint_velocity (N, k); joint_effort (N, k) or None (no feedforward).
     thrust (N,), torque (N, 3) in base_link, rotor_thrust (N, n): None without feedforward.

@@ -511,9 +511,11 @@ class _Columns:
 
 def _px4_topics(c: _Columns, timestamp, px4: str) -> list:
     """TrajectorySetpoint (NED, float32) and the OffboardControlMode heartbeat (position,
-    velocity and acceleration control) in the layout of PX4 release `px4`."""
+    velocity and acceleration control) in the layout of PX4 release `px4`. The jerk is NaN, "not
+    controlled" in px4_msgs: the plan's base jerk steps at every segment end (σ⁽⁵⁾ ≠ 0 at a
+    hover end), and PX4's position controller does not use it (README, "Method")."""
     M, S, f32 = c.M, PerSample, np.float32
-    jerk = c.jerk
+    jerk = np.full_like(np.asarray(c.jerk, float), np.nan)
     # v1.14: one `actuator` flag; v1.15 and later: thrust_and_torque, direct_actuator
     off = dict(actuator=False) if px4 == "v1.14" else \
         dict(thrust_and_torque=False, direct_actuator=False)

@@ -27,8 +27,8 @@ quaternions in ROS order (x, y, z, w), Euler angles ZYX: R = Rz(yaw)·Ry(pitch)�
       tilt: 0.35                     # rad, |roll|, |pitch| ≤ tilt, in (0, π/2); default 0.35
     planner:                         # optional
       mode: optimal                  # optimal | presolve; default optimal
-      order: 9                       # polynomial order m, integer in [4, 20]; default 9
-      hover_derivatives: 4           # integer in [1, 4], ≤ (order − 1) / 2; default 4
+      order: 9                       # polynomial order m, integer in [9, 20]; default 9
+      hover_derivatives: 4           # integer ≥ 4, ≤ (order − 1) / 2; default 4
       objective:                     # optimal mode: J = T + kinetic_energy·∫σ̇ᵀWσ̇ dt
         kinetic_energy: 0.01         #   ≥ 0 (s²/m² for weight 1); default 0.01
       weights:                       # diagonal of W = [wx, wy, wz, wψ, wη1 … wηk], all > 0
@@ -68,14 +68,15 @@ Several missions in one file::
       - {name: a, start: ..., waypoints: [...]}
       - {name: b, ...}
 
-Corridors. A box is ``{lo: [x, y, z], hi: [x, y, z]}`` with lo < hi on every axis. The vehicle's
-d_am ellipsoid around the base must stay inside, so the base itself stays in the box shrunk by
-d_am (axis-aligned semi-axes of the vehicle file). Hence, when the vehicle is known, the loader
-requires: every box (the mission corridor and each waypoint box, clipped to the mission
-corridor) at least 2·d_am wide on every axis; each waypoint box intersecting the mission
-corridor; consecutive boxes of a waypoint's sequence overlapping, with an overlap in which the
-base fits (shrunk boxes intersect); a start ``base_position`` inside the shrunk mission
-corridor and inside the shrunk first box of the first waypoint's corridor. Waypoint boxes are
+Corridors. A box is ``{lo: [x, y, z], hi: [x, y, z]}`` with lo < hi on every axis. The whole
+vehicle must stay inside (the planner checks its every solid, amplan.vehicle.geometry). Whatever
+the arm does, the base with its rotors must fit at hover, at its best yaw
+(geometry.base_clearance: reach below and above the base origin per axis, and the narrowest
+width). Hence, when the vehicle is known, the loader requires: every box (the mission corridor
+and each waypoint box, clipped to the mission corridor) at least that wide on every axis; each
+waypoint box intersecting the mission corridor; consecutive boxes of a waypoint's sequence
+overlapping, with an overlap at least that wide; a start ``base_position`` inside the mission
+corridor and inside the first box of the first waypoint's corridor, shrunk by the base's reach. Waypoint boxes are
 stored clipped to the mission corridor (``Box`` ∩ ``limits.corridor``).
 
 Names. ``safe_name`` (the output folder) is ``name`` with every character outside
@@ -251,25 +252,43 @@ def _intersect(a: Box, b: Box) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(a.lo, b.lo), np.minimum(a.hi, b.hi)
 
 
-def _check_width(c: Checker, path: tuple, lo, hi, d_am: np.ndarray, what: str) -> bool:
+def _clearance(veh: VehicleDescription | None):
+    """(lower, upper, width) of the vehicle's base at hover (geometry.base_clearance), or None
+    when the vehicle is unknown."""
+    if veh is None:
+        return None
+    key = (veh.sha256, veh.file)
+    if key not in _CLEARANCE:
+        from ..vehicle.geometry import base_clearance
+
+        _CLEARANCE[key] = base_clearance(veh)
+    return _CLEARANCE[key]
+
+
+_CLEARANCE: dict = {}
+_BASE_FITS = "(the base with its rotors must fit at hover, at its best yaw)"
+
+
+def _check_width(c: Checker, path: tuple, lo, hi, clr, what: str) -> bool:
     width = hi - lo
-    narrow = [a for a in range(3) if width[a] < 2 * d_am[a] - 1e-12]
+    narrow = [a for a in range(3) if width[a] < clr[2][a] - 1e-12]
     if narrow:
         a = narrow[0]
-        c.add(path, f"{what} at least 2·d_am = {_fmt(2 * d_am)} m wide on every axis "
-              "(the vehicle's d_am ellipsoid must fit inside)",
+        c.add(path, f"{what} at least {_fmt(clr[2])} m wide on x, y, z {_BASE_FITS}",
               f"width {width[a]:g} m on {_AXES[a]}")
         return False
     return True
 
 
-def _check_point_in(c: Checker, path: tuple, p: np.ndarray, box_lo, box_hi, d_am, what: str) -> None:
-    """p must lie in [lo + d_am, hi − d_am] (d_am may be zeros when the vehicle is unknown)."""
-    lo, hi = box_lo + d_am, box_hi - d_am
+def _check_point_in(c: Checker, path: tuple, p: np.ndarray, box_lo, box_hi, clr, what: str) -> None:
+    """p must lie in [lo + lower, hi − upper] (clr: _clearance; None when the vehicle is
+    unknown)."""
+    lower, upper = (clr[0], clr[1]) if clr is not None else (np.zeros(3), np.zeros(3))
+    lo, hi = box_lo + lower, box_hi - upper
     out = [a for a in range(3) if not (lo[a] - 1e-9 <= p[a] <= hi[a] + 1e-9)]
     if out:
         a = out[0]
-        margin = f" shrunk by d_am = {_fmt(d_am)}" if np.any(d_am) else ""
+        margin = " shrunk by the base's reach at hover" if clr is not None else ""
         c.add(path, f"a base position inside {what}{margin}: {_AXES[a]} in [{lo[a]:g}, {hi[a]:g}]",
               f"{_fmt(p)}")
 
@@ -346,7 +365,7 @@ def _limits(c: Checker, value: Any, veh: VehicleDescription | None
         corridor_ok = corridor is not None
         if corridor is not None and veh is not None:
             corridor_ok = _check_width(c, path + ("corridor",), corridor.lo, corridor.hi,
-                                       veh.d_am, "a corridor")
+                                       _clearance(veh), "a corridor")
     vel = _scalar_or_vector(c, path + ("base_velocity",),
                             m.get("base_velocity", list(DEFAULT_BASE_VELOCITY)), 3, "m/s")
     rate = _scalar_or_vector(c, path + ("body_rate",),
@@ -361,15 +380,23 @@ def _limits(c: Checker, value: Any, veh: VehicleDescription | None
     return Limits(corridor, vel, rate, tilt), corridor
 
 
+_HOVER_WHY = ("a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, "
+              "angular accelerations on the snap")
+
+
 def _planner(c: Checker, value: Any, veh: VehicleDescription | None) -> PlannerOptions | None:
     path = ("planner",)
     m = c.mapping(path, {} if value is None else value, PLANNER_KEYS)
     if m is None:
         return None
     mode = c.choice(path + ("mode",), m.get("mode", "optimal"), ["optimal", "presolve"])
-    order = c.number(path + ("order",), m.get("order", 9), integer=True, lo=4, hi=20)
+    order = c.number(path + ("order",), m.get("order", 9), integer=True, lo=9, hi=20,
+                     what=f"an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 "
+                     f"coefficients: {_HOVER_WHY})")
     hover = c.number(path + ("hover_derivatives",), m.get("hover_derivatives", 4),
-                     integer=True, lo=1, hi=4)
+                     integer=True, lo=4, what=f"an integer ≥ 4 ({_HOVER_WHY}; the paper's "
+                     f"Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques "
+                     f"jumping at the ends)")
     if order is not None and hover is not None and hover > (order - 1) // 2:
         c.add(path + ("hover_derivatives",),
               f"at most (order − 1)/2 = {(order - 1) // 2} for order {order} (the 2·(h + 1) "
@@ -448,7 +475,7 @@ def _export(c: Checker, value: Any) -> ExportOptions | None:
 
 
 def _corridor_seq(c: Checker, path: tuple, value: Any, mission_box: Box | None,
-                  d_am: np.ndarray | None) -> tuple[Box, ...] | None:
+                  clr) -> tuple[Box, ...] | None:
     """A waypoint's corridor: one box or a list of boxes → boxes clipped to the mission box."""
     if isinstance(value, list):
         seq = c.sequence(path, value, min_len=1)
@@ -470,9 +497,9 @@ def _corridor_seq(c: Checker, path: tuple, value: Any, mission_box: Box | None,
                 b = None
             else:
                 b = Box(lo, hi)
-        if b is not None and d_am is not None:
+        if b is not None and clr is not None:
             what = "a box (clipped to the mission corridor)" if mission_box is not None else "a box"
-            if not _check_width(c, bp, b.lo, b.hi, d_am, what):
+            if not _check_width(c, bp, b.lo, b.hi, clr, what):
                 b = None
         boxes.append(b)
     ok = all(b is not None for b in boxes)
@@ -487,10 +514,10 @@ def _corridor_seq(c: Checker, path: tuple, value: Any, mission_box: Box | None,
             c.add(bp, f"a box that overlaps the previous box [{j}] of the sequence",
                   f"a gap on {_AXES[ax]}: [{a.lo[ax]:g}, {a.hi[ax]:g}] then [{b.lo[ax]:g}, {b.hi[ax]:g}]")
             ok = False
-        elif d_am is not None and np.any((lo + d_am) > (hi - d_am) + 1e-12):
-            ax = int(np.argmax((lo + d_am) > (hi - d_am) + 1e-12))
-            c.add(bp, f"an overlap with the previous box [{j}] at least 2·d_am = {_fmt(2 * d_am)} m "
-                  "wide (the base must pass from one box to the next inside both)",
+        elif clr is not None and np.any(hi - lo < clr[2] - 1e-12):
+            ax = int(np.argmax(hi - lo < clr[2] - 1e-12))
+            c.add(bp, f"an overlap with the previous box [{j}] at least {_fmt(clr[2])} m wide on "
+                  f"x, y, z (the base must pass from one box to the next inside both)",
                   f"overlap {hi[ax] - lo[ax]:g} m wide on {_AXES[ax]}")
             ok = False
     return tuple(boxes) if ok else None
@@ -504,7 +531,7 @@ def _waypoints(c: Checker, value: Any, veh: VehicleDescription | None,
         return None
     out: list[Waypoint | None] = []
     seen: dict[str, int] = {}
-    d_am = veh.d_am if veh is not None else None
+    clr = _clearance(veh)
     for i, wv in enumerate(seq):
         wp = path + (i,)
         m = c.mapping(wp, wv, WAYPOINT_KEYS, ["name", "position"])
@@ -532,7 +559,7 @@ def _waypoints(c: Checker, value: Any, veh: VehicleDescription | None,
                 grip_ok = False
         corridor: tuple[Box, ...] | None = ()
         if m.get("corridor") is not None:
-            corridor = _corridor_seq(c, wp + ("corridor",), m["corridor"], mission_box, d_am)
+            corridor = _corridor_seq(c, wp + ("corridor",), m["corridor"], mission_box, clr)
         if any(x is None for x in (name, pos, quat, hold, corridor)) or not grip_ok:
             out.append(None)
             continue
@@ -608,7 +635,7 @@ def _mission(c: Checker, data: Any, doc: Doc, plants: _Plants) -> Mission | None
 
     # Start base position: inside the mission corridor and the first segment's first box.
     if start is not None and start.base_position is not None:
-        d = veh.d_am if veh is not None else np.zeros(3)
+        d = _clearance(veh)
         if mission_box is not None:
             _check_point_in(c, ("start", "base_position"), start.base_position,
                             mission_box.lo, mission_box.hi, d, "the mission corridor limits.corridor")

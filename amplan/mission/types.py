@@ -13,7 +13,7 @@ from ..vehicle.types import VehicleDescription
 
 @dataclass(frozen=True, eq=False)
 class Box:
-    """Axis-aligned box in E (m). The vehicle (its d_am ellipsoid around the base) stays inside."""
+    """Axis-aligned box in E (m). The whole vehicle (every solid of vehicle.geometry) stays inside."""
 
     lo: np.ndarray  # (3,)
     hi: np.ndarray  # (3,)
@@ -69,8 +69,8 @@ class Objective:
 @dataclass(frozen=True, eq=False)
 class PlannerOptions:
     mode: str = "optimal"          # "optimal" | "presolve"
-    order: int = 9                 # polynomial order m ≥ 4 per piece (the presolve path)
-    hover_derivatives: int = 4     # derivatives set to zero at hover ends (1..4: vel…snap)
+    order: int = 9                 # polynomial order m ≥ 9 per piece (the presolve path)
+    hover_derivatives: int = 4     # derivatives set to zero at hover ends (≥ 4: vel…snap…)
     weights: np.ndarray | None = None  # (4 + k,) diagonal of W
     objective: Objective = field(default_factory=Objective)
 

@@ -2,8 +2,10 @@
 
 A margin is min over samples of (limit − value)/scale for the tighter side: ≥ 0 satisfied,
 0 binding, < 0 violated. scale = |limit| for rate and input limits; for positions (corridor,
-joint position) it is the half-width of the allowed interval; rotor thrust uses f_max for both
-sides of [0, f_max]; total thrust uses its maximum Σ f_max for both sides of (0, Σ f_max].
+joint position) it is the half-width of the allowed interval; rotor thrust is the largest slack,
+in units of f_max, that some allocation within [0, f_max] keeps on every rotor
+(amplan.vehicle.allocation: exact for any rotor count; a quadrotor's unique allocation's
+min(f, f_max − f)/f_max); total thrust uses its maximum Σ f_max for both sides of (0, Σ f_max].
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from ..dynamics.flatness import (FlatJets, FlatKinematics, PartialKinematics, co
 from ..mission.types import Box, Limits
 from .poly import PiecewisePath, diff_matrix
 from ..vehicle.types import G
+from ..vehicle.geometry import world_bounds
 from ..vehicle.model import VehicleModel
 
 NAMES = ("corridor", "joint_position", "tilt", "base_velocity", "body_rate", "joint_velocity",
@@ -164,7 +167,8 @@ def path_jets(path: PiecewisePath, s: np.ndarray, T: float, n: int = 5) -> list[
 
 class SegmentConstraints:
     """Constraint set of one segment: vehicle limits, mission limits and the corridor boxes
-    (untightened, in E; one per path piece) that the base's d_am ellipsoid must stay inside."""
+    (in E; one per path piece) that the whole vehicle must stay inside: the base with its
+    rotors, every link, the tool (amplan.vehicle.geometry), checked exactly at every sample."""
 
     def __init__(self, vm: VehicleModel, limits: Limits, boxes: tuple[Box, ...] | None,
                  backend: str | None = None):
@@ -178,8 +182,8 @@ class SegmentConstraints:
         self.tau_max = d.body_torque_max
         self.names = d.joint_names
         if boxes is not None:
-            self._box_lo = np.array([b.lo for b in boxes]) + d.d_am
-            self._box_hi = np.array([b.hi for b in boxes]) - d.d_am
+            self._box_lo = np.array([b.lo for b in boxes])
+            self._box_hi = np.array([b.hi for b in boxes])
             self._box_half = np.maximum(np.array([b.hi - b.lo for b in boxes]) / 2, 1e-9)
         if backend not in (None, "native", "numpy"):
             raise ValueError(f"unknown flatness-map backend {backend!r}: native or numpy")
@@ -199,15 +203,15 @@ class SegmentConstraints:
         # component labels per constraint (None: it does not apply), in the order of the value
         # tables (both backends; the compiled tables' column groups)
         joints = list(self.names)
-        rotors = range(1, len(self.f_max) + 1)
         self._kin_spec = [
-            ("corridor", _CORRIDOR if boxes is not None else None),
+            ("corridor", [f"{c} ({g})" for g in vm.geometry.groups for c in _CORRIDOR]
+             if boxes is not None else None),
             ("joint_position", [f"{n} lower" for n in joints] + [f"{n} upper" for n in joints]
              if vm.k else None),
             ("joint_velocity", joints if vm.k else None),
             ("tilt", ["roll", "pitch"]), ("base_velocity", _XYZ), ("body_rate", _XYZ)]
         self._inp_spec = [
-            ("rotor_thrust", [f"rotor {i} min" for i in rotors] + [f"rotor {i} max" for i in rotors]),
+            ("rotor_thrust", list(vm.alloc.labels)),
             ("total_thrust", ["min", "max"]), ("body_torque", _XYZ),
             ("joint_torque", joints if vm.k else None)]
         self._labels = dict(self._kin_spec + self._inp_spec)
@@ -272,13 +276,16 @@ class SegmentConstraints:
                 pk = partial_kinematics(self.vm, FlatJets(t, *path_jets(path, s, T)))
                 values = self._kinematic_values(path, s, pk)
         except SingularityError as e:
+            # free fall (p̈_z + g ≤ 0, the flatness map's only singularity: tilt ≥ π/2 is the same
+            # condition) asks for a thrust that cannot point up: the total thrust below its
+            # minimum is what the segment violates, not the tilt (a pure descent stays level)
             i = int(np.argmin(np.abs(t - (e.t or 0.0))))
-            bad = {"tilt": Margin(-np.inf, i, e.detail), "total_thrust": Margin(-np.inf, i, e.detail)}
+            bad = {"total_thrust": Margin(-np.inf, i, "min" if "free fall" in e.what else e.detail)}
             ev = Evaluation(T, t, bad, None)
             if head is None:
                 return ev, None, None
             t_head = t[:head]
-            bad_h = ({n: Margin(-np.inf, i, e.detail) for n in bad} if i < head else
+            bad_h = (dict(bad) if i < head else
                      self.screen_split(path, T, s[:head], None)[0].margins)
             return ev, Evaluation(T, t_head, bad_h, None), None
         ev = _evaluation(T, t, values, None, None)
@@ -322,15 +329,14 @@ class SegmentConstraints:
         or None where the constraint does not apply."""
         v: dict = {}
         vm, lim, lab = self.vm, self.limits, self._labels
-        # corridor on the base, piece by piece
+        # corridor on the whole vehicle, piece by piece
         if self.boxes is not None:
             if len(self.boxes) == 1:
                 lo, hi, half = self._box_lo[0], self._box_hi[0], self._box_half[0]
             else:
                 piece = path.piece_of(s)
                 lo, hi, half = self._box_lo[piece], self._box_hi[piece], self._box_half[piece]
-            v["corridor"] = (np.hstack([(kin.p - lo) / half, (hi - kin.p) / half]),
-                             lab["corridor"])
+            v["corridor"] = (corridor_values(vm, kin, lo, hi, half), lab["corridor"])
         else:
             v["corridor"] = None
         if vm.k:
@@ -338,7 +344,7 @@ class SegmentConstraints:
             v["joint_position"] = (
                 np.hstack([(kin.eta - vm.eta_lower) / half, (vm.eta_upper - kin.eta) / half]),
                 lab["joint_position"])
-            v["joint_velocity"] = ((vm.eta_vel - np.abs(kin.deta)) / vm.eta_vel,
+            v["joint_velocity"] = (range_margin(kin.deta, vm.eta_vel_lo, vm.eta_vel_hi),
                                    lab["joint_velocity"])
         else:
             v["joint_position"] = v["joint_velocity"] = None
@@ -353,19 +359,45 @@ class SegmentConstraints:
         inp = inputs(self.vm, kin)
         v: dict = {}
         lab = self._labels
-        f = inp.rotor_thrust
-        v["rotor_thrust"] = (np.hstack([f / self.f_max, (self.f_max - f) / self.f_max]),
+        # exact: some allocation within [0, f_max] (amplan.vehicle.allocation), not D⁺'s only
+        v["rotor_thrust"] = (self.vm.alloc.margin_table(np.column_stack([inp.f_t, inp.tau_b])),
                              lab["rotor_thrust"])
         v["total_thrust"] = (np.column_stack([inp.f_t / self.ft_max,
                                               (self.ft_max - inp.f_t) / self.ft_max]),
                              lab["total_thrust"])
         v["body_torque"] = ((self.tau_max - np.abs(inp.tau_b)) / self.tau_max, lab["body_torque"])
-        v["joint_torque"] = (((self.vm.eta_effort - np.abs(inp.tau_eta)) / self.vm.eta_effort,
+        v["joint_torque"] = ((range_margin(inp.tau_eta, self.vm.eta_effort_lo,
+                                           self.vm.eta_effort_hi),
                               lab["joint_torque"]) if self.vm.k else None)
         return v
 
 
 _CORRIDOR = ["x lower", "y lower", "z lower", "x upper", "y upper", "z upper"]
+
+
+def range_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The margin of x within [lo, hi] (lo < 0 < hi: joint velocity and effort limits), each
+    side normalized by its own limit: (hi − x)/hi for x ≥ 0, (x − lo)/(−lo) below; (v − |x|)/v
+    for symmetric limits ±v. Shapes broadcast: x (N, k), lo, hi (k,)."""
+    return np.minimum((x - lo) / (-lo), (hi - x) / hi)
+
+
+def corridor_values(vm: VehicleModel, kin: PartialKinematics | FlatKinematics, lo: np.ndarray,
+                    hi: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The corridor's normalized margins of every solid group (vehicle.geometry) at each sample:
+    (N, 6·G), per group (x, y, z lower, x, y, z upper); box lo, hi, half (3,) or (N, 3)."""
+    Rc = kin.Rc if isinstance(kin, PartialKinematics) else kin.R.transpose(1, 2, 0)
+    chain = getattr(kin, "chain", None)
+    if chain is None and vm.k:
+        chain = kin.arm.state if getattr(kin, "arm", None) is not None else None
+        if chain is None:
+            chain = vm.vdyn.chain(kin.eta.T)
+    glo, ghi = world_bounds(vm.geometry, Rc, kin.p.T, None if chain is None else chain.R,
+                            None if chain is None else chain.p)          # (3, G, N)
+    lo, hi, half = (np.atleast_2d(x).T[:, None, :] for x in (lo, hi, half))  # (3, 1, N|1)
+    low = (glo - lo) / half
+    up = (hi - ghi) / half
+    return np.concatenate([low, up], axis=0).transpose(2, 1, 0).reshape(len(kin.p), -1)
 _XYZ = ["x", "y", "z"]
 
 

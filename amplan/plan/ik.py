@@ -19,7 +19,13 @@ from ..errors import InfeasibleError
 from ..vehicle.model import VehicleModel
 
 log = logging.getLogger(__name__)
-ORIENTATION_TOL = 1e-6  # rad
+ORIENTATION_TOL = 1e-6  # rad: the solvers' tolerance on the orientation residual
+# rad: the largest remaining orientation error accepted as the waypoint reached. Vehicle and
+# mission files give angles to a few decimals (a URDF's rpy="1.5708 …" is π/2 + 3.7e-6 rad;
+# four decimals are ±5e-5 rad): where the arm cannot turn the tool about some axis (Cases 1
+# and 2) that rounding is left over whatever the joints do. 1e-4 rad moves a point 0.5 m along
+# the tool by 0.05 mm; the error reached is reported (summary.json tool_error.orientation_rad).
+ORIENTATION_ACCEPT = 1e-4
 
 
 def rz(psi: float) -> np.ndarray:
@@ -65,9 +71,9 @@ def classify(vm: VehicleModel) -> tuple[int, list[np.ndarray]]:
 
 
 def orientation_error(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """Geodesic angle between two rotations (rad)."""
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    """Geodesic angle between two rotations (rad): the norm of the rotation vector of Raᵀ Rb
+    (2·atan2, accurate near 0 where arccos of the trace is only good to ~2e-8 rad)."""
+    return float(np.linalg.norm(rotvec(Ra.T @ Rb)))
 
 
 def config_from(vm: VehicleModel, psi: float, eta: np.ndarray, tool_position: np.ndarray) -> HoverConfig:
@@ -475,7 +481,7 @@ class _Problem:
         lo_j, hi_j = self.lo[1:], self.hi[1:]
         x_prev_c = np.clip(self.x_prev, self.lo, self.hi)
         yield x_prev_c
-        yaw_t = float(Rotation.from_matrix(self.R_target).as_euler("ZYX")[0])
+        yaw_t = _heading(self.R_target)
         yaws = [_wrap_near(y, self.prev_psi)
                 for y in (yaw_t, yaw_t + np.pi, yaw_t - np.pi / 2, yaw_t + np.pi / 2)]
         mid = np.concatenate([[0.0], (lo_j + hi_j) / 2])
@@ -510,6 +516,14 @@ class _Problem:
             x, self.x_prev, self.w_free, self.lo, self.hi, self.resid, self.jac)
 
 
+def _heading(R: np.ndarray) -> float:
+    """The yaw a tool orientation faces: its x axis' heading, or, when that axis is nearly
+    vertical (a tool pointing down: ZYX Euler angles are at their gimbal lock), its z axis'."""
+    x, z = R[:, 0], R[:, 2]
+    a = x if np.hypot(x[0], x[1]) > 0.1 else z
+    return float(np.arctan2(a[1], a[0]))
+
+
 def _spread(n_seeds: int, n: int) -> np.ndarray:
     """(n_seeds, n) joint-range fractions in [0.1, 0.9], spread evenly and deterministically
     (a Kronecker sequence: seed i, joint j → frac(i·√p_j), p_j the j-th prime)."""
@@ -520,7 +534,9 @@ def _spread(n_seeds: int, n: int) -> np.ndarray:
 
 def _best_root(pb: _Problem) -> tuple[np.ndarray, float, int]:
     """(x, orientation error, seeds tried): the first seed's root within ORIENTATION_TOL, else
-    the root with the smallest error over every seed."""
+    the root with the smallest error over every seed (a seed can stall near a singular
+    configuration short of a root another one reaches; only a target that no seed reaches
+    exactly is taken as reached within ORIENTATION_ACCEPT, by the caller)."""
     best = None
     n = 0
     for n, x0 in enumerate(pb.starts(), start=1):
@@ -535,7 +551,20 @@ def _best_root(pb: _Problem) -> tuple[np.ndarray, float, int]:
     return best[1], best[2], n
 
 
-def _unreachable(vm: VehicleModel, waypoint: str, err: float, seeds: int) -> InfeasibleError:
+def _unreachable(vm: VehicleModel, waypoint: str, err: float, seeds: int,
+                 pb: _Problem | None = None, x: np.ndarray | None = None) -> InfeasibleError:
+    """The orientation error; with the problem and its best root (pb, x), also the orientation
+    the arm reaches there."""
+    from ..rotations import rotation_to_rpy
+
+    closest = ""
+    if pb is not None and x is not None:
+        psi, eta = pb.unpack(x)
+        R = rz(psi) @ vm.tool_in_body(eta)[0]
+        near = rotation_to_rpy(R[None])[0] + 0.0
+        closest = (f"; the closest it reaches is rpy {np.round(near, 4).tolist()}, tool x along "
+                   f"{np.round(R[:, 0], 3).tolist()} and z along {np.round(R[:, 2], 3).tolist()} "
+                   f"in E (yaw {psi:.4f}, joints {np.round(eta, 4).tolist()})")
     case, dirs = classify(vm)
     realize = {1: "Rz(ψ)·R_bt (roll and pitch fixed by the base/boom)",
                2: f"Rz(ψ)·R(γ, η) about the single axis γ = "
@@ -545,7 +574,8 @@ def _unreachable(vm: VehicleModel, waypoint: str, err: float, seeds: int) -> Inf
     return InfeasibleError(waypoint, "orientation",
                            f"tool orientation unreachable at hover (Case {case}): best remaining "
                            f"error {amount} rad ({np.degrees(err):.3g}°) over {seeds} seeds, "
-                           f"tolerance {ORIENTATION_TOL:g} rad; this arm realizes {realize}")
+                           f"tolerance {ORIENTATION_ACCEPT:g} rad; this arm realizes {realize}"
+                           f"{closest}")
 
 
 def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarray,
@@ -554,8 +584,10 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
     """Hover IK for a tool pose. fixed: joint index → value (e.g. the gripper opening).
 
     weights: (1 + k,) weights of ψ and η in the distance to the previous configuration.
-    Raises InfeasibleError naming the waypoint, the Case and the best remaining orientation
-    error over every seed (`_Problem.starts`).
+    The orientation is reached when the remaining error is within ORIENTATION_ACCEPT (the
+    precision of the files' angles); else InfeasibleError naming the waypoint, the Case, the
+    best remaining orientation error over every seed (`_Problem.starts`) and the closest
+    orientation the arm reaches.
 
     Each start first runs a fast path (_root_fast: trust-region Gauss–Newton then a Gauss–Newton
     polish, with the analytic Jacobian, no bounds) and falls back to SciPy's bounded TRF when a
@@ -564,11 +596,18 @@ def solve(vm: VehicleModel, waypoint: str, position: np.ndarray, quat: np.ndarra
     """
     pb = _Problem(vm, quat, prev_psi, prev_eta, fixed, weights)
     x, err, seeds = _best_root(pb)
-    if err <= ORIENTATION_TOL:
-        x = pb.closest(x)
-        err = pb.error(x)
+    if err > ORIENTATION_ACCEPT:
+        raise _unreachable(vm, waypoint, err, seeds, pb, x)
     if err > ORIENTATION_TOL:
-        raise _unreachable(vm, waypoint, err, seeds)
+        # within the data's rounding of a reachable orientation: the redundancy resolution
+        # among the configurations that reach that orientation exactly (the closest one)
+        psi, eta = pb.unpack(x)
+        R = rz(psi) @ vm.tool_in_body(eta)[0]
+        near = _Problem(vm, Rotation.from_matrix(R).as_quat(), prev_psi, prev_eta, fixed, weights)
+        x = near.closest(x)
+    else:
+        x = pb.closest(x)
+    err = pb.error(x)
     psi, eta = pb.unpack(x)
     cfg = config_from(vm, psi, eta, np.asarray(position, dtype=float))
     return HoverConfig(cfg.p_ec, cfg.psi, cfg.eta, cfg.p_eb, cfg.tool_position, cfg.tool_R,

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import ik, spatial, temporal, trajopt
+from . import corridor as whole_vehicle  # (plan_segment has a parameter named corridor)
 from .constraints import Evaluation, SegmentConstraints
 from ..errors import InfeasibleError
 from ..dynamics.flatness import FlatJets, flat_map, kinematics
@@ -93,23 +94,16 @@ def _segment_boxes(mission: Mission, corridor: tuple[Box, ...]) -> tuple[Box, ..
     return boxes
 
 
-def com_margin_world(vm: VehicleModel, tilt: float) -> np.ndarray:
-    """Bound on |R_eb c(η)| per E axis, m (3,): the paper's d_CoM is per B axis; any yaw mixes
-    x and y, and a tilt up to arccos(cos² tilt) mixes the horizontal and vertical parts."""
-    d = vm.d_com
-    h = float(np.hypot(d[0], d[1]))
-    st = math.sin(math.acos(math.cos(tilt) ** 2))
-    return np.array([h + st * d[2], h + st * d[2], d[2] + st * h])
-
-
 def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray,
-              end: np.ndarray, waypoint: str, tilt: float) -> tuple[Box, ...]:
-    """p_ec boxes for the QP: tightened by d_am + d_CoM (eq. 11, d_CoM rotated into E, see
-    com_margin_world); a box is widened just enough to contain a hover end point that the
-    conservative margin excludes (the exact corridor check on the base decides)."""
+              end: np.ndarray, waypoint: str, tilt: float,
+              margin: np.ndarray | None = None) -> tuple[Box, ...]:
+    """p_ec boxes for the QP: tightened by how far the whole vehicle reaches from its CoM
+    (plan.corridor.qp_bounds; the paper's eq. 11 with d_am + d_CoM); a box is widened just enough to
+    contain a hover end point that the conservative margin excludes (the exact corridor check on
+    the whole vehicle decides)."""
     if boxes is None:  # no corridor: a box around both ends (a 10,000 km move stays inside)
         return (Box(np.minimum(start, end) - spatial.BIG, np.maximum(start, end) + spatial.BIG),)
-    margin = vm.desc.d_am + com_margin_world(vm, tilt)
+    margin = whole_vehicle.qp_margin(vm, tilt) if margin is None else margin
     out = []
     for j, b in enumerate(boxes):
         lo, hi = b.lo + margin, b.hi - margin
@@ -119,8 +113,8 @@ def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray
             need, width = 2 * margin[a], float((b.hi - b.lo)[a])
             raise InfeasibleError(waypoint, "corridor",
                                   f"corridor box {j + 1} is {width:.2f} m wide on {'xyz'[a]}; the "
-                                  f"vehicle needs more than {need:.2f} m (2·(d_am + d_CoM), d_CoM "
-                                  f"the arm's CoM offset rotated by up to the tilt limit): widen "
+                                  f"vehicle needs more than {need:.2f} m (twice its reach from "
+                                  f"its CoM, any arm pose, tilted up to the limit): widen "
                                   f"the box by {need - width:.2f} m on {'xyz'[a]}")
         for pt, use in ((start, j == 0), (end, j == len(boxes) - 1)):
             if use:
@@ -133,31 +127,16 @@ def _qp_boxes(vm: VehicleModel, boxes: tuple[Box, ...] | None, start: np.ndarray
                 raise InfeasibleError(waypoint, "corridor",
                                       f"corridor boxes {j} and {j + 1} overlap by {overlap:.2f} m on "
                                       f"{'xyz'[a]}; the vehicle needs more than {overlap + gap[a]:.2f} m "
-                                      f"(2·(d_am + d_CoM)) to pass from one to the next: widen the "
+                                      f"(twice its reach from its CoM) to pass from one to the next: widen the "
                                       f"overlap by {gap[a]:.2f} m on {'xyz'[a]}")
         out.append(Box(lo, hi))
     return tuple(out)
 
 
 def _check_endpoint(vm: VehicleModel, boxes, cfg: ik.HoverConfig, which: int, waypoint: str):
-    if boxes is None:
-        return
-    b = boxes[which]
-    lo, hi = b.lo + vm.desc.d_am, b.hi - vm.desc.d_am
-    p = cfg.p_eb
-    if np.any(p < lo - 1e-9) or np.any(p > hi + 1e-9):
-        over = np.maximum(lo - p, p - hi)
-        ax = int(np.argmax(over))
-        k = which % len(boxes) + 1
-        when = ("at the start of the segment (t = 0 s, the previous hover: the first box of a "
-                "corridor must contain it)" if which == 0 else "at the waypoint (end of the segment)")
-        side, bound = ("lo", p[ax] - vm.desc.d_am[ax]) if p[ax] < lo[ax] else \
-            ("hi", p[ax] + vm.desc.d_am[ax])
-        raise InfeasibleError(waypoint, "corridor",
-                              f"the base at hover ({np.round(p, 3).tolist()}) {when} is "
-                              f"{over[ax]:.3f} m outside corridor box {k} on {'xyz'[ax]} (box "
-                              f"shrunk by d_am = {vm.desc.d_am.tolist()}): move the waypoint or "
-                              f"set box {k} {side}.{'xyz'[ax]} to {bound:.3f}")
+    err = whole_vehicle.endpoint_error(vm, boxes, cfg, which, waypoint)  # the whole vehicle at hover
+    if err is not None:
+        raise err
 
 
 def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str = "at hover") -> None:
@@ -169,18 +148,19 @@ def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str
     from ..text import fixed
 
     h = hover_inputs(vm, cfg.eta, cfg.psi)
-    for j, (tau, lim) in enumerate(zip(h.tau_eta[0], vm.eta_effort)):
-        if abs(tau) > lim:
+    for j, (tau, lo, hi) in enumerate(zip(h.tau_eta[0], vm.eta_effort_lo, vm.eta_effort_hi)):
+        if not lo <= tau <= hi:
             unit = "N·m" if vm.desc.joints[j].kind == "revolute" else "N"
+            lim = f"limit {fixed(hi)} {unit}" if lo == -hi else \
+                f"limits [{fixed(lo)}, {fixed(hi)}] {unit}"
+            amount = fixed(abs(tau)) if lo == -hi else fixed(tau)
             raise InfeasibleError(waypoint, "joint_torque",
-                                  f"{vm.desc.joints[j].name} needs {fixed(abs(tau))} {unit} {where}, "
-                                  f"limit {fixed(lim)} {unit} (joints {np.round(cfg.eta, 3).tolist()})")
-    f = h.rotor_thrust[0]
-    for i, fi in enumerate(f):
-        if fi < 0 or fi > vm.f_max[i]:
-            raise InfeasibleError(waypoint, "rotor_thrust",
-                                  f"rotor {i + 1} needs {fixed(fi)} N {where}, allowed [0, {fixed(vm.f_max[i])}] N "
-                                  f"(CoM offset {np.round(vm.com_offset(cfg.eta), 3).tolist()} m)")
+                                  f"{vm.desc.joints[j].name} needs {amount} {unit} {where}, "
+                                  f"{lim} (joints {np.round(cfg.eta, 3).tolist()})")
+    rotors = whole_vehicle.hover_rotor_problem(vm, h.f_t[0], h.tau_b[0], where)
+    if rotors is not None:  # no allocation within [0, f_max] holds the hover (exact test)
+        raise InfeasibleError(waypoint, "rotor_thrust",
+                              f"{rotors} (CoM offset {np.round(vm.com_offset(cfg.eta), 3).tolist()} m)")
     tmax = vm.desc.body_torque_max
     for a, (tau, lim) in enumerate(zip(h.tau_b[0], tmax)):
         if abs(tau) > lim:
@@ -205,8 +185,9 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
         return SegmentResult(index, name, gripper, start, end, None, boxes or (), 0.0, 0.0, 0.0,
                              None, hold_s, {"ik": ik_ms, "spatial": 0.0, "temporal": 0.0,
                                             "toppra": 0.0, "total": ik_ms})
-    qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name, mission.limits.tilt)
-    problem = spatial.SpatialProblem(s0, s1, qp_boxes, vm.eta_lower, vm.eta_upper,
+    margin, eta_lo, eta_hi = whole_vehicle.qp_bounds(vm, boxes, s0, s1, mission.limits.tilt)
+    qp_boxes = _qp_boxes(vm, boxes, s0[:3], s1[:3], name, mission.limits.tilt, margin)
+    problem = spatial.SpatialProblem(s0, s1, qp_boxes, eta_lo, eta_hi,
                                      spatial.breaks_for(s0[:3], s1[:3], qp_boxes))
     # the presolve path (paper eqs 16–17): flown in presolve mode, the optimizer's start and
     # fallback in optimal mode
@@ -219,7 +200,8 @@ def plan_segment(vm: VehicleModel, mission: Mission, index: int, name: str, star
                    OptimizerInfo("none", "presolve mode"))
     if mode == "optimal":
         init = _best_start(vm, mission, sc, problem, flown, name)
-        flown = _optimize(vm, mission, sc, boxes, qp_boxes, init, tr.T_presolve, s0, s1)
+        flown = _optimize(vm, mission, sc, boxes, qp_boxes, init, tr.T_presolve, s0, s1,
+                          (eta_lo, eta_hi))
     t2 = time.perf_counter()
     T_tp, ttp = None, 0.0
     if toppra:  # TOPPRA's bound on the path that is flown
@@ -264,11 +246,13 @@ def _best_start(vm: VehicleModel, mission: Mission, sc: SegmentConstraints,
 
 
 def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes, qp_boxes,
-              init: _Flown, T_presolve: float, s0: np.ndarray, s1: np.ndarray) -> _Flown:
+              init: _Flown, T_presolve: float, s0: np.ndarray, s1: np.ndarray,
+              eta_bounds: tuple[np.ndarray, np.ndarray]) -> _Flown:
     """Optimal mode: the optimizer's path (trajopt) once the certificate (temporal.certify, the
     exact dilation and the dense re-check) has found its duration, when its objective is
     smaller than the start's (`_best_start`: the presolve path, or the kinetic-energy path, at
-    its exact dilation), which is flown otherwise."""
+    its exact dilation), which is flown otherwise. eta_bounds: the joints' bounds of the spatial
+    QP (plan.corridor.qp_bounds: between the hover ends where a corridor is tight)."""
     opts = mission.planner
     w = opts.objective.kinetic_energy
     t0 = time.perf_counter()
@@ -279,7 +263,7 @@ def _optimize(vm: VehicleModel, mission: Mission, sc: SegmentConstraints, boxes,
                              ms=(time.perf_counter() - t0) * 1e3, **kw)
         return _Flown(init.path, init.T, init.evaluation, init.binding, info)
 
-    res = trajopt.optimize(sc, s0, s1, init.path, init.T, qp_boxes, vm.eta_lower, vm.eta_upper,
+    res = trajopt.optimize(sc, s0, s1, init.path, init.T, qp_boxes, *eta_bounds,
                            opts.weights, opts.objective)
     stats = dict(iterations=res.iterations, evaluations=res.evaluations)
     if res.path is None:

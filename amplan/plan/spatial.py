@@ -2,7 +2,8 @@
 
 One Bernstein piece per corridor box, C⁴ between pieces, hover at both ends (derivatives 1…h
 zero ⇔ the first/last h + 1 control points equal the end values), joint limits and the corridor
-on p_ec tightened by d_am + d_CoM as bounds on control points (convex hull property).
+on p_ec tightened by the whole vehicle's reach from its CoM (plan.corridor; the paper's
+d_am + d_CoM) as bounds on control points (convex hull property).
 Objective: kinetic energy ∫₀¹ σ̇ᵀWσ̇ ds (the continuous form of eq. 14a) in `optimal` mode; in
 `presolve` mode the problem is the paper's feasibility problem (16)–(17) (its objective Σ c_ij
 is constant under the end constraints), made unique by the distance to the straight line.
@@ -304,7 +305,7 @@ def _determined(problem: SpatialProblem, m: int, hd: int, weights: np.ndarray, m
         raise InfeasibleError(waypoint, "corridor",
                               "no path through the 1 corridor box(es) within the joint limits "
                               "(the hover ends lie outside them); consecutive boxes must overlap "
-                              "by more than 2·(d_am + d_CoM): widen the overlaps")
+                              "by more than twice the vehicle's reach from its CoM: widen the overlaps")
     W = np.asarray(weights, dtype=float)
     if mode == "optimal":
         D1 = diff_matrix(m, 1)
@@ -381,7 +382,7 @@ def solve(problem: SpatialProblem, m: int, hover_derivatives: int, weights: np.n
         raise InfeasibleError(waypoint, "corridor",
                               f"no path through the {P} corridor box(es) within the joint limits "
                               f"(spatial QP {status}); consecutive boxes must overlap by more "
-                              f"than 2·(d_am + d_CoM): widen the overlaps")
+                              f"than twice the vehicle's reach from its CoM: widen the overlaps")
     if status not in ("optimal", "optimal_inaccurate"):
         iters = b.problem.solver_stats.num_iters if b.problem.solver_stats else None
         raise InfeasibleError(waypoint, "spatial",

@@ -28,6 +28,7 @@ import numpy as np
 from .constraints import (KINEMATIC, TOL, Evaluation, Margin, SegmentConstraints, control_samples,
                           path_jets)
 from ..errors import InfeasibleError
+from .lemma2 import presolve_thrust
 from .poly import PiecewisePath
 from ..vehicle.types import G
 from ..vehicle.model import VehicleModel
@@ -100,7 +101,7 @@ def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath
     _, d1, d2 = _unit_derivs(path)
     a = d2[:, :3]
     x_max = np.inf  # x = 1/T²
-    f_lo, f_hi = vm.thrust_bounds_tightened
+    f_lo, f_hi = presolve_thrust(vm).interval  # Lemma 2's, or the necessary one (plan.lemma2)
     A2 = np.sum(a * a, axis=1)
     bz = 2 * G * a[:, 2]
     for F, upper in ((f_hi / vm.m_t, True), (max(f_lo, 0.0) / vm.m_t, False)):
@@ -129,11 +130,11 @@ def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath
 
 
 def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
-    """Necessary T from joint velocities (exact: η̇ = η'/T)."""
+    """Necessary T from joint velocities (exact: η̇ = η'/T within [lo, hi])."""
     if vm.k == 0:
         return 0.0
-    d1 = _unit_derivs(path)[1]
-    return float(np.max(np.abs(d1[:, 4:]) / vm.eta_vel))
+    d1 = _unit_derivs(path)[1][:, 4:]
+    return float(np.max(np.maximum(d1 / vm.eta_vel_hi, d1 / vm.eta_vel_lo)))
 
 
 def refine_intervals(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
@@ -515,12 +516,16 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
             return label
         j = sc.names.index(jname)
         rev = vm.desc.joints[j].kind == "revolute"
-        if name == "joint_torque":
-            L, unit = vm.eta_effort[j], "N·m" if rev else "N"
-            return f"joint '{jname}' needs {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
-        if name == "joint_velocity":
-            L, unit = vm.eta_vel[j], "rad/s" if rev else "m/s"
-            return f"joint '{jname}' needs {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
+        if name in ("joint_torque", "joint_velocity"):
+            lo, hi = ((vm.eta_effort_lo[j], vm.eta_effort_hi[j]) if name == "joint_torque"
+                      else (vm.eta_vel_lo[j], vm.eta_vel_hi[j]))
+            unit = ("N·m" if rev else "N") if name == "joint_torque" else \
+                ("rad/s" if rev else "m/s")
+            if lo == -hi:
+                return f"joint '{jname}' needs {hi * (1 + over):.3g} {unit}, limit {hi:.3g} {unit}"
+            what = "effort" if name == "joint_torque" else "velocity"
+            return (f"joint '{jname}' goes {over:.3g} of a limit beyond its {what} limits "
+                    f"[{lo:.3g}, {hi:.3g}] {unit}")
         half = (vm.eta_upper[j] - vm.eta_lower[j]) / 2
         return (f"joint '{jname}' goes {over * half:.3g} {'rad' if rev else 'm'} beyond its "
                 f"{label.rsplit(' ', 1)[-1]} limit")
@@ -535,10 +540,9 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
     if name == "tilt":
         return f"{label} {lim.tilt * (1 + over):.3g} rad, limit {lim.tilt:.3g} rad"
     if name == "rotor_thrust":
-        i = int(label.split()[1]) - 1
-        f = over * vm.f_max[i] if label.endswith("min") else vm.f_max[i] * (1 + over)
-        return f"rotor {i + 1} needs {f if label.endswith('max') else -f:.3g} N, allowed " \
-               f"[0, {vm.f_max[i]:.3g}] N"
+        from .corridor import rotor_shortfall
+
+        return rotor_shortfall(vm, label, mg.value)
     if name == "total_thrust":
         f = -over * sc.ft_max if label == "min" else sc.ft_max * (1 + over)
         return f"total thrust {f:.3g} N, allowed (0, {sc.ft_max:.3g}] N"
@@ -547,8 +551,9 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
         piece = int(path.piece_of(np.array([s]))[0])
         b = sc.boxes[min(piece, len(sc.boxes) - 1)]
         half = max(float(b.hi[axis] - b.lo[axis]) / 2, 1e-9)
-        return (f"the base's d_am ellipsoid leaves corridor box {piece + 1} by {over * half:.3f} m "
-                f"on {label}")
+        side, _, body = label.partition(" (")
+        return (f"the vehicle's {body.rstrip(')') or 'base'} leaves corridor box {piece + 1} by "
+                f"{over * half:.3f} m on {side}")
     return label
 
 

@@ -164,8 +164,8 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
     n = path.n_out
     vlim = np.full((n, 2), [-1e4, 1e4])
     if vm.k:
-        vlim[4:, 0] = -vm.eta_vel
-        vlim[4:, 1] = vm.eta_vel
+        vlim[4:, 0] = vm.eta_vel_lo
+        vlim[4:, 1] = vm.eta_vel_hi
     if limits is not None:
         yaw_rate = yaw_rate_bound(limits.body_rate, limits.tilt)
         vlim[3] = (-yaw_rate, yaw_rate)

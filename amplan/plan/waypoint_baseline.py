@@ -46,7 +46,7 @@ knows no inputs and the exporter writes no feedforward for it):
 - tool pose from forward kinematics of the sampled base pose and η.
 
 Corridors are not planned around (Ruckig moves between configurations); each segment reports
-`corridor_excursion_m`, how far its base leaves the corridor boxes (shrunk by d_am).
+`corridor_excursion_m`, how far the vehicle (any of its solids) leaves the corridor boxes.
 """
 from __future__ import annotations
 
@@ -177,7 +177,7 @@ class WaypointSegmentResult(SegmentResult):
     T_requested: the requested duration (s) or None. dof_min_durations: (4 + k,) each DoF's own
     time-optimal duration (s). binding_limit: 'velocity' | 'acceleration' | 'jerk' of the
     limiting DoF in its time-optimal profile ('' for a hold). binding_detail: readable text.
-    corridor_excursion_m: max distance of the base outside the corridor boxes shrunk by d_am.
+    corridor_excursion_m: max distance of the vehicle (any solid) outside the corridor boxes.
     """
 
     profile: JerkProfile | None = None
@@ -243,15 +243,24 @@ def _limit_kind(prof: JerkProfile, dof: int) -> str:
 
 def _corridor_excursion(vm: VehicleModel, boxes: tuple[Box, ...] | None,
                         prof: JerkProfile) -> float:
+    """How far the vehicle (every solid, vehicle.geometry, at the configuration's level
+    attitude Rz(ψ)) leaves the union of the corridor boxes (m)."""
     if not boxes:
         return 0.0
+    from ..vehicle.geometry import world_bounds
+
     n = max(2, int(math.ceil(prof.T * CORRIDOR_CHECK_HZ)) + 1)
-    p = prof.eval(np.linspace(0.0, prof.T, n))[0][:, :3]
-    d_am = np.asarray(vm.desc.d_am, float)
+    q = prof.eval(np.linspace(0.0, prof.T, n))[0]
+    c, s_ = np.cos(q[:, 3]), np.sin(q[:, 3])
+    R = np.zeros((3, 3, n))
+    R[0, 0], R[0, 1], R[1, 0], R[1, 1], R[2, 2] = c, -s_, s_, c, 1.0
+    st = vm.vdyn.chain(q[:, 4:4 + vm.k].T) if vm.k else None
+    lo, hi = world_bounds(vm.geometry, R, q[:, :3].T, None if st is None else st.R,
+                          None if st is None else st.p)                 # (3, G, n)
     outside = np.full(n, np.inf)
     for b in boxes:
-        over = np.maximum(np.maximum(b.lo + d_am - p, p - (b.hi - d_am)), 0.0)
-        outside = np.minimum(outside, np.max(over, axis=1))
+        over = np.maximum(np.maximum(b.lo[:, None, None] - lo, hi - b.hi[:, None, None]), 0.0)
+        outside = np.minimum(outside, over.max(axis=(0, 1)))
     return float(np.max(outside))
 
 

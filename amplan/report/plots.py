@@ -413,11 +413,15 @@ def _joints(plan: SampledPlan, title: str, desc, has_inp: bool):
         _limit_pair(a0, j.lower, j.upper, label="limits")
         a0.set_ylabel(f"{j.name}\nposition [{up}]")
         a1.plot(t, kin.deta[:, i], color="C1", label=f"η̇{i + 1}")
-        _limit_pair(a1, -j.velocity, j.velocity, label=f"±{j.velocity:g} {uv}")
+        vlo, vhi = j.velocity_range
+        _limit_pair(a1, vlo, vhi, label=f"±{vhi:g} {uv}" if vlo == -vhi else
+                    f"[{vlo:g}, {vhi:g}] {uv}")
         a1.set_ylabel(f"velocity [{uv}]")
         if has_inp:
             a2.plot(t, inp.tau_eta[:, i], color="C2", label=f"τ_η{i + 1}")
-            _limit_pair(a2, -j.effort, j.effort, label=f"±{j.effort:g} {ue}")
+            elo, ehi = j.effort_range
+            _limit_pair(a2, elo, ehi, label=f"±{ehi:g} {ue}" if elo == -ehi else
+                        f"[{elo:g}, {ehi:g}] {ue}")
         else:
             a2.text(0.5, 0.5, "no inputs (kinematic plan)", transform=a2.transAxes,
                     ha="center", va="center", color="0.4")

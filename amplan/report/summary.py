@@ -48,6 +48,7 @@ def summary_dict(res: PlanResult, plan_sha256: str | None = None) -> dict:
         "total_duration_s": _num(move + sum(s.hold_s for s in res.segments), 3),
         "move_duration_s": _num(move, 3),
         "segments": segs,
+        "lemma2": _lemma2(res),
     }
     out["plan_sha256"] = plan_sha256
     if res.error is not None:
@@ -72,6 +73,14 @@ def _pieces(res: PlanResult, s) -> dict:
             "evaluations": opt.evaluations, "proposed_duration_s": _num(opt.proposed_T, 6),
             "improvement_over_presolve": _num(opt.improvement, 6)},
     }
+
+
+def _lemma2(res: PlanResult) -> dict:
+    """The presolve's thrust interval: Lemma 2's, and whether it holds hover (plan.lemma2)."""
+    from ..plan.lemma2 import presolve_thrust
+    from ..vehicle.model import VehicleModel
+
+    return presolve_thrust(VehicleModel(res.mission.vehicle)).summary()
 
 
 def summary_json(res: PlanResult, plan_sha256: str | None = None) -> str:

@@ -6,6 +6,7 @@ The file format is documented in README.md ("Vehicle files").
 from __future__ import annotations
 
 import hashlib
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from ..schema import Checker
 from ..yamlio import Doc, describe, load_yaml
 from ..rotations import rpy_matrix
 from .types import CCW, CW, Body, Gripper, Joint, Rotor, Tool, VehicleDescription
+
+log = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------------- parsing
 
@@ -37,7 +40,8 @@ def _origin(c: Checker, path, value):
 
 
 def _body(c: Checker, path, value, default_name: str, drawn: str) -> Body | None:
-    """A body mapping; drawn: its optional drawing size, 'size' (a box) or 'radius'."""
+    """A body mapping; drawn: its optional shape key, 'size' (the base's box) or 'radius' (a
+    link's tube; vehicle.geometry)."""
     m = c.mapping(path, value, ["name", "mass", "com", "inertia", drawn], ["mass", "inertia"])
     if m is None:
         return None
@@ -52,7 +56,7 @@ def _body(c: Checker, path, value, default_name: str, drawn: str) -> Body | None
 
 
 def _size(c: Checker, path, value, n: int):
-    """An optional drawing size (m, ≤ 10): n = 3 a box, 0 a radius; None absent, False bad."""
+    """An optional shape size (m, ≤ 10): n = 3 a box, 0 a radius; None absent, False bad."""
     if value is None:
         return None
     v = c.vector(path, value, n, positive=True) if n else c.number(path, value, positive=True)
@@ -139,26 +143,71 @@ def _joint(c: Checker, path, value, index: int) -> Joint | None:
         lp = path + ("limits",)
         lo = c.number(lp + ("lower",), lim.get("lower")) if "lower" in lim else None
         hi = c.number(lp + ("upper",), lim.get("upper")) if "upper" in lim else None
-        vel = c.number(lp + ("velocity",), lim.get("velocity"), positive=True) if "velocity" in lim else None
-        eff = c.number(lp + ("effort",), lim.get("effort"), positive=True) if "effort" in lim else None
+        vel = _rate_limit(c, lp + ("velocity",), lim.get("velocity")) if "velocity" in lim else None
+        eff = _rate_limit(c, lp + ("effort",), lim.get("effort")) if "effort" in lim else None
         if lo is not None and hi is not None and lo >= hi:
             c.add(lp, "lower < upper", f"lower {lo:g} ≥ upper {hi:g}")
             lo = None
     if any(x is None for x in (name, kind, lo, hi, vel, eff, axis, link, R)):
         return None
-    return Joint(name, kind, axis, R, p, link, lo, hi, vel, eff)
+    return Joint(name, kind, axis, R, p, link, lo, hi, vel[1], eff[1], vel[0], eff[0])
+
+
+def _rate_limit(c: Checker, path, value) -> tuple[float, float] | None:
+    """A joint's velocity or effort limit: a number v > 0 (the range [−v, v]) or a pair
+    [lower, upper] with lower < 0 < upper (servos and URDFs are often not symmetric)."""
+    if isinstance(value, list):
+        pair = c.vector(path, value, 2)
+        if pair is None:
+            return None
+        if not pair[0] < 0 < pair[1]:
+            c.add(path, "a pair [lower, upper] with lower < 0 < upper (the joint must be able to "
+                  "stand still and turn both ways)", f"[{pair[0]:g}, {pair[1]:g}]")
+            return None
+        return float(pair[0]), float(pair[1])
+    v = c.number(path, value, positive=True, what="a number > 0 or a pair [lower, upper] with "
+                 "lower < 0 < upper")
+    return None if v is None else (-float(v), float(v))
 
 
 def load_vehicle(path: str | Path) -> VehicleDescription:
-    """Load and validate a vehicle file; raises VehicleError listing every problem."""
+    """Load and validate a vehicle file; raises VehicleError listing every problem. Warns
+    (once per file content) when its d_am is smaller than the vehicle's geometry."""
     doc = load_yaml(path, "vehicle file")
-    return parse_vehicle(doc)
+    desc = parse_vehicle(doc)
+    _warn_d_am(desc)
+    return desc
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_d_am(desc: VehicleDescription) -> None:
+    """d_am is the paper's ellipsoid enclosing the vehicle; amplan checks the corridor on the
+    geometry itself (vehicle.geometry). A d_am that the geometry exceeds is a wrong number in
+    the file: say so, with the numbers."""
+    if desc.d_am is None or desc.sha256 in _WARNED:
+        return
+    from .geometry import reach
+    from .model import VehicleModel
+
+    r, eta = reach(VehicleModel(desc))
+    short = [a for a in range(3) if r[a] > desc.d_am[a] + 1e-6]
+    if not short:
+        return
+    _WARNED.add(desc.sha256)
+    parts = ", ".join(f"{r[a]:.3f} m along {'xyz'[a]}_b" + (
+        f" (joints {(np.round(eta[a], 2) + 0.0).tolist()})" if desc.k else "") for a in short)
+    log.warning("%s: d_am %s m is smaller than the vehicle's geometry (rotors, links, tool), which "
+                "reaches %s from the base origin; amplan checks the corridor on the geometry, not "
+                "on d_am: set d_am to at least %s m", desc.file, np.round(desc.d_am, 3).tolist(),
+                parts, np.round(np.maximum(desc.d_am, np.ceil(r * 1000) / 1000), 3).tolist())
 
 
 def parse_vehicle(doc: Doc) -> VehicleDescription:
     """Validate a loaded vehicle document; raises VehicleError listing every problem."""
     c = Checker(doc, VehicleError)
-    top = c.mapping((), doc.data, _TOP, ["name", "base", "rotors", "tool", "d_am"])
+    top = c.mapping((), doc.data, _TOP, ["name", "base", "rotors", "tool"])
     if top is None:
         c.raise_if_any()
     name = c.identifier(("name",), top.get("name")) if "name" in top else None
@@ -175,17 +224,34 @@ def parse_vehicle(doc: Doc) -> VehicleDescription:
         tmax = c.vector(("body_torque_max",), top["body_torque_max"], 3, positive=True)
     elif rotors is not None and ratio is not None:
         tmax = _default_torque_max(rotors, ratio)
-    rm = top.get("rotors")
-    prop = _size(c, ("rotors", "prop_radius"), rm.get("prop_radius") if isinstance(rm, dict)
-                 else None, 0)
+    _check_rank(c, rotors, ratio)
+    prop = _prop_radius(c, top.get("rotors"))
     c.raise_if_any()
     return VehicleDescription(
         name=name, file=doc.file, sha256=hashlib.sha256(doc.text).hexdigest(),
         base=_merge_bodies(base, base_extra) if base_extra else base,
         rotors=tuple(rotors), moment_ratio=ratio, rotor_time_constant=tau,
         body_torque_max=tmax, joints=tuple(joints), tool=tool, gripper=gripper, d_am=d_am,
-        description=descr, source_text=doc.text,
-        prop_radius=prop if isinstance(prop, float) else 0.1)
+        description=descr, source_text=doc.text, prop_radius=prop)
+
+
+def _check_rank(c: Checker, rotors, ratio) -> None:
+    """Rotors that cannot give independent thrust and torques (an allocation matrix of rank < 4,
+    e.g. all on one line) are bad input."""
+    if rotors is None or ratio is None:
+        return
+    D = np.array([[1.0, r.position[1], -r.position[0], -r.spin * ratio] for r in rotors]).T
+    rank = int(np.linalg.matrix_rank(D))
+    if rank < 4:
+        c.add(("rotors",), "rotors that give independent thrust and torques about x, y and z "
+              "(an allocation matrix of rank 4)", f"rank {rank}")
+
+
+def _prop_radius(c: Checker, rm) -> float | None:
+    """rotors.prop_radius (None: vehicle.geometry's default)."""
+    prop = _size(c, ("rotors", "prop_radius"), rm.get("prop_radius") if isinstance(rm, dict)
+                 else None, 0)
+    return float(prop) if prop is not None and prop is not False else None
 
 
 def _arm(c: Checker, arm, file: str) -> tuple[list[Joint], list | None, Body | None]:
@@ -194,15 +260,52 @@ def _arm(c: Checker, arm, file: str) -> tuple[list[Joint], list | None, Body | N
     is reported once, not again by every tool/gripper field naming it."""
     if arm is None:
         return [], [], None
-    am = c.mapping(("arm",), arm, ["joints", "urdf"])
+    am = c.mapping(("arm",), arm, ["joints", "urdf", "limits"])
     if am is None:
         return [], None, None
     if "urdf" in am and "joints" in am:
         c.add(("arm",), "either joints or urdf", "both")
         return [], None, None
     if "urdf" in am:
-        return _urdf_arm(c, am.get("urdf"), file)
+        joints, declared, extra = _urdf_arm(c, am.get("urdf"), file)
+        if "limits" in am and declared is not None:
+            joints = _limit_overrides(c, am["limits"], joints)
+        return joints, declared, extra
+    if "limits" in am:
+        c.add(("arm", "limits"), "limits overrides only with a URDF arm (a YAML joint has its "
+              "own limits)", "limits beside joints")
     return _yaml_arm(c, am.get("joints", []))
+
+
+def _limit_overrides(c: Checker, value, joints: list[Joint]) -> list[Joint]:
+    """arm.limits: {joint: {lower, upper, velocity, effort}} replacing a URDF's limits (a URDF's
+    velocity and effort limits are symmetric; pairs [lower, upper] as in a YAML joint)."""
+    import dataclasses
+
+    path = ("arm", "limits")
+    m = c.mapping(path, value, [j.name for j in joints])
+    if m is None:
+        return joints
+    out = []
+    for j in joints:
+        jm = c.mapping(path + (j.name,), m[j.name], ["lower", "upper", "velocity", "effort"]) \
+            if j.name in m else None
+        if jm is None:
+            out.append(j)
+            continue
+        jp = path + (j.name,)
+        lo = c.number(jp + ("lower",), jm["lower"]) if "lower" in jm else j.lower
+        hi = c.number(jp + ("upper",), jm["upper"]) if "upper" in jm else j.upper
+        vel = _rate_limit(c, jp + ("velocity",), jm["velocity"]) if "velocity" in jm \
+            else j.velocity_range
+        eff = _rate_limit(c, jp + ("effort",), jm["effort"]) if "effort" in jm else j.effort_range
+        if lo is not None and hi is not None and lo >= hi:
+            c.add(jp, "lower < upper", f"lower {lo:g} ≥ upper {hi:g}")
+        elif None not in (lo, hi, vel, eff):
+            j = dataclasses.replace(j, lower=lo, upper=hi, velocity=vel[1], effort=eff[1],
+                                    velocity_min=vel[0], effort_min=eff[0])
+        out.append(j)
+    return out
 
 
 def _urdf_arm(c: Checker, value, file: str) -> tuple[list[Joint], list | None, Body | None]:

@@ -70,8 +70,14 @@ class VehicleModel:
         self.m_t = float(sum(inert.mass for inert in model.inertias))
         self.eta_lower = np.array([j.lower for j in desc.joints])
         self.eta_upper = np.array([j.upper for j in desc.joints])
-        self.eta_vel = np.array([j.velocity for j in desc.joints])
-        self.eta_effort = np.array([j.effort for j in desc.joints])
+        # velocity and effort ranges [lo, hi] per joint (lo < 0 < hi; asymmetric where the file
+        # says so), and the symmetric magnitude min(−lo, hi) for what needs one number
+        self.eta_vel_lo = np.array([j.velocity_range[0] for j in desc.joints])
+        self.eta_vel_hi = np.array([j.velocity_range[1] for j in desc.joints])
+        self.eta_effort_lo = np.array([j.effort_range[0] for j in desc.joints])
+        self.eta_effort_hi = np.array([j.effort_range[1] for j in desc.joints])
+        self.eta_vel = np.minimum(-self.eta_vel_lo, self.eta_vel_hi)
+        self.eta_effort = np.minimum(-self.eta_effort_lo, self.eta_effort_hi)
 
     # ------------------------------------------------------------------ configuration helpers
     def q_body(self, eta: np.ndarray) -> np.ndarray:
@@ -80,6 +86,20 @@ class VehicleModel:
         q[6] = 1.0
         q[7:] = eta
         return q
+
+    @cached_property
+    def geometry(self):
+        """The vehicle's solids for the corridor check (amplan.vehicle.geometry.Geometry)."""
+        from .geometry import vehicle_geometry
+
+        return vehicle_geometry(self.desc)
+
+    @cached_property
+    def enclosing_radius(self) -> float:
+        """A ball around the base origin holding the vehicle in any pose (vehicle.geometry)."""
+        from .geometry import enclosing_radius
+
+        return enclosing_radius(self.geometry, self.desc)
 
     @cached_property
     def vdyn(self):
@@ -165,8 +185,16 @@ class VehicleModel:
 
     @cached_property
     def allocation_pinv(self) -> np.ndarray:
-        """D⁺ (2n × 4), the minimum-norm allocation f = D⁺ [f_t, τ_b]."""
-        return np.linalg.pinv(self.allocation)
+        """D⁺ (2n × 4), the minimum-norm allocation f = D⁺ [f_t, τ_b] (without rotor limits)."""
+        return self.alloc.pinv
+
+    @cached_property
+    def alloc(self):
+        """The rotor allocation with its limits (amplan.vehicle.allocation): the exact test of a
+        wrench against [0, f_max] for any rotor count, its margin, and the rotor thrusts."""
+        from .allocation import allocation
+
+        return allocation(self.allocation, self.f_max)
 
     @cached_property
     def f_max(self) -> np.ndarray:
@@ -180,16 +208,14 @@ class VehicleModel:
     @cached_property
     def thrust_bounds_tightened(self) -> tuple[float, float]:
         """Paper Lemma 2: total-thrust interval [f̃_t^min, f̃_t^max] (N) inside which any body
-        torque in the box |τ_b| ≤ τ_b^max is realizable with every rotor in [0, f_max] by D⁺.
+        torque in the box |τ_b| ≤ τ_b^max is realizable with every rotor in [0, f_max].
 
-        f_i = a_i f_t + b_iᵀ τ with [a | B] = D⁺; the worst τ in the box shifts f_i by Σ|b_ij|τ_j.
+        Exact for any rotor count (from the facets of the allocation zonotope,
+        `Allocation.thrust_interval`); on a quadrotor it is the paper's interval from D⁺ = D⁻¹
+        (f_i = a_i f_t + b_iᵀ τ, the worst τ in the box shifting f_i by Σ|b_ij|τ_j). With more
+        rotors D⁺ gives only a sub-interval. lo > hi: no total thrust realizes the whole box.
         """
-        P = self.allocation_pinv
-        a, B = P[:, 0], P[:, 1:]
-        shift = np.abs(B) @ self.desc.body_torque_max
-        lo = float(np.max(shift / a))
-        hi = float(np.min((self.f_max - shift) / a))
-        return lo, hi
+        return self.alloc.thrust_interval(self.desc.body_torque_max)
 
     @cached_property
     def mass_fingerprint(self) -> str:

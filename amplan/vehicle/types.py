@@ -19,8 +19,9 @@ CCW, CW = +1, -1
 class Body:
     """A rigid body: mass (kg), CoM (m, in its own frame), inertia about the CoM (kg·m², 3×3).
 
-    Drawing sizes (m, for the URDF's visual and collision geometry only; None: a default):
-    size (3,) the base's box; radius an arm link's cylinder."""
+    Shape (m; the solids the corridor is checked on, vehicle.geometry; None: its default):
+    size (3,) the base's central box (full edge lengths, centred on the base origin); radius an
+    arm link's tube."""
 
     name: str
     mass: float
@@ -44,7 +45,9 @@ class Joint:
     """One arm joint and the link it moves.
 
     origin_R, origin_p: pose of the joint frame in the parent (previous joint's, or B) frame.
-    axis: unit axis in the joint frame. Limits in rad / m, rad/s / m/s, N·m / N.
+    axis: unit axis in the joint frame. Limits in rad / m, rad/s / m/s, N·m / N: position
+    [lower, upper]; velocity and effort [velocity_min, velocity] and [effort_min, effort]
+    (velocity, effort > 0; their minimums < 0, None: −velocity, −effort, symmetric limits).
     """
 
     name: str
@@ -57,6 +60,16 @@ class Joint:
     upper: float
     velocity: float
     effort: float
+    velocity_min: float | None = None
+    effort_min: float | None = None
+
+    @property
+    def velocity_range(self) -> tuple[float, float]:
+        return (-self.velocity if self.velocity_min is None else self.velocity_min, self.velocity)
+
+    @property
+    def effort_range(self) -> tuple[float, float]:
+        return (-self.effort if self.effort_min is None else self.effort_min, self.effort)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,7 +81,7 @@ class Tool:
     parent: int
     origin_R: np.ndarray
     origin_p: np.ndarray
-    size: np.ndarray | None = None   # (3,) m, its box in the URDF (None: by kind)
+    size: np.ndarray | None = None   # (3,) m, its box in the tool frame (None: by kind)
 
 
 @dataclass(frozen=True)
@@ -93,10 +106,10 @@ class VehicleDescription:
     joints: tuple[Joint, ...]
     tool: Tool
     gripper: Gripper | None
-    d_am: np.ndarray  # (3,) m, semi-axes of the ellipsoid enclosing the vehicle
+    d_am: np.ndarray | None  # (3,) m, the paper's enclosing ellipsoid (checked, not used)
     description: str = ""
     source_text: bytes = field(default=b"", repr=False)
-    prop_radius: float = 0.1   # m, the rotor discs drawn in the URDF
+    prop_radius: float | None = None  # m; None: half the smallest distance between two rotors
 
     @property
     def k(self) -> int:

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import Problem, VehicleError
 from ..rotations import rotation_to_rpy
 from ..text import xml_text
+from .geometry import PROP_HALF_THICKNESS, ROTOR_ARM_RADIUS, SERVO_SCALE
 from .types import Body, Joint, VehicleDescription
 
 
@@ -117,14 +118,8 @@ def link_names(desc: VehicleDescription) -> list[str]:
     return out
 
 
-#: Default drawing sizes (m) when the vehicle file gives none: the central body's box, an arm
-#: link's tube radius, the rotor arms' radius, and the tool's box by kind (camera: a
-#: RealSense-D435-like bar, 90 × 25 × 25 mm, optical axis x; gripper: a palm; sensor: a cube).
-BASE_BOX = (0.18, 0.18, 0.07)
-LINK_RADIUS = 0.015
-ROTOR_ARM_RADIUS = 0.008
-TOOL_BOX = {"camera": (0.025, 0.09, 0.025), "gripper": (0.04, 0.08, 0.03),
-            "sensor": (0.04, 0.04, 0.04), "none": (0.02, 0.02, 0.02)}
+#: The shapes are those the corridor is checked on (vehicle.geometry: its sizes, defaults and
+#: constants), drawn as the URDF's visual and collision geometry.
 _COLORS = {"base": "0.25 0.25 0.28 1", "rotor": "0.2 0.5 0.9 0.6", "link": "0.9 0.55 0.1 1",
            "joint": "0.15 0.15 0.15 1", "tool": "0.1 0.7 0.3 1"}
 
@@ -157,61 +152,65 @@ def _tube(name: str, color: str, a, b, radius: float) -> str:
                      f'<cylinder radius="{radius:.9g}" length="{n:.9g}"/>')
 
 
-def _base_geometry(desc: VehicleDescription) -> str:
+def _base_geometry(desc: VehicleDescription, sh: dict) -> str:
     """The central body (a box), an arm tube and a prop disc per rotor."""
-    size = desc.base.size if desc.base.size is not None else BASE_BOX
-    parts = [_geometry("frame", "base", (0, 0, 0), (0, 0, 0), _box(size))]
+    parts = [_geometry("frame", "base", (0, 0, 0), (0, 0, 0), _box(sh["base_size"]))]
     for i, r in enumerate(desc.rotors):
         parts.append(_tube(f"rotor_arm_{i + 1}", "base", (0, 0, 0), r.position, ROTOR_ARM_RADIUS))
         parts.append(_geometry(f"rotor_{i + 1}", "rotor", r.position, (0, 0, 0),
-                               f'<cylinder radius="{desc.prop_radius:.9g}" length="0.01"/>'))
+                               f'<cylinder radius="{sh["prop_radius"]:.9g}" '
+                               f'length="{2 * PROP_HALF_THICKNESS:.9g}"/>'))
     return "".join(parts)
 
 
-def _link_geometry(desc: VehicleDescription, i: int) -> str:
+def _link_geometry(desc: VehicleDescription, i: int, sh: dict) -> str:
     """Link i: a servo at its joint and a tube to where the next body hangs (the next joint's
     origin, else the tool's, else twice its CoM)."""
     link = desc.joints[i].link
-    r = link.radius if link.radius is not None else LINK_RADIUS
+    r = float(sh["link_radius"][i])
     if i + 1 < desc.k:
         end = desc.joints[i + 1].origin_p
     elif desc.tool.parent == i:
         end = desc.tool.origin_p
     else:
         end = 2 * np.asarray(link.com, float)
-    return (_geometry("servo", "joint", (0, 0, 0), (0, 0, 0), f'<sphere radius="{1.4 * r:.9g}"/>')
+    return (_geometry("servo", "joint", (0, 0, 0), (0, 0, 0),
+                      f'<sphere radius="{SERVO_SCALE * r:.9g}"/>')
             + _tube("tube", "link", (0, 0, 0), end, r))
 
 
-def _tool_geometry(desc: VehicleDescription) -> str:
-    tool = desc.tool
-    size = tool.size if tool.size is not None else TOOL_BOX.get(tool.kind, TOOL_BOX["none"])
-    return _geometry(tool.kind, "tool", (0, 0, 0), (0, 0, 0), _box(size))
+def _tool_geometry(desc: VehicleDescription, sh: dict) -> str:
+    return _geometry(desc.tool.kind, "tool", (0, 0, 0), (0, 0, 0), _box(sh["tool_size"]))
 
 
 def vehicle_urdf(desc: VehicleDescription) -> str:
     """URDF of the whole vehicle: base_link (body, rotor arms and discs), the arm, the tool link;
     every link with inertial data and a <visual> and <collision> geometry (the vehicle file's
-    optional base.size, link radius, tool.size and rotors.prop_radius, else the defaults)."""
+    optional base.size, link radius, tool.size and rotors.prop_radius, else vehicle.geometry's
+    defaults: the solids the corridor is checked on)."""
+    from .geometry import shape
+
+    sh = shape(desc)
     base = desc.base
     parts = [f'<?xml version="1.0"?>\n<robot name="{escape(desc.name)}">\n',
-             f'  <link name="base_link">\n{_inertial(base)}{_base_geometry(desc)}  </link>\n']
+             f'  <link name="base_link">\n{_inertial(base)}{_base_geometry(desc, sh)}  </link>\n']
     links = link_names(desc)
     parent = "base_link"
     for i, (j, lname) in enumerate(zip(desc.joints, links)):
         lo, hi = j.lower, j.upper
         parts.append(f'  <link name="{escape(lname)}">\n{_inertial(j.link)}'
-                     f'{_link_geometry(desc, i)}  </link>\n')
+                     f'{_link_geometry(desc, i, sh)}  </link>\n')
         parts.append(f'  <joint name="{escape(j.name)}" type="{j.kind}">\n'
                      f'    <parent link="{parent}"/>\n    <child link="{escape(lname)}"/>\n'
                      f'    <origin xyz="{_fmt(j.origin_p)}" rpy="{_fmt(rotation_to_rpy(j.origin_R))}"/>\n'
                      f'    <axis xyz="{_fmt(j.axis)}"/>\n'
-                     f'    <limit lower="{lo:.9g}" upper="{hi:.9g}" velocity="{j.velocity:.9g}" '
-                     f'effort="{j.effort:.9g}"/>\n  </joint>\n')
+                     f'    <limit lower="{lo:.9g}" upper="{hi:.9g}" '
+                     f'velocity="{min(-j.velocity_range[0], j.velocity):.9g}" '
+                     f'effort="{min(-j.effort_range[0], j.effort):.9g}"/>\n  </joint>\n')
         parent = lname
     tool = desc.tool
     tparent = "base_link" if tool.parent < 0 else links[tool.parent]
-    parts.append(f'  <link name="tool">\n{_tool_geometry(desc)}  </link>\n')
+    parts.append(f'  <link name="tool">\n{_tool_geometry(desc, sh)}  </link>\n')
     parts.append(f'  <joint name="tool_joint" type="fixed">\n    <parent link="{escape(tparent)}"/>\n'
                  f'    <child link="tool"/>\n'
                  f'    <origin xyz="{_fmt(tool.origin_p)}" rpy="{_fmt(rotation_to_rpy(tool.origin_R))}"/>\n  </joint>\n')

@@ -5,7 +5,9 @@ sent (setpoints.py: the PX4 setpoints converted back to ENU, the joint setpoints
 feedforward topics; all checked against the plan's own copies first). A flight stack is
 emulated: setpoints are consumed at their MCAP times with a zero-order hold (as PX4 does with
 offboard setpoints), the whole file, lead-in and tail included; a geometric SE(3) tracking controller on the base (Lee, Leok & McClamroch 2010) and
-joint servos run at 250 Hz; the rotor allocation f = D⁺[f_t, τ_b] saturates to [0, f_max]; the
+joint servos run at 250 Hz; the rotor allocation is f = D⁺[f_t, τ_b], or where that leaves
+[0, f_max] the one within the limits the planner's exact test finds (vehicle.allocation), else
+that of the wrench with its yaw torque reduced until it is realizable (as PX4 desaturates); the
 plant is the vehicle's FMU (CasADi forward dynamics, RK4 ≤ 1 ms inside fmi2DoStep).
 
 Feedforward modes:
@@ -298,8 +300,10 @@ class _Controller:
         self.ip_max, self.m_t, self.F_min = float(g.ip_max), m_t, 0.1 * m_t * G
         self.rotors = [(tuple(row), f_max) for row, f_max in
                        zip(vm.allocation_pinv.tolist(), vm.f_max.tolist())]
+        self.alloc = vm.alloc
         self.joints = list(zip(g.Kjp.tolist(), g.Kjd.tolist(), g.Kji.tolist(),
-                               np.asarray(g.ij_max).tolist(), np.asarray(vm.eta_effort).tolist()))
+                               np.asarray(g.ij_max).tolist(), np.asarray(vm.eta_effort_lo).tolist(),
+                               np.asarray(vm.eta_effort_hi).tolist()))
         self.k = k
         self.ip = [0.0, 0.0, 0.0]   # integral states
         self.iR = [0.0, 0.0, 0.0]
@@ -396,30 +400,35 @@ class _Controller:
         return t0 + (wy * b2 - wz * b1), t1 + (wz * b0 - wx * b2), t2 + (wx * b1 - wy * b0)
 
     def allocate(self, f_t: float, t0: float, t1: float, t2: float) -> tuple[list, bool]:
-        """Rotor thrusts f = clip(D⁺ [f_t, τ], 0, f_max); whether one was clipped."""
+        """Rotor thrusts f = D⁺ [f_t, τ] when that is within [0, f_max]; else the allocation
+        the planner's exact test finds (vehicle.allocation: with more than four rotors another
+        one may be within the limits), or, for a wrench no allocation gives, that of the wrench
+        with its yaw torque reduced until one does (Allocation.allocate_saturated); whether
+        it saturated."""
         inputs = []
-        saturated = False
+        out = False
         for (d0, d1, d2, d3), f_max in self.rotors:
             f = d0 * f_t + d1 * t0 + d2 * t1 + d3 * t2
-            fc = 0.0 if f < 0.0 else (f_max if f > f_max else f)
-            if abs(fc - f) > 1e-9:
-                saturated = True
-            inputs.append(fc)
-        return inputs, saturated
+            out = out or f < -1e-9 or f > f_max + 1e-9
+            inputs.append(f)
+        if not out:
+            return inputs, False
+        f, saturated = self.alloc.allocate_saturated([f_t, t0, t1, t2])
+        return f.tolist(), saturated
 
     def servo(self, i: int, o: list, dt: float, inputs: list) -> None:
-        """Joint servos: i = clip(i + e dt, ±i_max), τ_η = clip(Kp e + Kd ė + Ki i + τ_ff, ±τ_max),
-        appended to inputs."""
+        """Joint servos: i = clip(i + e dt, ±i_max), τ_η = clip(Kp e + Kd ė + Ki i + τ_ff,
+        [τ_min, τ_max]) (the joint's effort range), appended to inputs."""
         ed, edd, eff_ff = self.Eta_d[i], self.Deta_d[i], self.Eff_ff[i]
         o_eta, o_deta, ij = 13, 13 + self.k, self.ij
-        for j, (kjp, kjd, kji, ijm, em) in enumerate(self.joints):
+        for j, (kjp, kjd, kji, ijm, elo, ehi) in enumerate(self.joints):
             ejp = ed[j] - o[o_eta + j]
             ejv = edd[j] - o[o_deta + j]
             ij_j = ij[j] + ejp * dt
             ij_j = -ijm if ij_j < -ijm else (ijm if ij_j > ijm else ij_j)
             ij[j] = ij_j
             e = kjp * ejp + kjd * ejv + kji * ij_j + eff_ff[j]
-            inputs.append(-em if e < -em else (em if e > em else e))
+            inputs.append(elo if e < elo else (ehi if e > ehi else e))
 
 
 class _Loop:

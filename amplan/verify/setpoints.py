@@ -4,7 +4,8 @@ The emulated flight stack takes the base setpoints from `/fmu/in/trajectory_setp
 float32, converted back to ENU: (x, y, z) → (y, x, −z), ψ = π/2 − yaw_ned), the joint setpoints
 from `/amplan/joint_setpoint`, and with full feedforward the attitude, body rates, thrust and
 torques from `/amplan/base_pose`, `/amplan/base_twist` and `/amplan/feedforward` (PX4 is not sent
-those). Before flying, every value of the file must be finite, and the PX4 setpoints must agree
+those). Before flying, every value of the file must be finite (the PX4 jerk may be NaN: "not
+controlled", what amplan writes, issue 16), and the PX4 setpoints must agree
 with the plan's own copies on `/amplan/*`:
 
 - position, velocity, acceleration with base_pose, base_twist, base_accel; yaw with the yaw of
@@ -113,12 +114,17 @@ def _fields(rec) -> list[tuple[str, np.ndarray | None]]:
 
 
 def _non_finite(rec) -> list[str]:
+    """Every value finite; the PX4 jerk may be NaN as a whole sample ("not controlled", what
+    amplan writes)."""
     out = []
+    jerk = f"{ros.TRAJECTORY_SETPOINT}.jerk"
     for name, a in _fields(rec):
         if a is None:
             continue
         a = np.asarray(a, dtype=float).reshape(rec.n_samples, -1)
         bad = ~np.isfinite(a)
+        if name == jerk:
+            bad &= ~np.all(np.isnan(a), axis=1, keepdims=True)
         if bad.any():
             i, j = (int(x) for x in np.argwhere(bad)[0])
             col = f"[{j}]" if a.shape[1] > 1 else ""
