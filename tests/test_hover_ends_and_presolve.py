@@ -60,7 +60,7 @@ def test_lemma2_excluding_hover_is_said_and_not_used(drop, caplog):
     assert lo > vm.hover_thrust == pytest.approx(2.0 * G)
     lemma2._TOLD.clear()
     with caplog.at_level(logging.WARNING, logger="amplan.plan.lemma2"):
-        res = plan_mission(drop, toppra=False)
+        res = plan_mission(drop, mode="presolve", toppra=False)
         plan_mission(drop, toppra=False)  # said once per vehicle
     assert res.status == "ok"
     (rec,) = [r for r in caplog.records if "Lemma 2" in r.getMessage()]
@@ -70,9 +70,10 @@ def test_lemma2_excluding_hover_is_said_and_not_used(drop, caplog):
                                                         pytest.approx(hi, abs=1e-4)]
     assert s["presolve_interval_N"] == [0.0, 48.0] and "excludes the hover thrust" in s["note"]
     # the presolve duration is feasible, and not the one Lemma 2's upper side alone would give
-    # (the smallest T with |σ̈_u/T² + g e3| ≤ 28.17 N / m_t on the path: 2.09 s for "down")
+    # (the smallest T with |σ̈_u/T² + g e3| ≤ 28.17 N / m_t on the presolve path: 2.09 s for
+    # "down")
     seg = res.segments[0]
-    assert seg.T <= seg.T_presolve and seg.evaluation.feasible
+    assert seg.T == seg.T_presolve and seg.evaluation.feasible
     a = path_jets(seg.path, np.linspace(0, 1, 2001), 1.0, n=3)[2][:, :3]
     F = hi / vm.m_t
     Ts = np.linspace(0.5, 5.0, 4501)
@@ -120,27 +121,34 @@ def test_fewer_than_four_hover_derivatives_are_bad_input(tmp_path):
 
 
 def _ends(vm, path, T):
-    """The flatness map at the two ends and a microsecond inside them."""
-    s = np.array([0.0, 1e-6 / T, 1.0 - 1e-6 / T, 1.0])
+    """The flatness map at the two ends and 10 ns inside them."""
+    s = np.array([0.0, 1e-8 / T, 1.0 - 1e-8 / T, 1.0])
     return flat_map(vm, FlatJets(s * T, *path_jets(path, s, T)))
 
 
-def test_the_ends_are_hover_and_lemma_1s_are_not():
-    """With h = 4 (the planner's) body rate, angular acceleration, attitude and body torque are
-    those of hover at both ends and a microsecond inside; with Lemma 1's h = 2 the same segment
-    starts with a body-rate and torque step (the paper's ends are not hover)."""
-    m = load_missions(ROOT / "tasks" / "recon_4dof.yaml")[0]
-    res = plan_mission(m, toppra=False)
-    vm = VehicleModel(m.vehicle)
-    seg = res.segments[0]
-    st = _ends(vm, seg.path, seg.T)
-    # at the ends exactly: hover; a microsecond inside, ω grows as t² and α as t (σ⁽⁵⁾ ≠ 0)
-    for i, cfg, tol in ((0, seg.start, 1e-9), (1, seg.start, 1e-4), (2, seg.end, 1e-4),
+def _assert_hover_ends(vm, st, seg):
+    """At the ends exactly: hover; 10 ns inside, ω grows as t² and α as t (σ⁽⁵⁾ ≠ 0)."""
+    for i, cfg, tol in ((0, seg.start, 1e-9), (1, seg.start, 1e-5), (2, seg.end, 1e-5),
                         (3, seg.end, 1e-9)):
         h = hover_inputs(vm, cfg.eta, cfg.psi)
         assert np.abs(st.kin.omega[i]).max() < 1e-9 and np.abs(st.kin.alpha[i]).max() < tol
         assert np.abs(st.kin.rpy[i, :2]).max() < 1e-9
         np.testing.assert_allclose(st.inp.tau_b[i], h.tau_b[0], atol=tol)
+
+
+def test_the_ends_are_hover_and_lemma_1s_are_not():
+    """With h = 4 (the planner's) body rate, angular acceleration, attitude and body torque are
+    those of hover at both ends and a microsecond inside; with Lemma 1's h = 2 the same segment
+    starts with a body-rate and torque step (the paper's ends are not hover). The flown path
+    (the optimal mode's pieces) and the presolve path alike."""
+    m = load_missions(ROOT / "tasks" / "recon_4dof.yaml")[0]
+    res = plan_mission(m, toppra=False)
+    vm = VehicleModel(m.vehicle)
+    seg = res.segments[0]
+    for mode_res in (res, plan_mission(m, mode="presolve", toppra=False)):
+        s0 = mode_res.segments[0]
+        st = _ends(vm, s0.path, s0.T)
+        _assert_hover_ends(vm, st, seg)
     qp = spatial.SpatialProblem(seg.start.sigma, seg.end.sigma,
                                 (spatial.Box(seg.start.sigma[:3] - 5, seg.start.sigma[:3] + 5),),
                                 vm.eta_lower, vm.eta_upper, np.array([0.0, 1.0]))

@@ -431,18 +431,12 @@ def test_optimal_is_between_toppra_and_presolve(planned, climb_file):
         assert seg.T_toppra is not None and seg.T_toppra > 0
         assert seg.T <= seg.T_presolve + 1e-12
         assert seg.T >= seg.T_toppra - 5e-3, (seg.name, seg.T, seg.T_toppra)
-    # the presolve mode: T is its own presolve duration, the plan is feasible, and not faster
-    # where both modes fly the same path (one corridor box: the hover ends fix it); through a
-    # box sequence the modes' spatial problems differ (kinetic energy / distance to the line)
+    # the presolve mode: T is its own presolve duration, the plan is feasible and not faster
     pres = plan_mission(load(climb_file), mode="presolve", toppra=False)
     assert pres.status == "ok" and pres.mode == "presolve"
-    same = 0
-    for s, o in zip(_moving(pres), _moving(res)):
+    for s in _moving(pres):
         assert s.T == s.T_presolve and s.evaluation.feasible and s.T_toppra is None
-        if np.array_equal(s.path.ctrl, o.path.ctrl):
-            assert o.T <= s.T + 1e-9
-            same += 1
-    assert same >= 1
+    assert sum(s.T for s in res.segments) <= sum(s.T for s in pres.segments) + 1e-9
 
 
 # ============================================================ infeasibility: hover joint torque
@@ -684,10 +678,11 @@ def test_sampled_plan_satisfies_every_table_I_limit(planned):
         lo, hi = vehicle_bounds(vm, kin.R[i], kin.p[i], kin.eta[i], n=256)
         assert np.all(lo >= c.lo - 1e-9) and np.all(hi <= c.hi + 1e-9), i
     # a limit is reached: the plan is time-optimal, not merely safe (the optimal mode's
-    # segments are bound by body torque or base velocity)
-    used = max(np.abs(kin.v).max() / lim.base_velocity.min(),
-               float(np.max(np.abs(inp.tau_b) / vm.desc.body_torque_max)))
-    assert used > 0.99
+    # segments are bound by body torque or base velocity; at the dense samples, 10× the
+    # plan's rate: a peak can fall between the 20 Hz ones)
+    for seg in _moving(res):
+        ev = seg.evaluation
+        assert min(ev.margins["base_velocity"].value, ev.margins["body_torque"].value) < 0.01
 
 
 def test_exact_column_solver_agrees_with_osqp_on_the_shipped_missions():

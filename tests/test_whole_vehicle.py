@@ -42,15 +42,16 @@ def test_corridor_margin_is_the_whole_vehicles_at_every_sample(recon, backend):
     m, res, vm = recon
     seg = next(s for s in res.segments if s.name == "south_face")
     s = np.linspace(0.0, 1.0, 40)
-    sc = SegmentConstraints(vm, m.limits, seg.boxes, backend=backend)
+    sc = SegmentConstraints(vm, m.limits, seg.piece_boxes, backend=backend)
     ev = sc.evaluate(seg.path, seg.T, s)
-    ref = SegmentConstraints(vm, m.limits, seg.boxes, backend="numpy").evaluate(seg.path, seg.T, s)
+    ref = SegmentConstraints(vm, m.limits, seg.piece_boxes, backend="numpy").evaluate(
+        seg.path, seg.T, s)
     kin = ref.kin
     piece = seg.path.piece_of(s)
     got = ev.profile["corridor"]
     np.testing.assert_allclose(got, ref.profile["corridor"], atol=1e-12)
     for i in range(len(s)):
-        box = seg.boxes[piece[i]]
+        box = seg.piece_boxes[piece[i]]   # the flown path's pieces, one box each
         want = _oracle_margin(vm, kin, i, box)
         half = float(((box.hi - box.lo) / 2).min())
         assert want - TOL / half <= got[i] <= want + 1e-12, (i, got[i], want)
