@@ -42,4 +42,4 @@ def test_quick_bench_writes_every_key(tmp_path):
     assert "plan_ms_per_segment (optimal)" in r.stdout and "≤ 50 ms" in r.stdout
     o = b["optimal_over_presolve"]
     assert o["segments"] == 26 and 0 < o["median"] <= o["max"] <= 1.0
-    assert o["improved"] + len(o["fallbacks"]) == 21
+    assert o["improved"] + len(o["fallbacks"]) == o["segments"]

@@ -1,14 +1,15 @@
-"""The corridor constraint checked by hand, not by amplan's margin code.
+"""The corridor constraint checked with Pinocchio, not with amplan's geometry code.
 
-Table I: p_l + d_am ≤ p ≤ p_u − d_am, with d_am the semi-axes of the smallest ellipsoid that holds
-the vehicle at all orientations. The oracle places every body of the vehicle in the world with
-Pinocchio (base, every link frame and link CoM, the tool) plus the rotors, at the planned states
-of every dense sample of every segment of the shipped recon mission (L-shaped box sequences), and
-- the bodies reach about d_am from the base (see the first test for what the shipped file gives),
-- so with a corridor margin ≥ 0 every body is inside its box, and
-- the margin amplan reports equals the one computed here from the boxes (README: the smallest,
-  over samples and axes, of the distance of the base to the box shrunk by d_am, divided by the
-  box's half-width).
+The corridor promises that the whole vehicle stays inside the boxes (README "Method": every solid
+of the base, the links and the tool; test_whole_vehicle checks the exact margin against sampled
+surfaces). This oracle places body points of the vehicle in the world with Pinocchio (every
+frame, every link CoM, the rotor hubs) at the planned states of every dense sample of every
+segment of the shipped recon mission (L-shaped box sequences), and
+- the base frame is where the flatness map puts it, and the arm reaches farther than the paper's
+  d_am z = 0.30 m (so a d_am-only corridor would not have covered it),
+- the margin amplan reports is never larger than the one of those points (they are a subset of
+  the solids' points), and
+- with a corridor margin ≥ 0 every one of those points is inside its box.
 """
 from __future__ import annotations
 
@@ -40,11 +41,13 @@ def _segments(recon):
         su = ev.t / s.T
         # the states flown at these samples (the numpy flatness map, the one that writes the
         # plan), where the planner's dense check looked
-        kin = SegmentConstraints(vm, m.limits, s.boxes, backend="numpy").evaluate(
+        kin = SegmentConstraints(vm, m.limits, s.piece_boxes, backend="numpy").evaluate(
             s.path, s.T, su).kin
-        box = np.asarray(s.path.piece_of(su)) if len(s.boxes) > 1 else np.zeros(len(su), int)
-        lo = np.array([s.boxes[i].lo for i in box])
-        hi = np.array([s.boxes[i].hi for i in box])
+        piece = np.asarray(s.path.piece_of(su))   # the flown path's pieces, one box each
+        if len(s.piece_boxes) == 1:                 # (or one box for all of them)
+            piece = np.zeros_like(piece)
+        lo = np.array([s.piece_boxes[i].lo for i in piece])
+        hi = np.array([s.piece_boxes[i].hi for i in piece])
         yield s, kin, lo, hi
 
 
@@ -67,35 +70,35 @@ def _bodies(vm, kin) -> np.ndarray:
     return np.array(out)
 
 
-def test_bodies_reach_about_d_am_from_the_base(recon):
-    """The bodies placed by Pinocchio around the base where the flatness map puts it. What the
-    box constraint relies on is each body within ±d_am of the base per world axis; the shipped
-    am4dof_camera file does not quite give that: in the optimal plans of recon the camera,
-    tilted with the base, reaches up to 4 % beyond d_am on one axis (and the 0.5 × 0.5 × 0.3 m
-    ellipsoid is left by up to 20 % in the diagonal directions). Reported to the vehicle file's
-    owner; the test below checks what a user is promised, bodies inside the boxes."""
+def test_the_arm_reaches_beyond_the_papers_d_am(recon):
+    """The base frame (the free flyer's, the first one) is where the flatness map puts it; the
+    bodies reach, in recon's plans, farther below the base than the 0.30 m the paper's d_am
+    gives this vehicle (the arm hangs 0.49 m along z_b): what a d_am-only corridor missed."""
     _, _, vm = recon
-    d = np.asarray(vm.desc.d_am, float)
-    worst = 0.0
+    worst_below = 0.0
     for s, kin, _, _ in _segments(recon):
         rel = _bodies(vm, kin) - kin.p[:, None, :]
-        # the base frame (the free flyer's, the first one) is where the flatness map puts it
         np.testing.assert_allclose(rel[:, 0], 0.0, atol=1e-12)
-        worst = max(worst, float(np.max(np.abs(rel) / d)))
-    assert 0.5 < worst, worst   # the arm reaches out: the box checks below are not trivial
+        worst_below = max(worst_below, float(-rel[..., 2].min()))
+    assert worst_below > 0.30, worst_below
 
 
-def test_reported_corridor_margin_is_the_hand_computed_one(recon):
-    """The reported margin (the planner's dense evaluation, compiled map) is the distance of
-    the base to the box shrunk by d_am over the box half-width, minimized by hand."""
+def test_reported_corridor_margin_is_at_most_the_body_points_one(recon):
+    """The reported margin (the planner's dense evaluation, compiled map, the whole vehicle's
+    solids) is at most the margin of the Pinocchio body points, computed by hand per sample
+    as min over points and faces of (distance inside) / (box half-width on that axis): the
+    points lie in the solids. And not far below it: the solids around those points are
+    at most a propeller radius plus a few centimetres larger."""
     _, _, vm = recon
-    d = np.asarray(vm.desc.d_am, float)
     n = 0
     for s, kin, lo, hi in _segments(recon):
-        half = (hi - lo) / 2
-        hand = np.min(np.minimum(kin.p - (lo + d), (hi - d) - kin.p) / half)
+        pts = _bodies(vm, kin)
+        half = ((hi - lo) / 2)[:, None, :]
+        hand = float(np.min(np.minimum(pts - lo[:, None, :], hi[:, None, :] - pts) / half))
         reported = s.evaluation.margins["corridor"].value
-        assert reported == pytest.approx(hand, abs=1e-9), s.name
+        assert reported <= hand + 1e-9, s.name
+        slack = (vm.desc.prop_radius + 0.1) / float(half.min())   # the file sets 0.16 m
+        assert reported >= hand - slack, (s.name, reported, hand)
         n += 1
     assert n >= 5
 
