@@ -128,22 +128,6 @@ def test_no_function_longer_than_the_limit():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 n = node.end_lineno - node.lineno + 1
-                if n > MAX_LINES and f"{m}.{node.name}" not in PENDING_SPLITS:
+                if n > MAX_LINES:
                     long.append(f"{m}.{node.name}: {n} lines")
     assert long == []
-
-
-#: Functions still over the limit, each being split by the work that owns its module; this set
-#: only shrinks (a name here that is no longer long fails the test below).
-PENDING_SPLITS: set[str] = set()
-
-
-def test_pending_splits_are_still_pending():
-    lengths = {}
-    for m, path in MODULES.items():
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                key = f"{m}.{node.name}"
-                lengths[key] = max(lengths.get(key, 0), node.end_lineno - node.lineno + 1)
-    done = sorted(k for k in PENDING_SPLITS if lengths.get(k, 0) <= MAX_LINES)
-    assert done == [], "split already: remove from PENDING_SPLITS"

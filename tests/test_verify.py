@@ -12,7 +12,7 @@ from amplan.mission.types import ExportOptions
 from amplan.verify.cosim import InitialState, PlantSim
 from amplan.verify.run import CONTROL_HZ, Gains, run_verify
 
-from conftest import plan_to_mcap, short_move_mission
+from conftest import ROOT, plan_to_mcap, short_move_mission
 MISSION = short_move_mission("short_move", 1.0)
 
 
@@ -149,6 +149,27 @@ def test_mass_mismatch_degrades_tracking_but_flies(plan_file, runs):
     assert heavy.report["mass_scale"] == 1.1
     assert heavy.report["tool_rms_m"] > runs["full"].report["tool_rms_m"]
     assert heavy.report["tool_max_m"] < 0.15  # still flies
+
+
+def test_verify_beside_the_plan_holds_the_mission_folders_lock(plan_file):
+    """verify.json beside plan.mcap belongs to the mission folder's set: while another run
+    holds the folder (here this process, through its own open file), verify exits 2 naming
+    it and writes nothing; once free, it verifies and leaves no lock file behind."""
+    from amplan.mission_folder import LOCK_NAME, FolderLocks
+
+    _, path = plan_file
+    out = path.with_name("verify.json")
+    out.unlink(missing_ok=True)
+    cmd = [sys.executable, "-m", "amplan.cli", "verify", str(path)]
+    with FolderLocks([path.parent]):
+        r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert f"{path.parent}: in use by another amplan run" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["passed"] is True
+    assert not (path.parent / LOCK_NAME).exists()
 
 
 def test_cli_exit_codes(plan_file, tmp_path):

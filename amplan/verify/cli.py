@@ -70,6 +70,7 @@ def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
     Example:
       amplan verify outputs/recon_4dof/plan.mcap --feedforward velocity
     """
+    from ..mission_folder import FolderLocks
     from .run import run_verify
 
     path = Path(plan)
@@ -78,9 +79,14 @@ def verify(plan, plant, feedforward, mass_scale, inertia_scale, output):
         echo(f"error: {problem}", err=True)
         sys.exit(2)
     out = Path(output) if output else path.with_name("verify.json")
+    # verify.json beside the plan joins the mission folder's set: hold its lock, as `plan` does
+    # (a plan run replacing the set meanwhile would otherwise get an old plan's verify.json)
+    folders = [out.parent] if out.parent.resolve() == path.parent.resolve() else []
     try:
-        res = run_verify(path, out, feedforward=feedforward, plant=Path(plant) if plant else None,
-                         mass_scale=mass_scale, inertia_scale=inertia_scale)
+        with FolderLocks(folders):
+            res = run_verify(path, out, feedforward=feedforward,
+                             plant=Path(plant) if plant else None,
+                             mass_scale=mass_scale, inertia_scale=inertia_scale)
     except InputError as e:
         echo(f"error: {e}", err=True)
         sys.exit(2)
