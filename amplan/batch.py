@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from .errors import AmplanError, InputError
+from .text import xml_text
 
 log = logging.getLogger(__name__)
 
@@ -502,6 +503,7 @@ def junit_xml(outcomes: Sequence[MissionOutcome], wall_s: float | None = None,
                                             "time": f"{o.timings.get('wall_s', 0.0):.3f}"})
         why = failure_text(o)
         if why is not None:
+            why = xml_text(why)   # an exception's text may hold characters XML cannot
             kind = ("error" if o.status == "error" else
                     "infeasible" if o.status == "infeasible" else "verify")
             el = ET.SubElement(tc, "error" if o.status == "error" else "failure",
@@ -510,7 +512,7 @@ def junit_xml(outcomes: Sequence[MissionOutcome], wall_s: float | None = None,
         out = [outcome_line(o)]
         if o.segment_table:
             out.append(o.segment_table)
-        ET.SubElement(tc, "system-out").text = "\n".join(out) + "\n"
+        ET.SubElement(tc, "system-out").text = xml_text("\n".join(out) + "\n")
     ET.indent(root)
     return b'<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 

@@ -177,6 +177,17 @@ def test_any_names_and_messages_give_a_valid_report(cases):
     assert float(doc.get("time")) == pytest.approx(total, abs=1e-9)
 
 
+def test_control_characters_in_a_message_still_give_a_valid_report():
+    """A crashed mission's message is an exception's text, which may hold characters XML 1.0
+    cannot represent at all (NUL, BEL, ESC from a terminal-coloured library message): they
+    become U+FFFD, the rest of the text is kept, and the report still parses."""
+    msg = "solver said \x1b[31mNaN\x1b[0m at\x00 step\x07 3"
+    doc = _validate(junit_xml([_outcome("crash", "error", None, msg)]))
+    el = next(doc.iter("error"))
+    want = msg.replace("\x1b", "\ufffd").replace("\x00", "\ufffd").replace("\x07", "\ufffd")
+    assert el.get("message") == want and el.text == want
+
+
 def test_printable_names_survive_unchanged():
     name = string.printable.strip()
     doc = _validate(junit_xml([_outcome(name, "ok", None)]))
