@@ -151,6 +151,24 @@ def test_mass_mismatch_degrades_tracking_but_flies(plan_file, runs):
     assert heavy.report["tool_max_m"] < 0.15  # still flies
 
 
+def test_tolerances_come_from_the_planned_mission_file_only(tmp_path, caplog):
+    """Without a mission, verify takes the tolerances from the mission file the plan's metadata
+    names, a path on this machine named by a file that may come from anyone: only while that
+    file is byte for byte the one planned (its sha256 in the metadata); an edited file gives
+    a warning and the defaults."""
+    import logging
+
+    strict = MISSION + "verify:\n  tool_rms_m: 0.004\n  tool_max_m: 0.01\n"
+    _, path = plan_to_mcap(tmp_path, "strict", strict)
+    planned = run_verify(path, None).report["tolerances"]
+    assert planned["tool_rms_m"] == 0.004 and planned["tool_max_m"] == 0.01
+    (tmp_path / "strict.yaml").write_text(strict + "# edited after planning\n")
+    with caplog.at_level(logging.WARNING, logger="amplan"):
+        edited = run_verify(path, None).report["tolerances"]
+    assert edited["tool_rms_m"] == 0.05 and edited["tool_max_m"] == 0.15   # README's defaults
+    assert "changed since planning" in caplog.text
+
+
 def test_verify_beside_the_plan_holds_the_mission_folders_lock(plan_file):
     """verify.json beside plan.mcap belongs to the mission folder's set: while another run
     holds the folder (here this process, through its own open file), verify exits 2 naming

@@ -90,10 +90,14 @@ def _tolerances(rec, mission) -> dict:
             from ..mission import load_missions
 
             if f and Path(f).is_file():
-                for m in load_missions(f):
-                    if m.name == rec.mission_name:
-                        v = m.verify
-                        break
+                found = [m for m in load_missions(f) if m.name == rec.mission_name]
+                # the file the plan names is a path on this machine, from an untrusted file:
+                # its tolerances count only when it is the very file that was planned
+                if found and found[0].sha256 == rec.metadata.get("mission_sha256"):
+                    v = found[0].verify
+                elif found:
+                    log.warning("%s changed since planning; verifying with the default "
+                                "tolerances", f)
         except InputError as e:
             log.warning("cannot read the mission's verify tolerances from %s: %s", f, e)
     return {"feedforward": v.feedforward, "tool_rms_m": v.tool_rms_m, "tool_max_m": v.tool_max_m,
