@@ -257,6 +257,53 @@ def test_build_cache_builds_once_atomically(tmp_path):
         ro.chmod(0o700)
 
 
+PLANTED_C = r"""
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) {
+    FILE *f = fopen(MARKER, "w"); if (f) { fputs("ran", f); fclose(f); }
+}
+"""
+
+
+def test_a_library_someone_else_could_have_written_is_never_loaded(tmp_path):
+    """A shared cache folder (the temporary folder's, say) may hold a library of the expected
+    name that another user left there: one in a folder writable by others is not loaded (the
+    numpy map is used, with a warning naming why); a library file writable by others in this
+    user's own folder is not loaded either, but replaced by a fresh build. The planted library
+    runs a constructor on load that writes a marker: the marker must never appear."""
+    import shutil
+
+    cc = shutil.which("gcc")
+    name = f"flatmap-{flatmap._key(cc)}.so"
+    marker = tmp_path / "marker"
+    src = tmp_path / "planted.c"
+    src.write_text(f'#define MARKER "{marker}"\n' + PLANTED_C)
+    code = ("import logging; logging.basicConfig(); "   # amplan's log, as the CLI shows it
+            "from amplan.dynamics import flatmap; lib = flatmap.library(); "
+            "print(lib._name if lib is not None else 'none')")
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    subprocess.run([cc, "-shared", "-fPIC", str(src), "-o", str(shared / name)], check=True)
+    shared.chmod(0o777)
+    env = dict(os.environ, AMPLAN_NATIVE_DIR=str(shared), AMPLAN_FLATMAP="native")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "none" and not marker.exists()
+    assert "is writable by others (mode 777)" in r.stderr, r.stderr
+
+    own = tmp_path / "own"
+    own.mkdir(mode=0o700)
+    subprocess.run([cc, "-shared", "-fPIC", str(src), "-o", str(own / name)], check=True)
+    (own / name).chmod(0o666)
+    r = subprocess.run([sys.executable, "-c", code], env=dict(env, AMPLAN_NATIVE_DIR=str(own)),
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(own / name) and not marker.exists()
+    assert (own / name).stat().st_mode & 0o022 == 0   # the fresh build, this user's only
+    assert "not loading" in r.stderr and "writable by others (mode 666)" in r.stderr
+
+
 def test_numpy_fallback_when_no_compiler(tmp_path):
     """No gcc: one warning on stderr, and the numpy reference is used."""
     code = "from amplan.dynamics import flatmap; print(flatmap.available())"

@@ -12,6 +12,9 @@ contraction, so results do not depend on the CPU's FMA support) into $AMPLAN_NAT
 set, else the first writable of `amplan/dynamics/_build/`, `~/.cache/amplan/native/` and the
 temporary folder, atomically
 (temporary file, then rename: concurrent `--jobs` workers may race, both results are equal).
+A library is loaded only from a folder, and as a file, that only this user (or root) can have
+written: owned by them, not writable by group or others (`_untrusted`; the temporary folder is
+shared, and another user could otherwise leave a library of the expected name there first).
 `AMPLAN_FLATMAP=numpy` selects the numpy reference; when gcc is missing or fails, amplan warns
 once and uses the numpy reference too (the two agree to about 1e-13, tests/test_native.py).
 """
@@ -22,6 +25,7 @@ import hashlib
 import logging
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -72,16 +76,36 @@ def _key(cc: str) -> str:
     return h.hexdigest()[:16]
 
 
+def _untrusted(p: Path) -> str | None:
+    """Why p (a folder, or a library in one) may hold someone else's code; None when only this
+    user or root can have written it."""
+    st = os.stat(p)
+    if st.st_uid not in (os.getuid(), 0):
+        return f"{p} belongs to uid {st.st_uid}, not to this user"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"{p} is writable by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
 def _build(cc: str, key: str) -> Path:
-    """The library for `key`: an existing one, else compiled into the first writable folder."""
+    """The library for `key`: an existing one, else compiled into the first writable folder;
+    only in folders, and from files, that `_untrusted` finds nothing against."""
     name = f"flatmap-{key}.so"
-    for d in _candidates():
-        if (d / name).is_file():
-            return d / name
     errors = []
     for d in _candidates():
+        if (d / name).is_file():
+            why = _untrusted(d) or _untrusted(d / name)
+            if why is None:
+                return d / name
+            errors.append(why)
+            log.warning("not loading %s: %s", d / name, why)
+    for d in _candidates():
         try:
-            d.mkdir(parents=True, exist_ok=True)
+            d.mkdir(mode=0o755, parents=True, exist_ok=True)
+            why = _untrusted(d)
+            if why is not None:
+                errors.append(why)
+                continue
             fd, tmp = tempfile.mkstemp(prefix=".flatmap-", suffix=".so", dir=d)
         except OSError as e:
             errors.append(f"{d}: {e}")
@@ -93,6 +117,7 @@ def _build(cc: str, key: str) -> Path:
             if proc.returncode != 0:
                 tail = "\n".join(proc.stderr.strip().splitlines()[-10:])
                 raise RuntimeError(f"{cc} failed (exit {proc.returncode}): {tail}")
+            os.chmod(tmp, 0o755)   # whatever the umask: writable by this user only
             os.replace(tmp, d / name)
             log.debug("built %s", d / name)
             for old in d.glob("flatmap-*.so"):  # earlier sources' builds (a loaded one stays
