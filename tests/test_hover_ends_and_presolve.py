@@ -93,8 +93,16 @@ def test_lemma2_is_the_papers_where_it_holds_hover():
 def test_a_descent_limited_by_free_fall_is_bound_by_the_minimum_total_thrust(drop):
     """Straight down as fast as possible: one millisecond faster the thrust would have to point
     down (p̈_z + g ≤ 0). The segment is named bound by the total thrust at its minimum, with the
-    total-thrust margin (≈ 0), not by the tilt (a vertical descent stays level: tilt margin 1)."""
-    res = plan_mission(drop, toppra=False)
+    total-thrust margin (≈ 0), not by the tilt (a vertical descent stays level: tilt margin 1).
+    That is the presolve's single piece, uniformly dilated; the optimal mode's time law falls
+    faster and then brakes at full thrust: bound by the total thrust's maximum, still level."""
+    opt = plan_mission(drop, toppra=False)
+    o = opt.segments[0]
+    orow = summary_dict(opt)["segments"][0]
+    assert o.T < o.T_presolve and o.binding == "total_thrust"
+    assert orow["binding_detail"] == "max" and 0 <= orow["margins"]["total_thrust"] < 1e-3
+    assert orow["margins"]["tilt"] == pytest.approx(1.0, abs=1e-6)
+    res = plan_mission(drop, mode="presolve", toppra=False)
     seg = res.segments[0]
     assert seg.binding == "total_thrust"
     row = summary_dict(res)["segments"][0]
@@ -126,10 +134,21 @@ def _ends(vm, path, T):
     return flat_map(vm, FlatJets(s * T, *path_jets(path, s, T)))
 
 
-def _assert_hover_ends(vm, st, seg):
-    """At the ends exactly: hover; 10 ns inside, ω grows as t² and α as t (σ⁽⁵⁾ ≠ 0)."""
-    for i, cfg, tol in ((0, seg.start, 1e-9), (1, seg.start, 1e-5), (2, seg.end, 1e-5),
-                        (3, seg.end, 1e-9)):
+def _assert_hover_ends(vm, st, seg, path=None, T=None):
+    """At the ends exactly: hover; 10 ns inside, ω grows as t² and α as t (σ⁽⁵⁾ ≠ 0): α and the
+    torque it takes at most ~ |p⁽⁵⁾|/g · 10 ns (the tilt's second derivative: snap over g; 10×
+    for the arm's share), 1e-5 at least. At the ends exactly 1e-9, or the rounding of the path's
+    snap there if larger (1e3 ulps of its control points through the 4th differences over a
+    piece of length h: 16·9·8·7·6/(hT)⁴, over g)."""
+    inside, end = 1e-5, 1e-9
+    if path is not None:
+        p5 = np.abs(path.eval(np.array([0.0, 1.0]), 5)[:, :3]).max() / T ** 5
+        inside = max(inside, 10.0 * p5 / G * 1e-8)
+        h = min(np.diff(path.breaks)[[0, -1]]) * T
+        snap_ulps = 1e3 * np.finfo(float).eps * np.abs(path.ctrl).max() * 16 * 3024 / h ** 4
+        end = max(end, 10.0 * snap_ulps / G)
+    for i, cfg, tol in ((0, seg.start, end), (1, seg.start, inside), (2, seg.end, inside),
+                        (3, seg.end, end)):
         h = hover_inputs(vm, cfg.eta, cfg.psi)
         assert np.abs(st.kin.omega[i]).max() < 1e-9 and np.abs(st.kin.alpha[i]).max() < tol
         assert np.abs(st.kin.rpy[i, :2]).max() < 1e-9
@@ -148,7 +167,7 @@ def test_the_ends_are_hover_and_lemma_1s_are_not():
     for mode_res in (res, plan_mission(m, mode="presolve", toppra=False)):
         s0 = mode_res.segments[0]
         st = _ends(vm, s0.path, s0.T)
-        _assert_hover_ends(vm, st, seg)
+        _assert_hover_ends(vm, st, seg, s0.path, s0.T)
     qp = spatial.SpatialProblem(seg.start.sigma, seg.end.sigma,
                                 (spatial.Box(seg.start.sigma[:3] - 5, seg.start.sigma[:3] + 5),),
                                 vm.eta_lower, vm.eta_upper, np.array([0.0, 1.0]))

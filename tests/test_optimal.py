@@ -70,15 +70,25 @@ def test_optimal_paths_are_c4_and_hover_at_both_ends(task):
         if s.path is None:
             continue
         p = s.path
-        for d in range(1, KNOT_DERIVS):
-            ends = p.eval(np.array([0.0, 1.0]), d)
-            assert np.abs(ends).max() <= 1e-9 * max(1.0, np.abs(p.eval(np.linspace(0, 1, 50), d)).max())
+        for d in range(1, KNOT_DERIVS):  # hover: derivatives 1 … 4 vanish at both ends
+            for j, u in ((0, 0.0), (-1, 1.0)):
+                e = _end_basis(p.order, d, u)
+                h = p.breaks[1] - p.breaks[0] if j == 0 else p.breaks[-1] - p.breaks[-2]
+                tol = 1e3 * np.finfo(float).eps * np.abs(p.ctrl[j]).max() * np.abs(e).sum() / h ** d
+                assert np.abs(p.ctrl[j].T @ e / h ** d).max() <= tol, (s.name, d, u)
         for b in p.breaks[1:-1]:  # one-sided values at each inner break agree (C⁴)
             j = int(np.searchsorted(p.breaks, b)) - 1
+            h0, h1 = p.breaks[j + 1] - p.breaks[j], p.breaks[j + 2] - p.breaks[j + 1]
+            scale = np.abs(p.ctrl[j:j + 2]).max()
             for d in range(KNOT_DERIVS):
-                left = p.ctrl[j].T @ _end_basis(p.order, d, 1.0) / (p.breaks[j + 1] - p.breaks[j]) ** d
-                right = p.ctrl[j + 1].T @ _end_basis(p.order, d, 0.0) / (p.breaks[j + 2] - p.breaks[j + 1]) ** d
-                assert np.allclose(left, right, rtol=1e-7, atol=1e-7 * max(1.0, np.abs(left).max())), (s.name, d)
+                e0, e1 = _end_basis(p.order, d, 1.0), _end_basis(p.order, d, 0.0)
+                left = p.ctrl[j].T @ e0 / h0 ** d
+                right = p.ctrl[j + 1].T @ e1 / h1 ** d
+                # agreement up to the rounding of the control points (1e3 ulps each), which
+                # the differences of order d amplify by Σ|e|/hᵈ
+                tol = 1e3 * np.finfo(float).eps * scale * (np.abs(e0).sum() / h0 ** d
+                                                           + np.abs(e1).sum() / h1 ** d)
+                assert np.abs(left - right).max() <= tol, (s.name, d)
 
 
 def _end_basis(m: int, d: int, u: float) -> np.ndarray:

@@ -21,7 +21,7 @@ from ..dynamics import flatmap
 from ..dynamics.flatness import (FlatJets, FlatKinematics, PartialKinematics, complete,
                                  free_fall_error, inputs, non_finite_error, partial_kinematics)
 from ..mission.types import Box, Limits
-from .poly import PiecewisePath, diff_matrix
+from .poly import PiecewisePath, diff_matrix, elevation
 from ..vehicle.types import G
 from ..vehicle.geometry import world_bounds
 from ..vehicle.model import VehicleModel
@@ -101,20 +101,6 @@ def _binom(n: int) -> np.ndarray:
     return comb(n, np.arange(n + 1))
 
 
-@lru_cache(maxsize=None)
-def _elevate(n: int, m: int) -> np.ndarray:
-    """(m + 1, n + 1): control points of a degree-n Bernstein curve written in degree m ≥ n
-    (degree elevation: exact, each row a convex combination)."""
-    E = np.eye(n + 1)
-    for q in range(n, m):  # q → q + 1: c'_i = i/(q + 1) c_{i−1} + (1 − i/(q + 1)) c_i
-        a = np.arange(q + 2) / (q + 1)
-        step = np.zeros((q + 2, q + 1))
-        step[np.arange(1, q + 2), np.arange(q + 1)] = a[1:]
-        step[np.arange(q + 1), np.arange(q + 1)] += 1.0 - a[:-1]
-        E = step @ E
-    return E
-
-
 _STACK: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -131,7 +117,7 @@ def _stacked_ctrl(path: PiecewisePath, n: int) -> np.ndarray:
         if d > m:
             blocks.append(np.zeros((path.ctrl.shape[0], m + 1, path.n_out)))
         else:
-            blocks.append(np.einsum("ij,pjk->pik", _elevate(m - d, m), ctrl[d]))
+            blocks.append(np.einsum("ij,pjk->pik", elevation(m - d, m), ctrl[d]))
     out = np.concatenate(blocks, axis=2)
     _STACK[path] = (n, out)
     return out

@@ -41,6 +41,20 @@ def eval_matrix(m: int, d: int, u: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
+def elevation(n: int, m: int) -> np.ndarray:
+    """(m + 1, n + 1): the control points of a degree-n Bernstein curve written in degree
+    m ≥ n (degree elevation: exact; each row a convex combination)."""
+    E = np.eye(n + 1)
+    for q in range(n, m):  # q → q + 1: c'_i = i/(q + 1) c_{i−1} + (1 − i/(q + 1)) c_i
+        a = np.arange(q + 2) / (q + 1)
+        step = np.zeros((q + 2, q + 1))
+        step[np.arange(1, q + 2), np.arange(q + 1)] = a[1:]
+        step[np.arange(q + 1), np.arange(q + 1)] += 1.0 - a[:-1]
+        E = step @ E
+    return E
+
+
+@lru_cache(maxsize=None)
 def gram(n: int) -> np.ndarray:
     """∫₀¹ b_i,n b_j,n du, shape (n + 1, n + 1)."""
     i = np.arange(n + 1)
