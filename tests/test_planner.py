@@ -640,8 +640,9 @@ def test_sampled_plan_is_uniform_and_covers_the_holds(planned):
         moving = (p.t > info.t_start + 1e-9) & (p.t < info.t_move_end - 1e-9)
         assert p.moving[moving].all()
         t0 = info.t_end
-    # the second move does not start on the plan's sampling grid (the checks below bite)
-    assert abs(p.segments[1].t_start * m.rate_hz - round(p.segments[1].t_start * m.rate_hz)) > 0.1
+    # the second move does not start on the plan's sampling grid (the checks below bite: 1 %
+    # of a period is 0.5 ms here, far above their 1e-9 tolerances)
+    assert abs(p.segments[1].t_start * m.rate_hz - round(p.segments[1].t_start * m.rate_hz)) > 0.01
 
 
 def test_sampled_plan_satisfies_every_table_I_limit(planned):

@@ -30,7 +30,12 @@ def bernstein(n: int, u: np.ndarray) -> np.ndarray:
     """Bernstein basis of degree n at u (shape (N,)) → (N, n + 1)."""
     u = np.asarray(u, dtype=float)[:, None]
     i = np.arange(n + 1)[None, :]
-    return comb(n, i) * u ** i * (1.0 - u) ** (n - i)
+    return _binomials(n) * u ** i * (1.0 - u) ** (n - i)
+
+
+@lru_cache(maxsize=None)
+def _binomials(n: int) -> np.ndarray:
+    return comb(n, np.arange(n + 1))[None, :]
 
 
 def eval_matrix(m: int, d: int, u: np.ndarray) -> np.ndarray:

@@ -55,8 +55,10 @@ CORE = 0.05            # … and those below this (and local minima) start each 
 MAX_ITERATIONS = 40
 PENALTY = 10.0         # merit per unit of the largest violation (normalized margins)
 MU0, MU_MIN, MU_MAX = 1.0, 1e-3, 1e6   # proximal weight on the jet metric (`jet_metric`)
-TOL = 1e-5             # converged: predicted decrease of the merit below this
-RAMPS = (0.12, 0.22, 0.35, 0.5)   # ramp fractions of the starting time laws
+TOL = 1e-4             # converged: predicted decrease of the merit below this
+RAMPS = (0.12, 0.22, 0.35, 0.5)
+EXCHANGE_ROUNDS = 2    # rounds of samples added where the margins dip between them (`_exchange`)
+FINE = 4               # … found on a grid this many times denser   # ramp fractions of the starting time laws
 INF = 1e30  # DAQP's infinity
 
 
@@ -111,14 +113,21 @@ class _Model:
         k = geom.fixed_ends
         fixed[:k] = fixed[-k:] = True
         self.free = np.flatnonzero(~fixed)
-        self.Nt = np.ascontiguousarray(bas.N[:, :, self.free].transpose(1, 0, 2))  # (N, 5, nf)
+        self.samples(bas.s)
         self.c_fixed = np.where(np.arange(n) < n // 2, 0.0, 1.0) * fixed
         self.evaluations = 0
         self.J0 = 1.0
+        self._gram = None
         # the optimizer keeps the total thrust THRUST_GAP above its bounds: at zero thrust
         # (free fall) the flatness map is singular
         self.offset = np.array([THRUST_GAP if name == "total_thrust" else 0.0
                                 for name, _ in sc.table_columns])
+
+    def samples(self, s: np.ndarray) -> None:
+        """Evaluate the constraints at s (sorted, both ends included)."""
+        self.s = np.asarray(s, dtype=float)
+        self.N = self.bas.matrices(self.s) if self.s is not self.bas.s else self.bas.N
+        self.Nt = np.ascontiguousarray(self.N[:, :, self.free].transpose(1, 0, 2))  # (N, 5, nf)
 
     def coefficients(self, c_free: np.ndarray) -> np.ndarray:
         c = self.c_fixed.copy()
@@ -127,8 +136,15 @@ class _Model:
 
     def energy(self, c: np.ndarray, derivs: bool = False):
         """Q = ∫ σ_u'ᵀWσ_u' ds (quadrature) and, with derivs, its gradient and a Gauss–Newton
-        Hessian in c."""
+        Hessian in c (on a line, Γ' = Δσ: Q = ΔσᵀWΔσ · cᵀGc exactly, G the Gram matrix of β')."""
         bas = self.bas
+        if isinstance(self.geom, Line):
+            if self._gram is None:
+                d = self.geom.d
+                self._gram = float(d @ (self.W * d)) * np.einsum("n,ni,nj->ij", bas.wq,
+                                                                 bas.Nq[1], bas.Nq[1])
+            Gc = self._gram @ c
+            return float(c @ Gc) if not derivs else (float(c @ Gc), 2.0 * Gc, 2.0 * self._gram)
         beta, db = bas.Nq[0] @ c, bas.Nq[1] @ c
         g = self.geom.gamma(beta, 3)
         q = np.einsum("ni,i,ni->n", g[1], self.W, g[1])
@@ -147,7 +163,7 @@ class _Model:
         """The point (c, T): margins and their jet derivatives from one evaluator call, or None
         at a singularity (free fall). Next to free fall (a thrust near zero: a fast descent)
         a forward step on the acceleration can cross it: then that one is taken backwards."""
-        b = np.einsum("dnk,k->dn", self.bas.N, c) * (T ** -np.arange(NJ, dtype=float))[:, None]
+        b = np.einsum("dnk,k->dn", self.N, c) * (T ** -np.arange(NJ, dtype=float))[:, None]
         h = 1e-6 * np.maximum(np.abs(b).max(axis=1), 1e-9)
         tab = self._table(b, h)
         if tab is None:
@@ -164,9 +180,16 @@ class _Model:
         viol = max(0.0, -float(g.min()))
         return _Point(c, T, b, g, G, Q, J, J / self.J0 + PENALTY * viol)
 
-    def _table(self, b: np.ndarray, h: np.ndarray | None) -> np.ndarray | None:
+    def margins_at(self, c: np.ndarray, T: float, s: np.ndarray) -> np.ndarray | None:
+        """The margins (len(s), C) of (c, T) at s (any samples), or None (singular)."""
+        b = np.einsum("dnk,k->dn", self.bas.matrices(s), c) * (T ** -np.arange(NJ, dtype=float))[:, None]
+        tab = self._table(b, None, s)
+        return None if tab is None else tab[0] - self.offset
+
+    def _table(self, b: np.ndarray, h: np.ndarray | None, s: np.ndarray | None = None
+               ) -> np.ndarray | None:
         """The value table (1 + 5, N, C) at the jets b (5, N) of β and with a step h_j on each
-        jet j (h None: (1, N, C), b alone)."""
+        jet j (h None: (1, N, C), b alone), at the model's samples or at s."""
         N = b.shape[1]
         k = 1 if h is None else NJ + 1
         B = np.repeat(b[None], k, axis=0)
@@ -178,7 +201,7 @@ class _Model:
         if isinstance(self.geom, Curve):
             place = np.clip(Bf[0], 0.0, 1.0)
         else:
-            place = np.tile(self.bas.s, k)
+            place = np.tile(self.s if s is None else s, k)
         self.evaluations += 1
         tab = self.sc.value_table(jets, place, self.geom.breaks)
         return None if tab is None else tab.reshape(k, N, -1)
@@ -204,7 +227,7 @@ class _Model:
         (Δc, Δlog T), s_j the largest |b_j| (the proximal term that keeps each jet's change
         small relative to its size: the margins are far from linear in large jet changes)."""
         Tp = pt.T ** -np.arange(NJ, dtype=float)
-        N = self.bas.N[:, :, self.free] * Tp[:, None, None]               # (5, N, nf)
+        N = self.N[:, :, self.free] * Tp[:, None, None]               # (5, N, nf)
         a = np.concatenate([N, (-np.arange(NJ)[:, None] * pt.b)[:, :, None]], axis=2)
         scale = np.maximum(np.abs(pt.b).max(axis=1), 1e-12)
         scale[0] = 1.0
@@ -310,6 +333,25 @@ def _run(model: _Model, pt: _Point, max_iter: int):
     return pt, status, it
 
 
+def _exchange(model: _Model, pt: _Point) -> np.ndarray | None:
+    """The samples with the points added where a margin of pt has a local minimum below CORE
+    between them (on a grid FINE times denser: the margins dip between the samples, by a few
+    percent of a torque limit at a break's neighbourhood), or None when none is lower there
+    than at the samples (the exchange method of semi-infinite programming)."""
+    s = model.s
+    fine = np.unique(np.concatenate([s[:-1, None] + np.diff(s)[:, None] * np.arange(1, FINE)[None]
+                                     / FINE, ]).ravel())
+    g = model.margins_at(pt.c, pt.T, fine)
+    if g is None:
+        return None
+    floor = min(float(pt.g.min()), 0.0) + TOL
+    lo = (g[1:-1] <= g[:-2]) & (g[1:-1] <= g[2:]) & (g[1:-1] < CORE) & (g[1:-1] < floor)
+    i = np.unique(np.nonzero(lo)[0]) + 1
+    if len(i) == 0:
+        return None
+    return np.union1d(s, fine[i])
+
+
 def _dilation(pt: _Point) -> float | None:
     """The change of log T that brings the smallest margin to zero, every margin modelled as
     1 − k/Tᵖ with p from its own derivative at pt (exact for a pure power law); 0 when no
@@ -380,22 +422,30 @@ def _speed_limits(sc: SegmentConstraints) -> np.ndarray:
 
 
 def _start(model: _Model, T_init: float, limits: np.ndarray) -> _Point | None:
-    """The best ramp–cruise–ramp time law (RAMPS) at its feasibility boundary: least J."""
+    """The best ramp–cruise–ramp time law (RAMPS) at its feasibility boundary: each one's
+    boundary estimated from one evaluation (`_dilation`), the best one's found (`_boundary`),
+    the others' tried in order of their estimates while they still could be better."""
     bas = model.bas
     L, u = _progress(model.geom, limits)
-    best, T = None, T_init
+    est = []
     for rho in RAMPS:
         c = np.interp(ramp(rho, bas.greville), L, u)
         cc = model.c_fixed.copy()
         cc[model.free] = np.clip(c[model.free], 0.0, 1.0)
-        pt = _boundary(model, cc, T)
-        if pt is None:
+        pt = model.evaluate(cc, T_init)
+        d = None if pt is None else _dilation(pt)
+        est.append((math.inf if d is None else T_init * math.exp(d), rho, cc, pt))
+    best = None
+    for T_est, rho, cc, pt in sorted(est, key=lambda e: e[0]):
+        if best is not None and (not math.isfinite(T_est) or T_est > 1.02 * best.T):
+            break
+        got = _boundary(model, cc, T_init if pt is None else pt.T, pt)
+        if got is None:
             continue
-        T = pt.T
-        if model.w > 0 and math.sqrt(model.w * pt.Q) > pt.T:
-            pt = model.evaluate(cc, math.sqrt(model.w * pt.Q)) or pt
-        if best is None or pt.J < best.J:
-            best = pt
+        if model.w > 0 and math.sqrt(model.w * got.Q) > got.T:
+            got = model.evaluate(cc, math.sqrt(model.w * got.Q)) or got
+        if best is None or got.J < best.J:
+            best = got
     return best
 
 
@@ -420,6 +470,16 @@ def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: P
     model.J0 = pt.J
     pt = model.evaluate(pt.c, pt.T)  # its merit on the scale J/J₀
     pt, status, it = _run(model, pt, max_iter)
+    for _ in range(EXCHANGE_ROUNDS):
+        more = _exchange(model, pt)
+        if more is None:
+            break
+        model.samples(more)
+        pt2 = model.evaluate(pt.c, pt.T)
+        if pt2 is None:
+            break
+        pt, status, it2 = _run(model, pt2, max_iter // 2)
+        it += it2
     fin = _boundary(model, pt.c, pt.T, pt)
     if fin is None:
         return OptResult(None, math.nan, math.nan, "failed: the result has no feasible dilation",
