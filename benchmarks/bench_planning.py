@@ -130,8 +130,8 @@ def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
 
     a = key(segments, ("T_optimal", "binding"))
     b = key(got["segments"], ("T_optimal", "binding"))
-    # the presolve exactly; the optimal mode's SCP can turn the maps' 1e-13 differences into
-    # another path (each certified on its own): how many are equal, and the largest difference
+    # the presolve exactly, the optimal mode too (the optimizer takes the same decisions on
+    # both maps, tests/test_native.py): how many are equal, and the largest difference
     return {"plan_ms_per_segment": got["plan_ms_per_segment"],
             "durations_equal": key(segments, ("T_presolve",)) == key(got["segments"],
                                                                       ("T_presolve",)),

@@ -183,11 +183,10 @@ def test_singularities_are_reported_alike(name):
 
 def test_planned_durations_and_bindings_equal_the_reference():
     """Every shipped mission with the compiled map and with the numpy reference (in a
-    subprocess, where AMPLAN_FLATMAP=numpy selects it): in presolve mode the same T (to the
-    millisecond grid) and binding constraint on every segment. In optimal mode the optimizer's
-    iterations (accept/reject decisions near a tie, an active set) can turn the maps' 1e-13
-    differences into a different path; each plan is certified on its own, and the durations
-    agree to 2 % (all but a few segments to the millisecond)."""
+    subprocess, where AMPLAN_FLATMAP=numpy selects it): in both modes the same T (to the
+    millisecond grid) and binding constraint on every segment, and in optimal mode the same
+    optimizer decisions: its proposed duration (before the certificate) to 1e-9, the maps
+    differing by ~1e-13."""
     code = r"""
 import json, sys
 from pathlib import Path
@@ -198,7 +197,8 @@ for f in sorted(Path(sys.argv[1]).glob("*.yaml")):
     for mode in ("optimal", "presolve"):
         for m in load_missions(f):
             res = plan_mission(m, mode=mode, toppra=False)
-            out += [[m.name, mode, s.name, round(s.T, 6), s.binding] for s in res.segments]
+            out += [[m.name, mode, s.name, round(s.T, 6), s.binding,
+                     s.optimizer.proposed_T if s.optimizer else None] for s in res.segments]
 print(json.dumps(out))
 """
     got = {}
@@ -210,10 +210,10 @@ print(json.dumps(out))
         got[backend] = json.loads(proc.stdout)
     a, b = got["numpy"], got["native"]
     assert len(a) == len(b) > 40
-    assert [x for x in a if x[1] == "presolve"] == [x for x in b if x[1] == "presolve"]
-    opt = [(x, y) for x, y in zip(a, b) if x[1] == "optimal"]
-    assert all(x[:3] == y[:3] and abs(x[3] - y[3]) <= 0.02 * max(x[3], y[3]) for x, y in opt)
-    assert sum(x == y for x, y in opt) >= 0.8 * len(opt)
+    assert [x[:5] for x in a] == [x[:5] for x in b]
+    opt = [(x[5], y[5]) for x, y in zip(a, b) if x[1] == "optimal" and x[5] is not None]
+    assert len(opt) > 20
+    assert all(y is not None and abs(x - y) <= 1e-9 * x for x, y in opt), opt
 
 
 def test_backend_selection_and_errors():
