@@ -24,17 +24,17 @@ def _has_jobs() -> bool:
     return "--jobs" in r.stdout
 
 
-def run(repeats: int = 1) -> dict:
+def run(repeats: int = 1, missions: int = N_MISSIONS) -> dict:
     with tempfile.TemporaryDirectory(prefix="amplan-bench-jobs-") as d:
-        return _run(Path(d), repeats)
+        return _run(Path(d), repeats, missions)
 
 
-def _run(tmp: Path, repeats: int = 1) -> dict:
+def _run(tmp: Path, repeats: int = 1, missions: int = N_MISSIONS) -> dict:
     if not _has_jobs():
         return {"value": None, "reason": "`amplan plan` has no --jobs option in this tree"}
     src = tmp / "missions"
     src.mkdir()
-    for i in range(N_MISSIONS):
+    for i in range(missions):
         task = TASKS[i % len(TASKS)]
         (src / f"m{i:02d}.yaml").write_text(shipped_copy(task, f"{task.stem}_{i:02d}"))
     walls: dict[int, list[float]] = {1: [], 2: []}
@@ -50,7 +50,7 @@ def _run(tmp: Path, repeats: int = 1) -> dict:
                                                  f"{r.returncode}: {r.stderr[-500:]}"}
             walls[jobs].append(dt)
     w1, w2 = median(walls[1]), median(walls[2])
-    return {"value": w1 / w2, "jobs1_s": w1, "jobs2_s": w2, "missions": N_MISSIONS,
+    return {"value": w1 / w2, "jobs1_s": w1, "jobs2_s": w2, "missions": missions,
             "repeats": repeats}
 
 

@@ -23,13 +23,16 @@ import json
 from common import TASKS, load, median, moving, over_toppra, timed, toppra_T
 
 
-def run(repeats: int = 5) -> dict:
+def run(repeats: int = 5, warmup: bool = True, toppra: bool = True) -> dict:
+    """warmup: plan every mission once first (imports, CVXPY/toppra first calls, caches; off in
+    a smoke run); toppra: the TOPPRA bounds (off for the numpy reference, which only needs the
+    planning times and durations)."""
     from amplan.plan.planner import plan_mission
     from amplan.plan.toppra_bound import toppra_duration
     from amplan.vehicle.model import VehicleModel
 
     missions = [load(t) for t in TASKS]
-    for m in missions:  # warm-up: imports, CVXPY/toppra first calls, caches
+    for m in missions if warmup else ():
         plan_mission(m, toppra=False)
     per_seg: dict[tuple, dict] = {}
     stages = ("ik", "spatial", "temporal")
@@ -50,7 +53,7 @@ def run(repeats: int = 5) -> dict:
                     if mode == "optimal":
                         rec["optimizer_status"] = s.optimizer.status
                         rec["pieces"] = s.pieces
-                    if mode == "optimal":
+                    if mode == "optimal" and toppra:
                         T_tp, dt = timed(toppra_T, vm, m, s)
                         rec.setdefault("toppra_ms", []).append(dt * 1e3)
                         rec["T_toppra"] = T_tp
@@ -61,6 +64,12 @@ def run(repeats: int = 5) -> dict:
     segs = list(per_seg.values())
     plan_opt = median([median(r["optimal_ms"]) for r in segs])
     plan_pre = median([median(r["presolve_ms"]) for r in segs])
+    if not toppra:
+        return {"plan_ms_per_segment": {"optimal": plan_opt, "presolve": plan_pre},
+                "segments": [{"mission": r["mission"], "segment": r["name"],
+                              "T_optimal": r["optimal_T"], "T_presolve": r["presolve_T"],
+                              "binding": r["optimal_binding"]} for r in segs],
+                "repeats": repeats, "flatness_backend": flatmap_backend()}
     tp = median([median(r["toppra_ms"]) for r in segs])
     return {
         "plan_ms_per_segment": {"optimal": plan_opt, "presolve": plan_pre,
@@ -110,10 +119,11 @@ def flatmap_backend() -> str:
     return "native" if flatmap.available() else "numpy"
 
 
-def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
+def numpy_reference(segments: list[dict], repeats: int = 3, quick: bool = False) -> dict:
     """plan_ms_per_segment with the numpy flatness map (AMPLAN_FLATMAP=numpy, a subprocess):
     what the compiled map saves, on the same machine a moment later; and whether every segment
-    of `segments` (this run's `run()["segments"]`) got the same T and binding there."""
+    of `segments` (this run's `run()["segments"]`) got the same T and binding there. quick: no
+    warm-up (a smoke run: the times are then not comparable)."""
     import os
     import subprocess
     import sys
@@ -121,7 +131,8 @@ def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
 
     env = dict(os.environ, AMPLAN_FLATMAP="numpy")
     proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--repeats",
-                           str(repeats)], env=env, capture_output=True, text=True, check=True)
+                           str(repeats), "--reference"] + (["--quick"] if quick else []),
+                          env=env, capture_output=True, text=True, check=True)
     got = json.loads(proc.stdout)
     assert got["flatness_backend"] == "numpy"
 
@@ -143,4 +154,7 @@ def numpy_reference(segments: list[dict], repeats: int = 3) -> dict:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
-    print(json.dumps(run(ap.parse_args().repeats), indent=2))
+    ap.add_argument("--reference", action="store_true", help="planning only, no TOPPRA")
+    ap.add_argument("--quick", action="store_true", help="no warm-up")
+    a = ap.parse_args()
+    print(json.dumps(run(a.repeats, warmup=not a.quick, toppra=not a.reference), indent=2))

@@ -82,12 +82,12 @@ def _linearity(xs, ys) -> dict:
             "last_over_first": float(y[-1] / y[0]), "x_last_over_first": float(x[-1] / x[0])}
 
 
-def run(repeats: int = 3) -> dict:
+def run(repeats: int = 3, waypoints: tuple[int, ...] = WAYPOINTS) -> dict:
     with tempfile.TemporaryDirectory(prefix="amplan-bench-") as d:
-        return _run(Path(d), repeats)
+        return _run(Path(d), repeats, waypoints)
 
 
-def _run(tmp: Path, repeats: int = 3) -> dict:
+def _run(tmp: Path, repeats: int = 3, waypoints: tuple[int, ...] = WAYPOINTS) -> dict:
     from amplan.plan.planner import plan_mission
 
     out: dict = {}
@@ -103,7 +103,7 @@ def _run(tmp: Path, repeats: int = 3) -> dict:
                         "fit": _linearity(list(ks), list(ks.values()))}
     # 1, 4, 16, 64 waypoints, am4dof_camera
     wp = {}
-    for n in WAYPOINTS:
+    for n in waypoints:
         mfile = tmp / f"wp{n}.yaml"
         mfile.write_text(generated_mission(PLANTS / "am4dof_camera.yaml", n, f"scaling wp{n}"))
         m = load(mfile)

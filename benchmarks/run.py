@@ -26,6 +26,9 @@ import bench_scaling  # noqa: E402
 from common import MODE, ROOT, machine  # noqa: E402
 
 SCHEMA = "amplan.bench/1"
+# a smoke run (--quick): fewer waypoints in the scaling run, fewer missions in the --jobs batch
+QUICK_WAYPOINTS = (1, 4, 16)
+QUICK_MISSIONS = 8
 
 
 def _f(x, fmt="{:.2f}"):
@@ -72,7 +75,8 @@ def table(b: dict) -> str:
         ("duration_over_toppra med/max, m = " + ",".join(o),
          " ".join(_f(d["median"]) + "/" + _f(d["max"])
                   for d in (v["duration_over_toppra"] for v in o.values())), ""),
-        ("jobs_speedup (32 missions, 1 → 2 jobs)", _f(j.get("value")) if j.get("value") else
+        (f"jobs_speedup ({j.get('missions', '?')} missions, 1 → 2 jobs)",
+         _f(j.get("value")) if j.get("value") else
          f"null ({j.get('reason')})", ""),
         ("cosim_realtime_factor (whole verify)", _f(b["cosim_realtime_factor"]["value"], "{:.1f}"), ""),
         ("  co-simulation loop alone", _f(b["cosim_realtime_factor"]["loop_value"], "{:.1f}"), "≥ 50"),
@@ -92,7 +96,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(ROOT / "outputs" / "bench"))
     ap.add_argument("--quick", action="store_true",
-                    help="fewer repeats, presolve mode for scaling/--jobs/memory (a smoke run)")
+                    help="fewer repeats, no warm-up, presolve mode for scaling/--jobs/memory, "
+                         f"{QUICK_MISSIONS} missions for --jobs, waypoints {QUICK_WAYPOINTS} for "
+                         "scaling (a smoke run)")
     a = ap.parse_args(argv)
     rep = 1 if a.quick else 5
     if a.quick:  # a smoke run: the scaling, --jobs and memory benchmarks plan in presolve mode
@@ -101,16 +107,19 @@ def main(argv=None) -> int:
     b: dict = {"schema": SCHEMA, "machine": machine(), "scaling_mode": MODE["value"],
                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(t0))}
     print("planning vs TOPPRA …", file=sys.stderr)
-    b.update(bench_planning.run(repeats=rep))
+    b.update(bench_planning.run(repeats=rep, warmup=not a.quick))
     print("planning with the numpy flatness map (reference) …", file=sys.stderr)
-    ref = bench_planning.numpy_reference(b["segments"], repeats=max(1, rep // 2 + 1))
+    ref = bench_planning.numpy_reference(b["segments"], repeats=max(1, rep // 2 + 1),
+                                         quick=a.quick)
     ref["native_speedup"] = (ref["plan_ms_per_segment"]["optimal"]
                              / b["plan_ms_per_segment"]["optimal"])
     b["numpy_reference"] = ref
     print("scaling …", file=sys.stderr)
-    b.update(bench_scaling.run(repeats=max(1, rep // 2 + 1)))
+    b.update(bench_scaling.run(repeats=max(1, rep // 2 + 1),
+                               waypoints=QUICK_WAYPOINTS if a.quick else bench_scaling.WAYPOINTS))
     print("--jobs …", file=sys.stderr)
-    b["jobs_speedup"] = bench_jobs.run(repeats=1 if a.quick else 2)
+    b["jobs_speedup"] = bench_jobs.run(repeats=1 if a.quick else 2,
+                                       missions=QUICK_MISSIONS if a.quick else bench_jobs.N_MISSIONS)
     print("co-simulation …", file=sys.stderr)
     b["cosim_realtime_factor"] = bench_cosim.run(repeats=1 if a.quick else 3)
     print("MCAP fast paths …", file=sys.stderr)

@@ -2,8 +2,9 @@
 
 No timing is asserted (timings belong to the benchmarks, on a machine that may be shared); what
 is checked is that every key of issues 7 and 13 is there with a sane value (no optimal segment
-longer than its presolve), that the presolve's durations equal those of the numpy flatness-map
-reference (the optimal mode's within 2 %), and that TOPPRA bounded every segment.
+longer than its presolve), that both modes' durations equal those of the numpy flatness-map
+reference, and that TOPPRA bounded every segment. The quick run is a smoke run (no warm-up, a
+smaller --jobs batch and scaling run: benchmarks/run.py QUICK_*).
 """
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ def test_quick_bench_writes_every_key(tmp_path):
     assert p["optimal"] > 0 and p["presolve"] > 0
     assert b["flatness_backend"] == "native"
     assert b["numpy_reference"]["durations_equal"] is True  # the presolve's
-    assert b["numpy_reference"]["optimal_max_relative_difference"] <= 0.02
+    assert b["numpy_reference"]["optimal_max_relative_difference"] <= 1e-9
+    assert b["numpy_reference"]["optimal_equal_segments"] == 26
     d = b["duration_over_toppra"]
     assert d["segments"] == 26 and not d["toppra_failed"]  # the shipped missions' moves
     assert 1.0 <= d["median"] <= d["max"]
@@ -43,3 +45,5 @@ def test_quick_bench_writes_every_key(tmp_path):
     o = b["optimal_over_presolve"]
     assert o["segments"] == 26 and 0 < o["median"] <= o["max"] <= 1.0
     assert o["improved"] + len(o["fallbacks"]) == o["segments"]
+    assert b["jobs_speedup"]["value"] > 0 and b["jobs_speedup"]["missions"] == 8
+    assert list(b["scaling_waypoints"]["total_s"]) == ["1", "4", "16"]
