@@ -83,22 +83,19 @@ class OptResult:
 
 @dataclass(frozen=True, eq=False)
 class _Point:
-    """c (n,), T, the jets b (5, N) of β, margins g (N, C) and their derivatives G (5, N, C)
-    w.r.t. the jets, the energy Q, J and the merit."""
+    """c (n,), T, the jets b (5, N) of β, margins g (N, C), the energy Q, J and the merit;
+    dlogT (N, C) = ∂g/∂log T, and the margins' derivatives G (5, N, C) w.r.t. the jets (None
+    until `_Model.complete`: a trial point needs g, a dilation only dlogT)."""
 
     c: np.ndarray
     T: float
     b: np.ndarray
     g: np.ndarray
-    G: np.ndarray
+    dlogT: np.ndarray
     Q: float
     J: float
     merit: float
-
-    @property
-    def dlogT(self) -> np.ndarray:
-        """∂g/∂log T (N, C)."""
-        return -np.einsum("j,jnc,jn->nc", np.arange(NJ, dtype=float), self.G, self.b)
+    G: np.ndarray | None = None
 
 
 class _Model:
@@ -159,42 +156,54 @@ class _Model:
     def J(self, Q: float, T: float) -> float:
         return T + (self.w * Q / T if self.w > 0 else 0.0)
 
-    def evaluate(self, c: np.ndarray, T: float) -> _Point | None:
-        """The point (c, T): margins and their jet derivatives from one evaluator call, or None
-        at a singularity (free fall). Next to free fall (a thrust near zero: a fast descent)
-        a forward step on the acceleration can cross it: then that one is taken backwards."""
+    def evaluate(self, c: np.ndarray, T: float, full: bool = False) -> _Point | None:
+        """The point (c, T): its margins and their derivative in log T (a forward step of the
+        dilation, from one evaluator call), with full the jet derivatives too (`complete`), or
+        None at a singularity (free fall)."""
         b = np.einsum("dnk,k->dn", self.N, c) * (T ** -np.arange(NJ, dtype=float))[:, None]
-        h = 1e-6 * np.maximum(np.abs(b).max(axis=1), 1e-9)
-        tab = self._table(b, h)
+        e = 1e-6
+        tab = self._table(np.stack([b, b * np.exp(-e * np.arange(NJ))[:, None]]))
         if tab is None:
-            if self._table(b, None) is None:
-                return None
-            h[2] = -h[2]
-            tab = self._table(b, h)
-            if tab is None:
-                return None
+            return None
         g = tab[0] - self.offset
-        G = (tab[1:] - tab[0][None]) / h[:, None, None]
         Q = self.energy(c) if self.w > 0 else 0.0
+        pt = self._point(c, T, b, g, (tab[1] - tab[0]) / e, Q)
+        return self.complete(pt) if full else pt
+
+    def _point(self, c, T, b, g, dlogT, Q, G=None) -> _Point:
         J = self.J(Q, T)
         viol = max(0.0, -float(g.min()))
-        return _Point(c, T, b, g, G, Q, J, J / self.J0 + PENALTY * viol)
+        return _Point(c, T, b, g, dlogT, Q, J, J / self.J0 + PENALTY * viol, G)
+
+    def complete(self, pt: _Point) -> _Point | None:
+        """pt with the margins' jet derivatives G (a forward step on each jet, one evaluator
+        call) and its merit on the current scale J₀. Next to free fall (a thrust near zero: a
+        fast descent) a forward step on the acceleration can cross it: then that one is taken
+        backwards."""
+        b = pt.b
+        h = 1e-6 * np.maximum(np.abs(b).max(axis=1), 1e-9)
+        for _ in range(2):
+            B = np.repeat(b[None], NJ, axis=0)
+            B[np.arange(NJ), np.arange(NJ)] += h[:, None]
+            tab = self._table(B)
+            if tab is not None:
+                break
+            h[2] = -h[2]
+        else:
+            return None
+        G = (tab - (pt.g + self.offset)[None]) / h[:, None, None]
+        return self._point(pt.c, pt.T, b, pt.g, pt.dlogT, pt.Q, G)
 
     def margins_at(self, c: np.ndarray, T: float, s: np.ndarray) -> np.ndarray | None:
         """The margins (len(s), C) of (c, T) at s (any samples), or None (singular)."""
         b = np.einsum("dnk,k->dn", self.bas.matrices(s), c) * (T ** -np.arange(NJ, dtype=float))[:, None]
-        tab = self._table(b, None, s)
+        tab = self._table(b[None], s)
         return None if tab is None else tab[0] - self.offset
 
-    def _table(self, b: np.ndarray, h: np.ndarray | None, s: np.ndarray | None = None
-               ) -> np.ndarray | None:
-        """The value table (1 + 5, N, C) at the jets b (5, N) of β and with a step h_j on each
-        jet j (h None: (1, N, C), b alone), at the model's samples or at s."""
-        N = b.shape[1]
-        k = 1 if h is None else NJ + 1
-        B = np.repeat(b[None], k, axis=0)
-        if h is not None:
-            B[1 + np.arange(NJ), np.arange(NJ)] += h[:, None]
+    def _table(self, B: np.ndarray, s: np.ndarray | None = None) -> np.ndarray | None:
+        """The value tables (k, N, C) at k sets of jets B (k, 5, N) of β, at the model's
+        samples or at s, from one evaluator call (None: singular)."""
+        k, _, N = B.shape
         Bf = B.transpose(1, 0, 2).reshape(NJ, -1)
         jets = self.geom.jets(Bf)                                         # (5, kN, n_out)
         jets = jets.transpose(1, 0, 2).reshape(jets.shape[1], -1)
@@ -205,22 +214,6 @@ class _Model:
         self.evaluations += 1
         tab = self.sc.value_table(jets, place, self.geom.breaks)
         return None if tab is None else tab.reshape(k, N, -1)
-
-    def rows(self, pt: _Point):
-        """Linearized margins below SELECT_BELOW (hover ends excluded: fixed): A (m, n_free) on
-        c, aT (m,) on log T, g (m,), and which of them the QP starts with (core (m,): those
-        below CORE and each constraint's local minima over the samples)."""
-        g = pt.g
-        sel = g < SELECT_BELOW
-        sel[0] = sel[-1] = False
-        ni, ci = np.nonzero(sel)
-        Tp = pt.T ** -np.arange(NJ, dtype=float)
-        Gs = pt.G[:, ni, ci] * Tp[:, None]                                 # (5, m)
-        A = np.einsum("mj,mjk->mk", Gs.T, self.Nt[ni])
-        aT = -np.einsum("j,jm,jm->m", np.arange(NJ, dtype=float), pt.G[:, ni, ci], pt.b[:, ni])
-        gm = g[ni, ci]
-        local = (g[ni, ci] <= g[ni - 1, ci]) & (g[ni, ci] <= g[np.minimum(ni + 1, len(g) - 1), ci])
-        return A, aT, gm, (gm < CORE) | local
 
     def jet_metric(self, pt: _Point) -> np.ndarray:
         """M (n_free + 1, n_free + 1): Σ_j mean over the samples of (Δb_j/s_j)² for a step
@@ -235,12 +228,29 @@ class _Model:
         return np.einsum("jnk,jnl->kl", a, a)
 
 
-def _qp(model: _Model, pt: _Point, mu: float):
-    """The step (Δc_free, Δlog T, slack) with proximal weight mu on the jet metric, and the
-    model's predicted merit decrease, or None."""
-    import daqp
+@dataclass(frozen=True, eq=False)
+class _Local:
+    """The step's model at a point: objective H, f (on Δc_free, Δlog T, slack), the jet metric
+    M, the variables' bounds lo, hi; the linearized margins below SELECT_BELOW (hover ends
+    excluded: fixed) as a mask cand (N, C), their derivatives GT (5, N, C) w.r.t. the jets'
+    s-derivatives and aT (N, C) w.r.t. log T; core (N, C): the rows the QP starts with (those
+    below CORE and each constraint's local minima over the samples); viol0 the largest
+    violation."""
 
-    A, aT, g, core = model.rows(pt)
+    H: np.ndarray
+    f: np.ndarray
+    M: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    g: np.ndarray
+    cand: np.ndarray
+    core: np.ndarray
+    GT: np.ndarray
+    aT: np.ndarray
+    viol0: float
+
+
+def _local(model: _Model, pt: _Point) -> _Local:
     nf = len(model.free)
     nv = nf + 2
     J0, T, w = model.J0, pt.T, model.w
@@ -255,31 +265,56 @@ def _qp(model: _Model, pt: _Point, mu: float):
         H[:nf, :nf] += w * hess[np.ix_(fr, fr)] / (T * J0)
         f[:nf] = w * grad[fr] / (T * J0)
     f[-1] = PENALTY
-    Hp = H.copy()
-    Hp[:-1, :-1] += mu * model.jet_metric(pt)
-    Hp[np.arange(nv), np.arange(nv)] += 1e-9
     c = pt.c[model.free]
-    lo = np.concatenate([-c, [-0.7, 0.0]])
-    hi = np.concatenate([1.0 - c, [0.7, INF]])
-    Arows = np.hstack([A, aT[:, None], np.ones((len(g), 1))])
-    use = core.copy()
-    for _ in range(6):  # constraint generation: add the rows the step would violate, resolve
-        bu = np.concatenate([hi, np.full(int(use.sum()), INF)])
-        bl = np.concatenate([lo, -g[use]])
-        v, _, flag, _ = daqp.solve(Hp, f, Arows[use], bu, bl,
-                                   np.zeros(len(bu), dtype=ctypes.c_int))
+    g = pt.g
+    cand = g < SELECT_BELOW
+    cand[0] = cand[-1] = False
+    below = np.vstack([g[:1], g[:-1]])
+    above = np.vstack([g[1:], g[-1:]])
+    core = cand & ((g < CORE) | ((g <= below) & (g <= above)))
+    j = np.arange(NJ, dtype=float)
+    GT = pt.G * (T ** -j)[:, None, None]
+    aT = -np.einsum("j,jnc,jn->nc", j, pt.G, pt.b)
+    return _Local(H, f, model.jet_metric(pt), np.concatenate([-c, [-0.7, 0.0]]),
+                  np.concatenate([1.0 - c, [0.7, INF]]), g, cand, core, GT, aT,
+                  max(0.0, -float(g.min())))
+
+
+def _qp(model: _Model, loc: _Local, mu: float):
+    """The step (Δc_free, Δlog T, slack) with proximal weight mu on the jet metric, and the
+    model's predicted merit decrease, or None. Constraint generation: the QP starts with the
+    core rows, the rows the step would violate are added and it is solved again."""
+    import daqp
+
+    nf = len(model.free)
+    nv = nf + 2
+    Hp = loc.H.copy()
+    Hp[:-1, :-1] += mu * loc.M
+    Hp[np.arange(nv), np.arange(nv)] += 1e-9
+    use = loc.core.copy()
+    for _ in range(6):
+        ni, ci = np.nonzero(use)
+        A = np.empty((len(ni), nv))
+        A[:, :nf] = np.einsum("jm,mjk->mk", loc.GT[:, ni, ci], model.Nt[ni])
+        A[:, nf] = loc.aT[ni, ci]
+        A[:, -1] = 1.0
+        bu = np.concatenate([loc.hi, np.full(len(ni), INF)])
+        bl = np.concatenate([loc.lo, -loc.g[ni, ci]])
+        v, _, flag, _ = daqp.solve(Hp, loc.f, A, bu, bl, np.zeros(len(bu), dtype=ctypes.c_int))
         if flag < 1:
             return None
         v = np.asarray(v)
         if not np.all(np.isfinite(v)):
             return None
-        more = ~use & (g + Arows @ v < -1e-9)
+        db = np.einsum("njk,k->nj", model.Nt, v[:nf])                  # the jets' change
+        lin = loc.g + np.einsum("jnc,nj->nc", loc.GT, db) + loc.aT * v[nf] + v[-1]
+        more = loc.cand & ~use & (lin < -1e-9)
         if not more.any():
             break
         use |= more
-    viol0 = max(0.0, -float(pt.g.min()))
-    quad = f[:-1] @ v[:-1] + 0.5 * v[:-1] @ H[:-1, :-1] @ v[:-1]
-    pred = -quad + PENALTY * (viol0 - max(v[-1], 0.0))
+    H = loc.H
+    quad = loc.f[:-1] @ v[:-1] + 0.5 * v[:-1] @ H[:-1, :-1] @ v[:-1]
+    pred = -quad + PENALTY * (loc.viol0 - max(v[-1], 0.0))
     return v, pred
 
 
@@ -289,9 +324,11 @@ def _run(model: _Model, pt: _Point, max_iter: int):
     mu, nu, it, status = MU0, 2.0, 0, "iteration limit"
     small = 0
     nf = len(model.free)
+    loc = None
     while it < max_iter:
         it += 1
-        got = _qp(model, pt, mu)
+        loc = _local(model, pt) if loc is None else loc
+        got = _qp(model, loc, mu)
         if got is None:
             mu *= 4.0
             if mu > MU_MAX:
@@ -317,7 +354,9 @@ def _run(model: _Model, pt: _Point, max_iter: int):
         log.debug("it %d T %.4f merit %.6f mu %.3g pred %.3g ared %.3g min g %.3g dl %.3g", it,
                   pt.T, pt.merit, mu, pred, ared, float(pt.g.min()), v[nf])
         if ratio > 0.1:
-            pt = pt2
+            pt2 = model.complete(pt2)  # accepted: its jet derivatives for the next step
+        if ratio > 0.1 and pt2 is not None:
+            pt, loc = pt2, None
             small = small + 1 if ared < 10 * TOL else 0
             if small >= 3:
                 status = "converged"
@@ -468,14 +507,14 @@ def optimize(sc: SegmentConstraints, start: np.ndarray, end: np.ndarray, init: P
         return OptResult(None, math.nan, math.nan, "failed: no start with a feasible dilation",
                          0, model.evaluations, (), sc)
     model.J0 = pt.J
-    pt = model.evaluate(pt.c, pt.T)  # its merit on the scale J/J₀
+    pt = model.complete(pt)  # its jet derivatives, its merit on the scale J/J₀
     pt, status, it = _run(model, pt, max_iter)
     for _ in range(EXCHANGE_ROUNDS):
         more = _exchange(model, pt)
         if more is None:
             break
         model.samples(more)
-        pt2 = model.evaluate(pt.c, pt.T)
+        pt2 = model.evaluate(pt.c, pt.T, full=True)
         if pt2 is None:
             break
         pt, status, it2 = _run(model, pt2, max_iter // 2)
