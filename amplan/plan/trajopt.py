@@ -14,16 +14,20 @@ Table I constraint is evaluated by the certificate's own evaluator
 (`SegmentConstraints.value_table`) at PER_PIECE samples a piece.
 
 Method: a trust-region sequential linear-quadratic program on (c, log T):
-- each point is evaluated in one call of the evaluator, together with a forward step on each
-  of the five time jets of β at every sample, b_j = β⁽ʲ⁾(s)/Tʲ: the margins' derivatives with
-  respect to the jets, chained to c (the basis' derivatives at the samples, linear) and to
-  log T (a dilation only rescales the jets: ∂b_j/∂log T = −j·b_j);
+- a trial point is evaluated in one call of the evaluator with a forward step of the dilation
+  (its margins and their derivative in log T); an accepted one gets, in one more call, a
+  forward step on each of the five time jets of β at every sample, b_j = β⁽ʲ⁾(s)/Tʲ: the
+  margins' derivatives with respect to the jets, chained to c (the basis' derivatives at the
+  samples, linear) and to log T (a dilation only rescales the jets: ∂b_j/∂log T = −j·b_j);
 - the step minimizes the linearized J plus a penalty on the largest linearized violation (an ℓ∞
-  slack) within a box trust region, subject to 0 ≤ c ≤ 1 (β stays on Γ); margins that cannot
-  reach zero inside the trust region are left out (DAQP, a dual active-set solver for small
-  dense QPs);
+  slack) with a proximal term on the jets' relative change (`jet_metric`, Levenberg–Marquardt
+  on its weight), subject to 0 ≤ c ≤ 1 (β stays on Γ); the margins below SELECT_BELOW are
+  linearized, the QP (DAQP, a dual active-set solver for small dense QPs) starts from those
+  below CORE and the local minima and adds the ones its step would violate;
 - a step is kept when the merit J/J₀ + PENALTY·max violation decreased by at least a tenth of
-  what the model predicted; the radius follows that ratio.
+  what the model predicted;
+- after convergence, samples are added where a margin dips between the samples (`_exchange`,
+  EXCHANGE_ROUNDS rounds) and the loop resumes from the point reached.
 The start is the best of a few ramp–cruise–ramp time laws (`ramp`: speed ramps up over a
 fraction ρ of the duration, cruises, ramps down; along Γ's "time at the velocity limits",
 `_progress`) at its dilation to the feasibility boundary (`_boundary`: Newton steps on log T with
