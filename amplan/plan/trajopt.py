@@ -55,6 +55,8 @@ PER_PIECE = 4          # samples a piece at which every constraint is evaluated
 DEG, MULT = 9, 1
 SELECT_BELOW = 0.5     # margins below this are linearized …
 THRUST_GAP = 2e-3      # the optimizer's total thrust margin (share of Σ f_max) above 0
+ROTOR_RESERVE = 0.05   # … and its rotor-thrust margin (share of f_max): the flight controller's
+                       # feedback needs thrust beyond the plan's (`_Model.offset`)
 CORE = 0.05            # … and those below this (and local minima) start each QP
 MAX_ITERATIONS = 40
 PENALTY = 10.0         # merit per unit of the largest violation (normalized margins)
@@ -120,9 +122,14 @@ class _Model:
         self.J0 = 1.0
         self._gram = None
         # the optimizer keeps the total thrust THRUST_GAP above its bounds: at zero thrust
-        # (free fall) the flatness map is singular
-        self.offset = np.array([THRUST_GAP if name == "total_thrust" else 0.0
-                                for name, _ in sc.table_columns])
+        # (free fall) the flatness map is singular; and every rotor ROTOR_RESERVE below its
+        # f_max: a plan whose rotors reach f_max leaves the feedback nothing (hex_inspect's
+        # climb saturated its rotors for 3.5 s in verify and missed the 150 mm tolerance)
+        # (at most the rotors' margin at the hover ends, which no time law changes; `_reserve`)
+        names = [name for name, _ in sc.table_columns]
+        self.offset = np.array([THRUST_GAP if n == "total_thrust" else 0.0 for n in names])
+        self._rotor = np.array([n == "rotor_thrust" for n in names])
+        self._reserved = not self._rotor.any()
 
     def samples(self, s: np.ndarray) -> None:
         """Evaluate the constraints at s (sorted, both ends included)."""
@@ -169,10 +176,19 @@ class _Model:
         tab = self._table(np.stack([b, b * np.exp(-e * np.arange(NJ))[:, None]]))
         if tab is None:
             return None
+        if not self._reserved:
+            self._reserve(tab[0])
         g = tab[0] - self.offset
         Q = self.energy(c) if self.w > 0 else 0.0
         pt = self._point(c, T, b, g, (tab[1] - tab[0]) / e, Q)
         return self.complete(pt) if full else pt
+
+    def _reserve(self, g: np.ndarray) -> None:
+        """The rotor reserve: ROTOR_RESERVE, or less where a rotor's margin at the hover ends
+        (g's first and last samples) is smaller."""
+        ends = float(np.min(g[[0, -1]][:, self._rotor]))
+        self.offset[self._rotor] = min(ROTOR_RESERVE, max(ends - TOL, 0.0))
+        self._reserved = True
 
     def _point(self, c, T, b, g, dlogT, Q, G=None) -> _Point:
         J = self.J(Q, T)
