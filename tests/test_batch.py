@@ -226,9 +226,10 @@ def _invoke(args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-# 10 µm tool RMS: no feedback controller meets it here (the setpoints are held for 0.1 s at
-# 10 Hz while the tool moves at ~0.5 m/s: mm-level errors from the hold alone). The mission's
-# feedforward `none` is overridden by --feedforward full.
+# 10 µm tool RMS: no feedback controller meets it here (the setpoints are held for 0.05 s at
+# 20 Hz while the tool moves at ~0.5 m/s: mm-level errors from the hold alone). The mission's
+# feedforward `none` is overridden by --feedforward full. (At 10 Hz the optimal mode's 1 s hops
+# miss the default 150 mm tool maximum: the hold alone costs centimetres.)
 TIGHT = "verify:\n  feedforward: none\n  tool_rms_m: 1.0e-5\n"
 
 
@@ -237,7 +238,7 @@ def test_verify_then_plots_with_tracking_and_each_run_owns_its_folder(tmp_path):
     is named on stdout and in JUnit, and the plots get its tracking; every file names the plan.
     A rerun leaves only what it wrote: --no-plots removes the plots, --no-verify verify.json."""
     junitparser = pytest.importorskip("junitparser")
-    text = mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44))
+    text = mission_text("hop a", PLANT, (0.6, 0, 1.44), (0.6, 0.4, 1.44), rate=20)
     (tmp_path / "tight.yaml").write_text(text + TIGHT)
     (tmp_path / "a.yaml").write_text(text)
     out = tmp_path / "out"

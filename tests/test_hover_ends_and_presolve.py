@@ -95,12 +95,13 @@ def test_a_descent_limited_by_free_fall_is_bound_by_the_minimum_total_thrust(dro
     down (p̈_z + g ≤ 0). The segment is named bound by the total thrust at its minimum, with the
     total-thrust margin (≈ 0), not by the tilt (a vertical descent stays level: tilt margin 1).
     That is the presolve's single piece, uniformly dilated; the optimal mode's time law falls
-    faster and then brakes at full thrust: bound by the total thrust's maximum, still level."""
+    faster and then brakes at full thrust: bound by the thrust's maximum (the rotors' and the
+    total's coincide on a level quadrotor: four equal rotors), still level."""
     opt = plan_mission(drop, toppra=False)
     o = opt.segments[0]
     orow = summary_dict(opt)["segments"][0]
-    assert o.T < o.T_presolve and o.binding == "total_thrust"
-    assert orow["binding_detail"] == "max" and 0 <= orow["margins"]["total_thrust"] < 1e-3
+    assert o.T < o.T_presolve and o.binding in ("total_thrust", "rotor_thrust")
+    assert orow["binding_detail"].endswith("max") and 0 <= orow["margins"][o.binding] < 1e-3
     assert orow["margins"]["tilt"] == pytest.approx(1.0, abs=1e-6)
     res = plan_mission(drop, mode="presolve", toppra=False)
     seg = res.segments[0]

@@ -256,7 +256,10 @@ def test_verify_rebuilds_a_tampered_cache_and_reports_the_digest(tmp_path, state
     and verify.json give the FMU's path and digest."""
     from conftest import short_move_mission
 
-    _, mcap = plan_to_mcap(tmp_path, "m", short_move_mission("tamper", 0.0))
+    # the tool maximum allowed 0.3 m: at the optimal mode's speeds (up to ~2 m/s) the delay of
+    # rotor lag and setpoint hold (~80 ms) alone takes the default 0.15 m
+    _, mcap = plan_to_mcap(tmp_path, "m", short_move_mission("tamper", 0.0)
+                           + "verify: {tool_max_m: 0.3, base_max_m: 0.3}\n")
     first = amplan("verify", mcap, "-o", tmp_path / "v.json", cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     fmu = next((tmp_path / "plants" / "build").glob("*.fmu"))

@@ -106,19 +106,21 @@ def test_feedforward_alone_flies_the_plan_open_loop(tmp_path):
     gains = Gains(pos_wn=off, pos_zeta=0.0, pos_ki=off, settle_s=0.0, att_wn=off,
                   att_zeta=0.0, joint_wn=off, joint_zeta=0.0)
     vo = run_verify(path, None, mission=m, feedforward="full", gains=gains)
-    window = 0.3
+    # open loop the attitude error grows as t² and the flights' difference with its square:
+    # the window shrinks as the plan gets faster (0.25 s for the optimal mode's time law)
+    window = 0.25
     ts, base_ol, tool_ol, rec = _open_loop(path, vo.report["plant"], m.rate_hz, window)
     sel = vo.tracking.t <= window
     np.testing.assert_allclose(vo.tracking.t[sel], ts)
     # verify's commands are f = D⁺[F_ff·R e3, τ_ff]: the thrust projected on the actual
-    # attitude, |F|·cos(attitude error) — second order in an error of ≤ 0.02 rad here (2e-4 of
-    # the thrust, ≤ 0.1 mm over 0.3 s): the two flights coincide to well under 1 mm
+    # attitude, |F|·cos(attitude error) — second order in the attitude error (a few hundredths
+    # of a rad over the window): the two flights coincide to under 1 mm
     assert np.abs(vo.tracking.base_error[sel] - base_ol).max() < 1e-3
     assert np.abs(vo.tracking.tool_error[sel] - tool_ol).max() < 1e-3
     # and they follow the plan up to the input delay δ (plan(t − δ) vs plan(t): ≤ δ·|v|) over
-    # the first 0.3 s, before the open-loop drift adds its share
+    # the window, before the open-loop drift adds its share
     speed = np.linalg.norm(np.gradient(rec.tool_position, rec.t, axis=0), axis=1)
-    early = ts <= 0.3
+    early = ts <= window
     bound = _delay(m, rec.rate_hz) * float(speed[: early.sum()].max())
     assert np.linalg.norm(tool_ol[early], axis=1).max() <= bound, bound
     moved = np.linalg.norm(rec.tool_position[early.sum() - 1] - rec.tool_position[0])

@@ -548,11 +548,12 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
         return f"total thrust {f:.3g} N, allowed (0, {sc.ft_max:.3g}] N"
     if name == "corridor" and axis >= 0 and sc.boxes is not None and path is not None:
         s = float(ev.t[mg.sample] / ev.T) if ev.T > 0 else 0.0
-        piece = int(path.piece_of(np.array([s]))[0])
-        b = sc.boxes[min(piece, len(sc.boxes) - 1)]
+        # the box of the sample's piece (one box: that one, for a path of any number of pieces)
+        k = min(int(path.piece_of(np.array([s]))[0]), len(sc.boxes) - 1)
+        b = sc.boxes[k]
         half = max(float(b.hi[axis] - b.lo[axis]) / 2, 1e-9)
         side, _, body = label.partition(" (")
-        return (f"the vehicle's {body.rstrip(')') or 'base'} leaves corridor box {piece + 1} by "
+        return (f"the vehicle's {body.rstrip(')') or 'base'} leaves corridor box {k + 1} by "
                 f"{over * half:.3f} m on {side}")
     return label
 
