@@ -1,19 +1,21 @@
 """`make mutation`: mutation testing of amplan's core modules with mutmut (not part of `make test`).
 
-    .venv/bin/python tests/mutation.py [MODULE ...] [--budget SECONDS] [--children N]
+    .venv/bin/python tests/mutation.py [MODULE ...] [--budget SECONDS] [--children N] [--report]
 
-MODULE is one of the keys of MODULES (default: all). Each module's mutants are run with
-`mutmut run <patterns>` (mutmut forks one process per mutant from a warm pytest session and runs
-only the selected tests of pyproject.toml's [tool.mutmut] that execute the mutated function, up to
-the first failure), then every module's result is read back with `mutmut results --all true` and
-summarized in outputs/mutation/score.json and outputs/mutation/survivors.txt:
+MODULE is one of the keys of MODULES (default: all). Each module is run in its own work directory
+`mutants/<module>/` (links to amplan/, tests/, plants/, tasks/ and a generated pyproject.toml whose
+[tool.mutmut] mutates only that module's file and selects only that module's tests): mutmut forks
+one process per mutant from a warm pytest session and runs, of the module's test selection, only
+the tests that execute the mutated function (mutmut's call map), fastest first, up to the first
+failure. Every module's result is read back with `mutmut results --all true` and summarized in
+outputs/mutation/score.json and outputs/mutation/survivors.txt:
 
     score = killed / (killed + survived)      (timeouts count as killed, mutants no selected
                                                 test executes as survived; not yet run: left out)
 
 --budget stops a module's run after that many seconds (what was not run is reported as not
 checked, and the next `make mutation` goes on from the cache: mutmut keeps every verdict in
-mutants/ until the source or the tests change).
+mutants/<module>/mutants/ until the source or the tests change).
 """
 from __future__ import annotations
 
@@ -24,24 +26,44 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MUTMUT = [sys.executable, "-m", "mutmut"]
+LINKED = ["amplan", "tests", "plants", "tasks"]
 
-# module key → mutant name patterns (mutmut names functions x_<name>, methods xǁClassǁ<name>)
+
+@dataclass(frozen=True)
+class Module:
+    files: tuple[str, ...]        # what mutmut mutates
+    patterns: tuple[str, ...]     # which of its mutants are run (x_<function>, xǁClassǁ<method>)
+    tests: tuple[str, ...]        # the module's test selection (pytest arguments)
+
+
+# Each selection: the tests written against that module, fast enough to be run once per mutant
+# (the planner's end-to-end tests also execute these modules, but cost seconds per mutant).
 MODULES = {
-    "atomic": ["amplan.atomic.*"],
-    "junit": ["amplan.batch.x_junit_xml__mutmut_*", "amplan.batch.x_failure_text__mutmut_*",
-              "amplan.batch.x_write_junit__mutmut_*"],
-    "compare": ["amplan.report.compare.*"],
-    "ros": ["amplan.export.ros.*"],
-    "toppra_bound": ["amplan.plan.toppra_bound.*"],
-    "vehicle_loader": ["amplan.vehicle.loader.*"],
-    "mission_loader": ["amplan.mission.loader.*"],
-    "flatness": ["amplan.dynamics.flatness.*"],
-    "constraints": ["amplan.plan.constraints.*"],
-    "temporal": ["amplan.plan.temporal.*"],
+    "atomic": Module(("amplan/atomic.py",), ("amplan.atomic.*",), ("tests/test_atomic.py",)),
+    "junit": Module(("amplan/batch.py",),
+                    ("amplan.batch.x_junit_xml__mutmut_*", "amplan.batch.x_failure_text__mutmut_*",
+                     "amplan.batch.x_write_junit__mutmut_*"), ("tests/test_junit.py",)),
+    "compare": Module(("amplan/report/compare.py",), ("amplan.report.compare.*",),
+                      ("tests/test_compare.py", "tests/test_compare_rules.py")),
+    "ros": Module(("amplan/export/ros.py",), ("amplan.export.ros.*",),
+                  ("tests/test_export.py", "tests/test_export_px4.py")),
+    "toppra_bound": Module(("amplan/plan/toppra_bound.py",), ("amplan.plan.toppra_bound.*",),
+                           ("tests/test_toppra_bound.py",)),
+    "vehicle_loader": Module(("amplan/vehicle/loader.py",), ("amplan.vehicle.loader.*",),
+                             ("tests/test_vehicle.py", "tests/test_joint_limits.py")),
+    "mission_loader": Module(("amplan/mission/loader.py",), ("amplan.mission.loader.*",),
+                             ("tests/test_mission.py",)),
+    "flatness": Module(("amplan/dynamics/flatness.py",), ("amplan.dynamics.flatness.*",),
+                       ("tests/test_flatness.py",)),
+    "constraints": Module(("amplan/plan/constraints.py",), ("amplan.plan.constraints.*",),
+                          ("tests/test_constraints.py",)),
+    "temporal": Module(("amplan/plan/temporal.py",), ("amplan.plan.temporal.*",),
+                       ("tests/test_temporal.py",)),
 }
 # Detected: a test failed, or the mutant made the test process hang (timeout), crash (segfault)
 # or end by a signal it should have deferred ("suspicious": an unknown exit status; "interrupted":
@@ -52,9 +74,34 @@ KILLED = {"killed", "timeout", "caught by type check", "segfault", "suspicious",
 SURVIVED = {"survived", "no tests"}
 
 
-def results() -> dict[str, str]:
-    """Every mutant's status, from mutmut's cache."""
-    out = subprocess.run(MUTMUT + ["results", "--all", "true"], cwd=ROOT, capture_output=True,
+def workdir(key: str) -> Path:
+    """mutants/<key>/: links to the sources and tests, and the module's own mutmut config."""
+    mod = MODULES[key]
+    wd = ROOT / "mutants" / key
+    wd.mkdir(parents=True, exist_ok=True)
+    for name in LINKED:
+        link = wd / name
+        if not link.is_symlink():
+            link.symlink_to(ROOT / name)
+    pytest_opts = '[tool.pytest.ini_options]\ntestpaths = ["tests"]\naddopts = "-q"\n\n'
+    cfg = {"source_paths": ["amplan"], "only_mutate": list(mod.files),
+           "also_copy": ["plants", "tasks"], "use_git_change_detection": False,
+           "pytest_add_cli_args": ["-p", "no:cacheprovider", "-q", "-x"],
+           "pytest_add_cli_args_test_selection": list(mod.tests)}
+    text = pytest_opts + "[tool.mutmut]\n" + "".join(
+        f"{k} = {json.dumps(v)}\n" for k, v in cfg.items())
+    path = wd / "pyproject.toml"
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+    return wd
+
+
+def results(key: str) -> dict[str, str]:
+    """Every mutant's status, from the module's mutmut cache."""
+    wd = workdir(key)
+    if not (wd / "mutants").exists():
+        return {}
+    out = subprocess.run(MUTMUT + ["results", "--all", "true"], cwd=wd, capture_output=True,
                          text=True, check=True).stdout
     got = {}
     for line in out.splitlines():
@@ -64,18 +111,19 @@ def results() -> dict[str, str]:
     return got
 
 
-def select(statuses: dict[str, str], patterns: list[str]) -> dict[str, str]:
+def select(statuses: dict[str, str], patterns: tuple[str, ...]) -> dict[str, str]:
     return {k: v for k, v in statuses.items() if any(fnmatch.fnmatchcase(k, p) for p in patterns)}
 
 
 def run_module(key: str, budget: float | None, children: int) -> float:
     t0 = time.monotonic()
-    cmd = MUTMUT + ["run", "--max-children", str(children), *MODULES[key]]
-    print(f"== {key}: {' '.join(MODULES[key])}", flush=True)
+    mod = MODULES[key]
+    cmd = MUTMUT + ["run", "--max-children", str(children), *mod.patterns]
+    print(f"== {key}: {' '.join(mod.files)} with {' '.join(mod.tests)}", flush=True)
     log = ROOT / "outputs" / "mutation" / f"{key}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "wb") as f:
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, cwd=workdir(key), stdout=f, stderr=subprocess.STDOUT)
         try:
             proc.wait(timeout=budget)
         except subprocess.TimeoutExpired:
@@ -89,10 +137,9 @@ def run_module(key: str, budget: float | None, children: int) -> float:
 
 
 def summary(keys: list[str], seconds: dict[str, float]) -> dict:
-    statuses = results()
     rows = {}
     for key in keys:
-        mine = select(statuses, MODULES[key])
+        mine = select(results(key), MODULES[key].patterns)
         c = Counter(mine.values())
         killed = sum(c[s] for s in KILLED)
         survived = sum(c[s] for s in SURVIVED)
@@ -107,6 +154,21 @@ def summary(keys: list[str], seconds: dict[str, float]) -> dict:
             "score": round(k / (k + s), 4) if k + s else None}
 
 
+def report(res: dict) -> list[str]:
+    """Print the table; the survivors' lines for survivors.txt."""
+    lines = []
+    print(f"{'module':16s} {'mutants':>8s} {'killed':>7s} {'survived':>9s} {'unchecked':>10s} "
+          f"{'score':>7s} {'s':>7s}")
+    for key, r in res["modules"].items():
+        score = f"{100 * r['score']:.1f}%" if r["score"] is not None else "-"
+        print(f"{key:16s} {r['mutants']:8d} {r['killed']:7d} {r['survived']:9d} "
+              f"{r['not_checked']:10d} {score:>7s} {r['seconds']:7.0f}")
+        lines += [f"{key}: {name}" for name in r["survivors"]]
+    total = f"{100 * res['score']:.1f}%" if res["score"] is not None else "-"
+    print(f"{'all':16s} {'':8s} {res['killed']:7d} {res['survived']:9d} {'':10s} {total:>7s}")
+    return lines
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("modules", nargs="*", metavar="MODULE", help=", ".join(MODULES))
@@ -119,22 +181,12 @@ def main() -> int:
         ap.error(f"unknown module {unknown[0]!r}: expected one of {', '.join(MODULES)}")
     keys = a.modules or list(MODULES)
     seconds = {} if a.report else {k: run_module(k, a.budget, a.children) for k in keys}
-    res = summary(keys, seconds)
+    res = summary([k for k in MODULES if (ROOT / "mutants" / k / "mutants").exists()], seconds)
     out = ROOT / "outputs" / "mutation"
     out.mkdir(parents=True, exist_ok=True)
     (out / "score.json").write_text(json.dumps(res, indent=2) + "\n")
-    lines = []
-    print(f"{'module':16s} {'mutants':>8s} {'killed':>7s} {'survived':>9s} {'unchecked':>10s} "
-          f"{'score':>7s} {'s':>7s}")
-    for key, r in res["modules"].items():
-        score = f"{100 * r['score']:.1f}%" if r["score"] is not None else "-"
-        print(f"{key:16s} {r['mutants']:8d} {r['killed']:7d} {r['survived']:9d} "
-              f"{r['not_checked']:10d} {score:>7s} {r['seconds']:7.0f}")
-        lines += [f"{key}: {name}" for name in r["survivors"]]
-    total = f"{100 * res['score']:.1f}%" if res["score"] is not None else "-"
-    print(f"{'all':16s} {'':8s} {res['killed']:7d} {res['survived']:9d} {'':10s} {total:>7s}")
-    (out / "survivors.txt").write_text("\n".join(lines) + "\n")
-    print(f"survivors: {out / 'survivors.txt'} (mutmut show NAME prints one)")
+    (out / "survivors.txt").write_text("\n".join(report(res)) + "\n")
+    print(f"survivors: {out / 'survivors.txt'} (in mutants/<module>/: mutmut show NAME)")
     return 0
 
 

@@ -6,22 +6,26 @@ finite differences, and Pinocchio's forward dynamics (ABA) on the computed input
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
 from amplan.errors import SingularityError
-from amplan.dynamics.flatness import (FlatJets, flat_map, hover_inputs, hover_jets, inputs,
-                                      kinematics, pin_state)
+from amplan.dynamics.flatness import (FlatJets, flat_map, hover_inputs, hover_jets,
+                                      hover_summary, inputs, kinematics, pin_state)
 from amplan.vehicle import VehicleModel
+from amplan.vehicle.model import ArmJets
 from amplan.vehicle.loader import parse_vehicle
 from amplan.rotations import rotation_to_quat, rotation_to_rpy, rpy_matrix
 from amplan.yamlio import parse_yaml
 
-from conftest import G, PLANTS, com_offset, fk, model, poly_jets, random_poly
+from conftest import G, PLANTS, ROOT, com_offset, fk, model, poly_jets, random_poly
 
 E3 = np.array([0.0, 0.0, 1.0])
+PLANTS_DIR = ROOT / "plants"
 
 
 def Rx(a):
@@ -468,3 +472,143 @@ def test_rotation_conversions_on_all_quaternion_branches():
     np.testing.assert_allclose(R, np.array([Rz(c) @ Ry(b) @ Rx(a) for a, b, c in rpy]), atol=1e-15)
     np.testing.assert_allclose(rotation_to_rpy(R), rpy, atol=1e-12)
     np.testing.assert_allclose(Rotation.from_euler("ZYX", rpy[:, ::-1]).as_matrix(), R, atol=1e-14)
+
+
+# ------------------------------------------------------------------ contracts the mutants found
+@pytest.mark.parametrize("name", ["am4dof_camera", "hex_2dof_camera"])
+def test_hover_inputs_are_the_static_balance_at_any_yaw(name):
+    """hover_inputs (one Pinocchio RNEA at rest) against the statics by hand: f_t = m_t g along
+    z_b, no lateral force, τ_b = m_t g c × e3, joints carry the fixed-base gravity torques; and a
+    yaw about the gravity axis changes none of these body-frame values."""
+    vm = model(name)
+    d = vm.desc
+    m_t = d.base.mass + sum(j.link.mass for j in d.joints)
+    arm = fixed_base_arm(d)
+    data = arm.createData()
+    eta = 0.5 * (vm.eta_lower + vm.eta_upper) + 0.3 * (vm.eta_upper - vm.eta_lower)
+    for psi in (0.0, 0.7, -2.5):
+        inp = hover_inputs(vm, eta, psi)
+        assert inp.f_t.shape == (1,) and inp.f_t[0] == pytest.approx(m_t * G, rel=1e-13)
+        assert inp.lateral_residual[0] < 1e-14 and inp.thrust_residual[0] < 1e-14
+        np.testing.assert_allclose(inp.tau_b[0], m_t * G * np.cross(com_offset(d, eta), E3),
+                                   atol=1e-12)
+        np.testing.assert_allclose(inp.tau_eta[0], pin.computeGeneralizedGravity(arm, data, eta),
+                                   atol=1e-12)
+    assert hover_jets(vm, np.zeros(3), 0.3, eta).t.shape == (1,)
+
+
+def test_hover_summary_clips_the_joints_into_their_limits():
+    """`amplan vehicle`'s numbers: with limits that exclude 0, η0 = the nearest limit, and the
+    hover values are the statics at η0 (weight m_t g; τ_b = m_t g c(η0) × e3 by hand)."""
+    text = (PLANTS_DIR / "am3dof_gripper.yaml").read_text()
+    text = text.replace("lower: -0.5, upper: 2.0", "lower: 0.3, upper: 2.0", 1)
+    text = text.replace("lower: -2.2, upper: 2.2", "lower: -2.2, upper: -0.4", 1)
+    vm = vm_from_text(text)
+    d = vm.desc
+    eta0 = np.array([0.3, -0.4] + [0.0] * (vm.k - 2))
+    m_t = d.base.mass + sum(j.link.mass for j in d.joints)
+    s = hover_summary(vm)
+    assert s["name"] == d.name and s["eta"] == pytest.approx(eta0.tolist(), abs=0)
+    assert s["mass_kg"] == pytest.approx(m_t, rel=1e-14)
+    assert s["hover_thrust_N"] == pytest.approx(m_t * G, rel=1e-13)
+    c = com_offset(d, eta0)
+    np.testing.assert_allclose(s["com_offset_m"], c, atol=1e-15)
+    np.testing.assert_allclose(s["body_torque_Nm"], m_t * G * np.cross(c, E3), atol=1e-12)
+    assert len(s["rotor_thrust_N"]) == len(d.rotors)
+    np.testing.assert_allclose(vm.allocation @ np.array(s["rotor_thrust_N"]),
+                               np.r_[m_t * G, s["body_torque_Nm"]], atol=1e-12)
+    arm = fixed_base_arm(d)
+    grav = pin.computeGeneralizedGravity(arm, arm.createData(), eta0)
+    assert list(s["joint_torque_Nm"]) == list(d.joint_names)
+    np.testing.assert_allclose(list(s["joint_torque_Nm"].values()), grav, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["am3dof_gripper", "hex_2dof_camera"])
+def test_pinocchio_backend_is_rnea_of_the_state(name):
+    """backend="pinocchio" (the oracle the planner's vdyn RNEA is built against): per-sample
+    Pinocchio RNEA of (q, v, a) written here from the state; and the residuals are those of the
+    base force it returns."""
+    vm = model(name)
+    data = vm.model.createData()
+    kin = kinematics(vm, trajectory_samples(vm, 11, N=7))
+    inp = inputs(vm, kin, backend="pinocchio")
+    ref = inputs(vm, kin)
+    for n in range(7):
+        tau = pin.rnea(vm.model, data, *my_pin_state(kin, n))
+        np.testing.assert_allclose(inp.tau_b[n], tau[3:6], atol=1e-10)
+        np.testing.assert_allclose(inp.tau_eta[n], tau[6:], atol=1e-10)
+        f = kin.f_t[n]
+        assert inp.lateral_residual[n] == pytest.approx(np.hypot(tau[0], tau[1]) / f, abs=1e-15)
+        assert inp.thrust_residual[n] == pytest.approx(abs(tau[2] - f) / f, abs=1e-15)
+    np.testing.assert_allclose(inp.rotor_thrust, ref.rotor_thrust, atol=1e-9)
+    with pytest.raises(ValueError, match="'pinochio'.*vdyn"):
+        inputs(vm, kin, backend="pinochio")
+
+
+@pytest.mark.parametrize("backend", ["vdyn", "pinocchio"])
+def test_residuals_measure_an_acceleration_the_thrust_cannot_give(backend):
+    """Shift the whole vehicle's acceleration by δ (arm motion unchanged): the base must then
+    push m_t δ more. Across z_b the thrust cannot, so the lateral residual is m_t |δ⊥| / f_t;
+    along z_b the mismatch with the flat f_t is m_t |δ·z_b| / f_t (Newton for the whole body)."""
+    vm = model("am4dof_camera")
+    kin = kinematics(vm, trajectory_samples(vm, 12, N=6))
+    zb = kin.R[:, :, 2]
+    xb = kin.R[:, :, 0]
+    delta = 0.3 * xb + 0.2 * zb   # m/s², in E
+    inp = inputs(vm, dataclasses.replace(kin, a=kin.a + delta), backend=backend)
+    np.testing.assert_allclose(inp.lateral_residual, vm.m_t * 0.3 / kin.f_t, rtol=1e-9)
+    np.testing.assert_allclose(inp.thrust_residual, vm.m_t * 0.2 / kin.f_t, rtol=1e-9)
+
+
+def test_a_given_arm_is_the_one_used():
+    """kinematics/flat_map with `arm` (precomputed c(η), ċ, c̈, without a chain state): the base
+    sits at p_ec − R c of the given arm (here c of another joint vector, from the independent
+    forward kinematics), and the inverse dynamics without a cached chain equal the cached ones."""
+    vm = model("am3dof_gripper")
+    jets = trajectory_samples(vm, 13, N=5)
+    own = flat_map(vm, jets)
+    arm = ArmJets(own.kin.arm.c, own.kin.arm.dc, own.kin.arm.ddc, None)
+    given = flat_map(vm, jets, arm)
+    for x, y in ((given.kin.p, own.kin.p), (given.kin.a, own.kin.a),
+                 (given.inp.tau_b, own.inp.tau_b), (given.inp.tau_eta, own.inp.tau_eta)):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    other = 0.5 * (vm.eta_lower + vm.eta_upper) + 0.2
+    c = np.tile(com_offset(vm.desc, other), (5, 1))
+    zero = np.zeros_like(c)
+    kin = kinematics(vm, jets, ArmJets(c, zero, zero, None))
+    np.testing.assert_allclose(kin.p, jets.s0[:, :3] - np.einsum("nij,nj->ni", kin.R, c),
+                               atol=1e-14)
+    st = flat_map(vm, jets, ArmJets(c, zero, zero, None))
+    np.testing.assert_allclose(st.kin.p, kin.p, atol=0)
+
+
+def test_non_finite_jets_name_the_first_bad_sample():
+    vm = model("am4dof_camera")
+    jets = trajectory_samples(vm, 9, N=6)
+    s4 = jets.s4.copy()
+    s4[3, 5] = np.nan        # the joint snap of sample 3 only
+    s4[4, 0] = np.inf
+    bad = FlatJets(np.arange(6) * 0.25, jets.s0, jets.s1, jets.s2, jets.s3, s4)
+    with pytest.raises(SingularityError) as ei:
+        kinematics(vm, bad)
+    assert ei.value.t == 0.75
+    assert str(ei.value) == ("flatness map singular at t = 0.7500 s: non-finite flat outputs "
+                             "(NaN or inf in σ-jets)")
+
+
+def test_free_fall_message_and_tolerance():
+    """Free fall is p̈_z + g ≤ FREE_FALL_TOL·g (1e-6 g, ~1e-5 m/s²): half of it is refused with
+    the value in the message, twice of it is still planned (steep, not singular)."""
+    vm = model("quad_boom")
+    j = hover_jets(vm, np.zeros(3), 0.0, np.zeros(0))
+    s2 = j.s2.copy()
+    s2[0, 0] = 1.0
+    s2[0, 2] = -G + 0.5e-6 * G
+    with pytest.raises(SingularityError) as ei:
+        kinematics(vm, FlatJets(j.t, j.s0, j.s1, s2, j.s3, j.s4))
+    az = s2[0, 2] + G
+    assert str(ei.value) == ("flatness map singular at t = 0.0000 s: free fall / tilt ≥ π/2 "
+                             f"(p̈_z + g = {az:.4g} m/s² ≤ 0: the thrust cannot point up)")
+    s2[0, 2] = -G + 2e-6 * G
+    kin = kinematics(vm, FlatJets(j.t, j.s0, j.s1, s2, j.s3, j.s4))
+    assert np.isfinite(kin.R).all() and kin.tilt[0] == pytest.approx(np.pi / 2, abs=1e-4)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -401,7 +402,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c[2]}:{c[1].strip()[:30]}" for c in CASES])
+@pytest.mark.parametrize("case", CASES, ids=[f"{i:02d}-" + re.sub(r"\W+", "_", c[2]) for i, c in enumerate(CASES)])
 def test_invalid_field(root, case):
     old, new, field, expect = case[:4]
     text = edit(BASE, old, new)
