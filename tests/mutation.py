@@ -115,24 +115,41 @@ def select(statuses: dict[str, str], patterns: tuple[str, ...]) -> dict[str, str
     return {k: v for k, v in statuses.items() if any(fnmatch.fnmatchcase(k, p) for p in patterns)}
 
 
+def _mutmut_run(key: str, names: list[str], children: int, log, budget: float | None) -> bool:
+    """One `mutmut run` in the module's work directory; False when the budget ran out."""
+    cmd = MUTMUT + ["run", "--max-children", str(children), *names]
+    proc = subprocess.Popen(cmd, cwd=workdir(key), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        proc.wait(timeout=budget)
+    except subprocess.TimeoutExpired:
+        proc.terminate()
+        proc.wait()
+        return False
+    if proc.returncode:   # e.g. the selected tests fail without mutants: nothing to run
+        raise SystemExit(f"mutmut exited with {proc.returncode}: see {log.name}")
+    return True
+
+
 def run_module(key: str, budget: float | None, children: int) -> float:
+    """The mutants not yet run (mutmut without names: its cache is kept), then the survivors
+    again (tests written since may kill them). A module with name patterns (the JUnit
+    functions of batch.py) is run whole by its patterns."""
     t0 = time.monotonic()
     mod = MODULES[key]
-    cmd = MUTMUT + ["run", "--max-children", str(children), *mod.patterns]
     print(f"== {key}: {' '.join(mod.files)} with {' '.join(mod.tests)}", flush=True)
-    log = ROOT / "outputs" / "mutation" / f"{key}.log"
-    log.parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "wb") as f:
-        proc = subprocess.Popen(cmd, cwd=workdir(key), stdout=f, stderr=subprocess.STDOUT)
-        try:
-            proc.wait(timeout=budget)
-        except subprocess.TimeoutExpired:
-            proc.terminate()
-            proc.wait()
-            print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
-        else:
-            if proc.returncode:   # e.g. the selected tests fail without mutants: nothing to run
-                raise SystemExit(f"mutmut exited with {proc.returncode}: see {log}")
+    path = ROOT / "outputs" / "mutation" / f"{key}.log"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    whole = all(p.endswith(".*") for p in mod.patterns)
+    with open(path, "wb") as log:
+        done = _mutmut_run(key, [] if whole else list(mod.patterns), children, log, budget)
+        if done and whole:
+            left = None if budget is None else budget - (time.monotonic() - t0)
+            again = sorted(k for k, v in select(results(key), mod.patterns).items()
+                           if v in SURVIVED)
+            if again and (left is None or left > 0):
+                done = _mutmut_run(key, again, children, log, left)
+    if not done:
+        print(f"   budget of {budget:.0f} s reached: the rest stays unchecked", flush=True)
     return time.monotonic() - t0
 
 

@@ -1,0 +1,333 @@
+"""The temporal stage (amplan.plan.temporal) against closed forms and an independent check.
+
+Paths are rest-to-rest straight moves h(u)·L with h the degree-7 Bernstein step (control points
+0, 0, 0, 0, 1, 1, 1, 1: hover at both ends), whose derivatives are written here:
+    h'(u) = 7·B₃⁶(u)        (peak 7·20/64 = 2.1875 at u = ½)
+    h''(u) = 420·u²(1 − u)²(1 − 2u)
+On a vehicle without arm and with its CoM at the base origin, the base moves as σ, the attitude is
+the thrust direction's (pitch = atan(ẍ/g) on a level move along x), so
+- base velocity binds at T = L·max h'/v_max,
+- tilt binds at T = √(L·max|h''|/(g·tan θ_max)),
+and every boundary the searches return is checked on the 1 ms grid with SegmentConstraints alone
+(T feasible on the dense samples, T − 1 ms not): the search's own caches are not the oracle.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from amplan.errors import InfeasibleError
+from amplan.mission.types import Limits
+from amplan.plan import temporal as tp
+from amplan.plan.constraints import Evaluation, Margin, SegmentConstraints, control_samples
+from amplan.plan.lemma2 import presolve_thrust
+from amplan.plan.poly import PiecewisePath
+from amplan.vehicle import VehicleModel
+from amplan.vehicle.loader import parse_vehicle
+from amplan.yamlio import parse_yaml
+
+from conftest import G, ROOT, com_offset, model
+
+STEP = np.array([0.0, 0, 0, 0, 1, 1, 1, 1])
+RATE = 25.0
+MS = 1e-3
+
+
+def quad(com=(0.0, 0.0, 0.0)) -> VehicleModel:
+    text = f"""
+name: sym4
+base: {{mass: 1.9, com: {list(com)}, inertia: [0.02, 0.02, 0.035]}}
+rotors: {{layout: x, count: 4, arm_length: 0.22, max_thrust: 12.0, moment_ratio: 0.015}}
+tool: {{parent: base, origin: {{xyz: [0.1, 0, 0]}}}}
+d_am: [0.4, 0.4, 0.2]
+"""
+    return VehicleModel(parse_vehicle(parse_yaml(text, "sym4.yaml")))
+
+
+def move(delta, n_out=4, start=(0.0, 0.0, 1.5, 0.0)) -> PiecewisePath:
+    """One piece: σ = start + h(u)·delta (delta over all n_out flat outputs)."""
+    start = np.r_[start, np.zeros(n_out - len(start))]
+    ctrl = start + STEP[:, None] * np.asarray(delta, float)[None, :]
+    return PiecewisePath(ctrl[None], np.array([0.0, 1.0]))
+
+
+def h1(u):
+    return 7 * 20 * u ** 3 * (1 - u) ** 3
+
+
+def h2(u):
+    return 420 * u ** 2 * (1 - u) ** 2 * (1 - 2 * u)
+
+
+def limits(v=0.5, tilt=0.8, rate=6.0) -> Limits:
+    return Limits(corridor=None, base_velocity=np.full(3, v), body_rate=np.full(3, rate),
+                  tilt=tilt)
+
+
+def boundary_by_evaluation(sc, path, T):
+    """T on the 1 ms grid is a boundary: feasible on the 10× dense samples, T − 1 ms not."""
+    ok = sc.evaluate(path, T, control_samples(T, RATE, tp.DENSE)).feasible
+    below = T - MS
+    s_b = np.union1d(control_samples(below, RATE, tp.DENSE),
+                     np.linspace(0, 1, tp.MIN_DENSE_SAMPLES))
+    ev_b = sc.evaluate(path, below, s_b)
+    return ok, ev_b
+
+
+def test_velocity_bound_move_ends_at_the_closed_form():
+    vm = quad()
+    L, v = 2.0, 0.5
+    path = move([L, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(v=v), None)
+    T_star = L * 2.1875 / v                                   # 8.75 s
+    res = tp.solve(vm, sc, path, RATE, "optimal", "w1")
+    assert abs(res.T - T_star) <= MS + 1e-9
+    assert round(res.T / MS) == math.ceil(T_star / MS - 1e-6)
+    ok, below = boundary_by_evaluation(sc, path, res.T)
+    assert ok and not below.feasible and below.binding == "base_velocity"
+    assert res.binding == "base_velocity"
+    assert res.T_presolve >= res.T - 1e-12 and res.T_lower == 0.0
+    assert res.evaluation.feasible and res.iterations > 0
+    assert res.evaluation.t.max() == pytest.approx(res.T, abs=1e-12)
+    # the velocity-limit estimate is the same closed form on the unit grid (peak at u = ½)
+    assert tp.rate_estimate(vm, sc, path) == pytest.approx(T_star, rel=1e-12)
+    pre = tp.solve(vm, sc, path, RATE, "presolve", "w1")
+    assert pre.T == pytest.approx(res.T_presolve, abs=1e-12)
+    assert pre.T >= res.T and sc.evaluate(path, pre.T,
+                                          control_samples(pre.T, RATE, tp.DENSE)).feasible
+
+
+def test_tilt_bound_short_move_ends_at_the_closed_form():
+    """A short move (< 40 control periods: searched on the dense samples directly)."""
+    vm = quad()
+    L, tilt = 0.1, 0.05
+    path = move([L, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(v=5.0, tilt=tilt), None)
+    u = np.linspace(0, 1, 200001)
+    T_star = math.sqrt(L * np.abs(h2(u)).max() / (G * math.tan(tilt)))
+    res = tp.solve(vm, sc, path, RATE, "optimal", "w1")
+    assert T_star * RATE < tp.REFINE_MIN_PERIODS
+    assert abs(res.T - T_star) <= MS + 1e-6
+    ok, below = boundary_by_evaluation(sc, path, res.T)
+    assert ok and not below.feasible and res.binding == "tilt"
+    # eq. (18) on the 201-point unit grid: |ẍ|/T² ≤ g tan θ (thrust not binding here)
+    grid = np.linspace(0, 1, 201)
+    assert tp.presolve_bound(vm, sc, path) == pytest.approx(
+        math.sqrt(L * np.abs(h2(grid)).max() / (G * math.tan(tilt))), rel=1e-12)
+
+
+def test_presolve_bound_thrust_roots_of_a_vertical_move():
+    """Up and down moves: Lemma 2's interval [F_lo, F_hi] (per unit mass) bounds g + z̈:
+    up, g + L·h''/T² ≤ F_hi/m gives 1/T² ≤ (F_hi/m − g)/(L·max h''); down, g − L·|h''|/T² ≥
+    F_lo/m gives 1/T² ≤ (g − F_lo/m)/(L·max|h''|), and the tilt cone (a_z < 0 tilts it)
+    1/T² ≤ g/(L·max|h''|) — the smallest is the bound."""
+    vm = quad()
+    lo, hi = presolve_thrust(vm).interval
+    grid = np.linspace(0, 1, 201)
+    a = np.abs(h2(grid)).max()                      # h'' is odd about ½: same peak both ways
+    for L in (1.5, -1.5, 8.0):
+        path = move([0, 0, L, 0])
+        sc = SegmentConstraints(vm, limits(tilt=0.3), None)
+        x_up = (hi / vm.m_t - G) / (abs(L) * a)
+        x_down = (G - max(lo, 0.0) / vm.m_t) / (abs(L) * a)
+        x_tilt = G / (abs(L) * a)
+        want = 1 / math.sqrt(min(x_up, x_down, x_tilt))
+        assert tp.presolve_bound(vm, sc, path) == pytest.approx(want, rel=1e-9), L
+
+
+def asymmetric_gripper() -> VehicleModel:
+    text = (ROOT / "plants" / "am3dof_gripper.yaml").read_text()
+    text = text.replace("velocity: 5.5, effort: 6.0}", "velocity: [-0.4, 0.9], effort: 6.0}", 1)
+    return VehicleModel(parse_vehicle(parse_yaml(text, "asym.yaml")))
+
+
+def test_joint_velocity_lower_bound_each_way_by_its_own_limit():
+    """η̇ = η'/T within [−0.4, 0.9] rad/s: T ≥ max η'/0.9 up, max |η'|/0.4 down."""
+    vm = asymmetric_gripper()
+    sc = SegmentConstraints(vm, limits(), None)
+    for d, lim in ((1.0, 0.9), (-0.4, 0.4)):
+        delta = np.zeros(4 + vm.k)
+        delta[4] = d
+        path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.0, 0.5))
+        want = abs(d) * 2.1875 / lim
+        assert tp.lower_bound(vm, sc, path) == pytest.approx(want, rel=1e-12)
+        assert tp.rate_estimate(vm, sc, path) >= want - 1e-12
+    assert tp.lower_bound(quad(), SegmentConstraints(quad(), limits(), None),
+                          move([1, 0, 0, 0])) == 0.0
+
+
+def test_rate_estimate_of_a_yawing_offset_com():
+    """Hover attitude: p_eb = p_ec − Rz(ψ) c(η), so ṗ_eb = (σ_p' − d/ds[Rz(ψ) c])/T; the yaw
+    rate ψ'/T against ω_z,max. Written here with c from the forward kinematics of conftest
+    and its s-derivative by central differences."""
+    vm = model("am4dof_camera")
+    sc = SegmentConstraints(vm, limits(v=0.4, rate=0.7), None)
+    delta = np.r_[0.3, -0.2, 0.1, 1.2, 0.3, -0.5, 0.2, 0.4][:4 + vm.k]
+    path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.2, 0.1, 0.3, -0.2, 0.0))
+    grid = np.linspace(0, 1, 201)
+    d0, d1 = path.eval(grid, 0), path.eval(grid, 1)
+    hs = 1e-6
+
+    def rc(s):
+        x = path.eval(np.array([s]), 0)[0]
+        c = com_offset(vm.desc, x[4:])
+        ps = x[3]
+        return np.array([[math.cos(ps), -math.sin(ps), 0], [math.sin(ps), math.cos(ps), 0],
+                         [0, 0, 1]]) @ c
+
+    drc = np.array([(rc(min(s + hs, 1.0)) - rc(max(s - hs, 0.0))) /
+                    (min(s + hs, 1.0) - max(s - hs, 0.0)) for s in grid])
+    v = d1[:, :3] - drc
+    want = max(np.max(np.abs(v) / 0.4), np.max(np.abs(d1[:, 3])) / 0.7,
+               tp.lower_bound(vm, sc, path))
+    assert tp.rate_estimate(vm, sc, path) == pytest.approx(want, rel=1e-6)
+    assert d0.shape == (201, 4 + vm.k)
+
+
+@pytest.mark.parametrize("T_guess", [5.0, 8.0, 12.0])
+def test_certify_finds_the_same_boundary_from_any_guess(T_guess):
+    vm = quad()
+    path = move([2.0, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(v=0.5), None)
+    res = tp.certify(sc, path, RATE, T_guess, T_cap=20.0)
+    assert res.T == pytest.approx(8.75, abs=MS + 1e-9)
+    assert res.binding == "base_velocity" and res.T_presolve == 20.0 and res.T_lower == 0.0
+    ok, below = boundary_by_evaluation(sc, path, res.T)
+    assert ok and not below.feasible
+    # a longer duration the objective prefers is taken; a cap below the boundary: None
+    slow = tp.certify(sc, path, RATE, T_guess, T_cap=20.0, T_objective=11.2504)
+    assert slow.T == pytest.approx(11.251, abs=1e-9)
+    assert tp.certify(sc, path, RATE, T_guess, T_cap=8.0) is None
+
+
+def test_a_joint_beyond_its_limit_is_infeasible_at_any_duration():
+    """The path ends 0.1 rad beyond the shoulder's upper limit (at rest: slowing down cannot
+    help): infeasible, naming the waypoint, the joint and 0.1 rad."""
+    vm = asymmetric_gripper()
+    sc = SegmentConstraints(vm, limits(), None)
+    delta = np.zeros(4 + vm.k)
+    delta[4] = vm.eta_upper[0] + 0.1 - 0.5
+    path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.0, 0.5))
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, path, RATE, "optimal", "reach")
+    e = ei.value
+    assert e.waypoint == "reach" and e.constraint == "joint_position"
+    assert "joint 'shoulder_pitch' goes 0.1 rad beyond its upper limit" in e.detail
+    assert f"at T = {tp.T_MAX:.0f} s" in e.detail and "the path leaves the joint limits" in e.detail
+
+
+def test_violation_texts_in_physical_units():
+    """value = limit·(1 − margin) for rate and input limits; the normalized margin −0.25 is a
+    quarter of the limit beyond it."""
+    vm = asymmetric_gripper()
+    lim = limits(v=0.5, tilt=0.2, rate=2.0)
+    sc = SegmentConstraints(vm, lim, None)
+    ev = Evaluation(4.0, np.linspace(0, 4.0, 5), {}, None)
+
+    def text(name, label, value=-0.25):
+        return tp._violation(sc, None, ev, name, Margin(value, 2, label))
+
+    tmax = vm.desc.body_torque_max
+    assert text("joint_torque", "elbow_pitch") == \
+        "joint 'elbow_pitch' needs 7.5 N·m, limit 6 N·m"
+    assert text("joint_velocity", "elbow_pitch") == \
+        "joint 'elbow_pitch' needs 6.88 rad/s, limit 5.5 rad/s"
+    assert text("joint_velocity", "shoulder_pitch") == \
+        ("joint 'shoulder_pitch' goes 0.25 of a limit beyond its velocity limits "
+         "[-0.4, 0.9] rad/s")
+    assert text("joint_torque", "gripper_finger") == \
+        "joint 'gripper_finger' needs 10 N, limit 8 N"
+    assert text("joint_velocity", "gripper_finger") == \
+        "joint 'gripper_finger' needs 0.125 m/s, limit 0.1 m/s"
+    half = (vm.eta_upper[3] - vm.eta_lower[3]) / 2          # 0.02 m
+    assert text("joint_position", "gripper_finger lower") == \
+        f"joint 'gripper_finger' goes {0.25 * half:.3g} m beyond its lower limit"
+    assert text("joint_position", "nonexistent upper") == "nonexistent upper"
+    assert text("body_torque", "z") == \
+        f"the base needs {tmax[2] * 1.25:.3g} N·m about z_b, limit {tmax[2]:.3g} N·m"
+    assert text("body_rate", "y") == "body rate about y_b 2.5 rad/s, limit 2 rad/s"
+    assert text("base_velocity", "x") == "x velocity 0.625 m/s, limit 0.5 m/s"
+    assert text("tilt", "pitch") == "pitch 0.25 rad, limit 0.2 rad"
+    ft = vm.f_max.sum()                                        # 72 N
+    assert text("total_thrust", "max") == f"total thrust 90 N, allowed (0, {ft:.3g}] N"
+    # the min side's margin is f_t/Σf_max itself: −0.25 is a thrust of −18 N (pulling down)
+    assert text("total_thrust", "min") == f"total thrust -18 N, allowed (0, {ft:.3g}] N"
+    assert text("rotor_thrust", "rotor 2 max") == "rotor 2 needs 22.5 N, allowed [0, 18] N"
+    assert text("tilt", "pitch", -np.inf) == "pitch"
+    assert text("corridor", "x upper (base)") == "x upper (base)"     # no boxes
+
+
+def test_infeasible_message_names_sample_time_and_hint():
+    vm = asymmetric_gripper()
+    sc = SegmentConstraints(vm, limits(), None)
+    ev = Evaluation(600.0, np.linspace(0, 600.0, 7),
+                    {"tilt": Margin(0.3, 0, "roll"),
+                     "joint_torque": Margin(-0.5, 4, "elbow_pitch")}, None)
+    e = tp._infeasible("grasp", ev, sc, None, "the slowest considered: at least 600 s")
+    assert e.waypoint == "grasp" and e.constraint == "joint_torque"
+    assert e.detail == ("violated even at T = 600 s (the slowest considered: at least 600 s): "
+                        "joint 'elbow_pitch' needs 9 N·m, limit 6 N·m (elbow_pitch margin -0.5) "
+                        "at t = 400.00 s (s = 0.667 of the segment): " + tp._HINTS["joint_torque"])
+    e = tp._infeasible("grasp", ev, None, None, "the slowest considered: 100000 samples at 25 Hz")
+    assert e.detail.startswith("violated even at T = 600 s (the slowest considered: 100000 "
+                               "samples at 25 Hz): (elbow_pitch margin -0.5) at t = 400.00 s")
+    assert e.detail.endswith("split the move with intermediate waypoints, or lower rate_hz, "
+                             "to fly it slower")
+    odd = Evaluation(600.0, np.linspace(0, 600.0, 7), {"base_velocity": Margin(-0.1, 6, "x")},
+                     None)
+    assert tp._infeasible("w", odd).detail.endswith("slowing down does not help")
+
+
+def test_slowest_duration_three_regimes():
+    assert tp.slowest_duration(100.0, 25.0) == (600.0, "the slowest considered: at least 600 s")
+    T, why = tp.slowest_duration(500.0, 25.0)         # 4 × 500 s, within 100 000 samples
+    assert T == 2000.0 and why == ("the slowest considered: 4 × the velocity-limit estimate "
+                                   "500 s")
+    T, why = tp.slowest_duration(2000.0, 25.0)        # 8000 s > 100 000 / 25 Hz = 4000 s
+    assert T == 4000.0 and why == "the slowest considered: 100000 samples at 25 Hz"
+    T, why = tp.slowest_duration(5000.0, 500.0)       # the budget is 200 s < 600 s
+    assert T == 600.0 and why.endswith("100000 samples at 500 Hz")
+
+
+def test_refine_intervals_flag_where_a_margin_can_dip():
+    """A margin μ(s) = (s − 0.43)² + 0.3 sampled at 0, 0.1, … 1: its minimum between the
+    samples 0.4 and 0.5 is below both, so that period is looked inside (and its neighbours,
+    the second differences being taken there too); a constant margin nowhere; one within
+    REFINE_ABS of 0 with curvature everywhere; anything non-finite or short: all."""
+    s = np.linspace(0, 1, 11)
+    mu = (s - 0.43) ** 2 + 0.3
+    flags = tp.refine_intervals({"tilt": mu}, 11)
+    assert flags.shape == (10,) and flags[4]
+    assert not flags[0] and not flags[9]
+    assert not tp.refine_intervals({"tilt": np.full(11, 0.5)}, 11).any()
+    near = (s - 0.43) ** 2 * 1e-4 + 0.5e-3
+    assert tp.refine_intervals({"tilt": near}, 11).all()
+    flat_zero = np.zeros(11)
+    assert not tp.refine_intervals({"joint_position": flat_zero}, 11).any()
+    assert tp.refine_intervals({"tilt": np.r_[mu[:-1], np.inf]}, 11).all()
+    assert tp.refine_intervals({"tilt": mu[:5]}, 11).all()
+    assert tp.refine_intervals({}, 11).all() and tp.refine_intervals({"tilt": mu[:2]}, 2).all()
+    assert tp.refine_intervals({"tilt": mu}, 1).shape == (0,)
+    # a second, monotone margin adds nothing; the worst of the two decides per period
+    both = tp.refine_intervals({"tilt": mu, "body_rate": 1.0 + s}, 11)
+    np.testing.assert_array_equal(both, flags)
+
+
+def test_inside_and_merge():
+    s_c = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    s_all = np.linspace(0, 1, 21)
+    got = tp._inside(s_all, s_c, np.array([False, True, False, True]))
+    np.testing.assert_allclose(got, [0.3, 0.35, 0.4, 0.45, 0.8, 0.85, 0.9, 0.95])
+    a = Evaluation(2.0, np.array([0.0, 1.0]), {"tilt": Margin(0.2, 1, "roll"),
+                                                "body_rate": Margin(0.5, 0, "x")}, None)
+    b = Evaluation(2.0, np.array([0.5, 1.5, 2.0]), {"tilt": Margin(0.1, 2, "pitch"),
+                                                     "body_rate": Margin(0.6, 0, "y"),
+                                                     "joint_position": Margin(0.9, 1, "j")},
+                   None)
+    m = tp._merge(a, b)
+    np.testing.assert_array_equal(m.t, [0.0, 1.0, 0.5, 1.5, 2.0])
+    assert m.margins == {"tilt": Margin(0.1, 4, "pitch"), "body_rate": Margin(0.5, 0, "x"),
+                         "joint_position": Margin(0.9, 3, "j")}
+    assert m.T == 2.0 and m.kin is None and m.profile is None
