@@ -57,7 +57,11 @@ MODULES = {
     "vehicle_loader": Module(("amplan/vehicle/loader.py",), ("amplan.vehicle.loader.*",),
                              ("tests/test_vehicle.py", "tests/test_joint_limits.py")),
     "mission_loader": Module(("amplan/mission/loader.py",), ("amplan.mission.loader.*",),
-                             ("tests/test_mission.py",)),
+                             ("tests/test_mission.py",
+                              # the two Hypothesis properties: 2 s each, per surviving mutant
+                              "--deselect", "tests/test_mission.py::test_safe_name_property",
+                              "--deselect", "tests/test_mission.py::"
+                              "test_random_invalid_edit_is_reported_on_its_field")),
     "flatness": Module(("amplan/dynamics/flatness.py",), ("amplan.dynamics.flatness.*",),
                        ("tests/test_flatness.py",)),
     "constraints": Module(("amplan/plan/constraints.py",), ("amplan.plan.constraints.*",),

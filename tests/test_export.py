@@ -809,3 +809,97 @@ def test_vehicle_without_arm_round_trips(tmp_path):
     mission = rec.in_mission   # the mission's own samples; its 3 s lead-in and tail around
     np.testing.assert_allclose(rec.tool_position[mission], res.plan.tool_position, atol=1e-12)
     assert rec.joint_position.shape == (rec.n_samples, 0) and mission.sum() == len(res.plan.t)
+
+
+# ---------------------------------------------------------------------------------- schema texts
+
+def _closure_order(store, name: str) -> list[str]:
+    """rosbag2's order of the dependency blocks (LocalMessageDefinitionSource): depth first,
+    each type's direct dependencies in sorted order, each written once; the graph is read from
+    rosbags' own parse of the ROS 2 Jazzy interfaces (not from amplan's regexes)."""
+    def deps(t):
+        out = set()
+        for _, (kind, sub) in store.fielddefs[t][1]:
+            while kind.name in ("ARRAY", "SEQUENCE"):
+                (kind, sub), _ = sub
+            if kind.name == "NAME":
+                out.add(sub)
+        return sorted(out, key=lambda x: x.replace("/msg/", "/"))
+
+    seen, order = set(), []
+
+    def walk(t):
+        for d in deps(t):
+            if d not in seen:
+                seen.add(d)
+                order.append(d)
+                walk(d)
+    walk(name)
+    return [d.replace("/msg/", "/") for d in order]
+
+
+@pytest.mark.parametrize("msgtype", sorted({t for t in TYPES.values()
+                                             if not t.startswith("px4_msgs/")}))
+def test_message_definitions_are_the_upstream_files_in_rosbag2_order(msgtype):
+    """Each schema text: the upstream .msg file of the type (read here from msg/), then every
+    dependency once, in rosbag2's order, as `\\n` + 80 '=' + `\\nMSG: pkg/Type\\n` + its file."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from amplan.export import ros
+
+    msg_dir = Path(ros.__file__).parent / "msg" / "ros2-jazzy"
+
+    def upstream(name):
+        pkg, typ = name.replace("/msg/", "/").split("/")
+        return (msg_dir / pkg / f"{typ}.msg").read_text("utf-8")
+
+    text = ros.message_definition(msgtype)
+    blocks = text.split("\n" + "=" * 80 + "\n")
+    assert blocks[0] == upstream(msgtype)
+    names = [b.split("\n", 1)[0] for b in blocks[1:]]
+    assert all(n.startswith("MSG: ") for n in names)
+    names = [n[5:] for n in names]
+    assert names == _closure_order(get_typestore(Stores.ROS2_JAZZY), msgtype)
+    for n, b in zip(names, blocks[1:]):
+        assert b == f"MSG: {n}\n" + upstream(n)
+
+
+def test_msg_text_names_and_releases():
+    from amplan.export import ros
+
+    base = Path(ros.__file__).parent / "msg"
+    for px4 in ("v1.14", "v1.15", "v1.16"):
+        want = (base / "px4_msgs" / f"release-{px4[1:]}" / "TrajectorySetpoint.msg").read_text()
+        assert ros.msg_text("px4_msgs/msg/TrajectorySetpoint", px4) == want
+        assert ros.px4_msg_text("px4_msgs/msg/TrajectorySetpoint", px4) == want
+    assert ros.px4_msg_text("px4_msgs/msg/OffboardControlMode") == \
+        (base / "px4_msgs" / "release-1.16" / "OffboardControlMode.msg").read_text()
+    assert ros.msg_text("geometry_msgs/Pose") == ros.msg_text("geometry_msgs/msg/Pose") == \
+        (base / "ros2-jazzy" / "geometry_msgs" / "Pose.msg").read_text()
+    for bad in ("geometry_msgs", "geometry_msgs/msg/", "a/b/c/d", "geometry msgs/Pose"):
+        with pytest.raises(ValueError, match="not a message type name"):
+            ros.msg_text(bad)
+
+
+def test_qos_profile_yaml_is_what_rosbag2_records():
+    """rosbag2 (Humble, yaml-cpp's Dump: block style, no trailing newline) for one reliable
+    publisher: history UNKNOWN (3), depth 0, reliability RELIABLE (1), durability
+    TRANSIENT_LOCAL (1) / VOLATILE (2), RMW_DURATION_INFINITE = 2^63 − 1 ns, liveliness
+    AUTOMATIC (1)."""
+    import yaml
+
+    from amplan.export import ros
+
+    inf = {"sec": 9223372036, "nsec": 854775807}
+    assert (inf["sec"] * 10 ** 9 + inf["nsec"]) == 2 ** 63 - 1
+    for latched, durability in ((True, 1), (False, 2)):
+        text = ros.qos_profiles_yaml(latched)
+        assert not text.endswith("\n") and text.startswith("- history: 3\n")
+        assert yaml.safe_load(text) == [{
+            "history": 3, "depth": 0, "reliability": 1, "durability": durability,
+            "deadline": inf, "lifespan": inf, "liveliness": 1,
+            "liveliness_lease_duration": inf, "avoid_ros_namespace_conventions": False}]
+        assert yaml.safe_dump(yaml.safe_load(text), sort_keys=False,
+                              default_flow_style=False).rstrip("\n") == text
+    assert ros.TOPIC_BY_NAME["/robot_description"].qos == ros.qos_profiles_yaml(True)
+    assert ros.TOPIC_BY_NAME["/amplan/base_pose"].qos == ros.qos_profiles_yaml(False)
