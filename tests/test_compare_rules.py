@@ -265,3 +265,53 @@ def test_segments_are_compared_one_by_one():
     infeasible = dict(new, status="infeasible")
     assert [m for m, *_ in _full(run(s=base), run(s=infeasible))] == ["status",
                                                                       "segment b duration_s"]
+
+
+def test_every_wrongly_typed_field_is_one_problem(tmp_path):
+    """The schema check names each field compare reads that has the wrong type, what it
+    expects and what it found (JSON-encoded, cut to 40 characters; NaN and infinities as
+    Python writes them), one Problem per field, at the file, without a line."""
+    s = {"schema": "amplan.summary/1", "status": "a" * 50, "total_duration_s": "12",
+         "move_duration_s": math.nan,
+         "segments": [5, {"name": 3, "duration_s": True,
+                          "margins": {"tilt": "x", "rate": 0.3, "body": None}},
+                      {"name": "b", "margins": [1]}, {"name": "c"}]}
+    v = {"schema": "amplan.verify/1", "passed": "yes", "tool_rms_m": None,
+         "tool_max_m": math.inf, "base_rms_m": 1, "failures": "none"}
+    _write(tmp_path / "x", "m", s)
+    (tmp_path / "x" / "m" / "verify.json").write_text(json.dumps(v))
+    s2 = dict(summary(), segments="all")
+    _write(tmp_path / "x", "n", s2)
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "x")
+    got = [(Path(p.file).relative_to(tmp_path / "x").as_posix(), p.line, p.field, p.expected,
+            p.found) for p in ei.value.problems]
+    S, V, N = "m/summary.json", "m/verify.json", "n/summary.json"
+    num = "a finite number (s) or null"
+    assert got == [
+        (S, None, "status", "'ok' or 'infeasible'", '"' + "a" * 36 + "..."),
+        (S, None, "total_duration_s", num, '"12"'),
+        (S, None, "move_duration_s", num, "nan"),
+        (S, None, "segments[0]", "a segment object", "5"),
+        (S, None, "segments[1].name", "a string", "3"),
+        (S, None, "segments[1].duration_s", num, "true"),
+        (S, None, "segments[1].margins.tilt", "a finite number or null", '"x"'),
+        (S, None, "segments[2].margins", "an object of margins", "[1]"),
+        (V, None, "passed", "true or false", '"yes"'),
+        (V, None, "tool_rms_m", "a finite number (m)", "null"),
+        (V, None, "tool_max_m", "a finite number (m)", "inf"),
+        (V, None, "failures", "a list", '"none"'),
+        (N, None, "segments", "a list of segments", '"all"')]
+    # a 40-character value is shown whole
+    _write(tmp_path / "y", "m", dict(summary(), status="b" * 38))
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "y")
+    assert [p.found for p in ei.value.problems] == ['"' + "b" * 38 + '"']
+
+
+def test_a_run_with_a_good_verify_json_reads_both(tmp_path):
+    _write(tmp_path / "x", "m", summary(segments=[{"name": "a", "duration_s": None,
+                                                   "margins": None}]))
+    (tmp_path / "x" / "m" / "verify.json").write_text(json.dumps(verify(failures=["f"])))
+    r = read_runs(tmp_path / "x")["m"]
+    assert r.verify == verify(failures=["f"]) and r.summary["segments"][0]["name"] == "a"
