@@ -665,3 +665,54 @@ def test_random_invalid_edit_is_reported_on_its_field(root, edit_):
     fields = [p.field for p in ei.value.problems]
     assert any(f == want or f.startswith(want + ".") or f.startswith(want + "[") for f in fields), \
         f"edit {want} = {value!r}: problems\n{ei.value}"
+
+
+BOX1 = "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}"
+EAST_BOX = "    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}"
+WEST_RPY = "    rpy: [0.0, 0.2, 0.0]\n    hold_s: 2.0"
+TEXTS = [
+    # a gap between consecutive boxes, and boxes that only touch (no volume to pass through)
+    (BOX1, "      - {lo: [2.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}", "waypoints[1].corridor[1]",
+     "a box that overlaps the previous box [0] of the sequence",
+     "a gap on x: [-1, 2.2] then [2.5, 5.5]"),
+    (BOX1, "      - {lo: [2.2, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}", "waypoints[1].corridor[1]",
+     "a box that overlaps the previous box [0] of the sequence",
+     "a gap on x: [-1, 2.2] then [2.2, 5.5]"),
+    (EAST_BOX, "    corridor: {lo: [7.0, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}", "waypoints[2].corridor",
+     "a box that intersects the mission corridor limits.corridor ([-2, -3, 0.5] .. [6, 3, 3.5])",
+     "no overlap on x (box [7, -3, 0.8] .. [9, 3, 3])"),
+    (EAST_BOX, "    corridor: {lo: [-1.0, -3.0, 3.5], hi: [6.0, 3.0, 4.0]}", "waypoints[2].corridor",
+     "a box that intersects the mission corridor limits.corridor ([-2, -3, 0.5] .. [6, 3, 3.5])",
+     "no overlap on z (box [-1, -3, 3.5] .. [6, 3, 4])"),
+    (BOX1, "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 0.5]}", "waypoints[1].corridor[1].hi",
+     "a box with lo < hi on every axis", None),
+    (WEST_RPY, WEST_RPY + "\n    quaternion: [0, 0, 0, 1]", "waypoints[0].quaternion",
+     "exactly one of rpy or quaternion", "both"),
+    (WEST_RPY, "    hold_s: 2.0", "waypoints[0].rpy",
+     "a tool orientation: rpy [roll, pitch, yaw] or quaternion [x, y, z, w]", "nothing"),
+    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 1.5]\n"
+     "  tool: {position: [0, 0, 1]}", "start.base_position",
+     "either base_position/yaw/joints or tool (IK), not both", "both 'base_position' and 'tool'"),
+    ("  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1", "  yaw: 0.1\n  tool: {position: [0, 0, 1]}",
+     "start.yaw", "either base_position/yaw/joints or tool (IK), not both",
+     "both 'yaw' and 'tool'"),
+]
+
+
+@pytest.mark.parametrize("case", TEXTS, ids=[f"{i:02d}-" + re.sub(r"\W+", "_", c[2])
+                                            for i, c in enumerate(TEXTS)])
+def test_problem_texts(root, case):
+    """The words of a problem are the contract users read: expected and found in full."""
+    old, new, field, expected, found = case
+    p = find(errors(root, edit(BASE, old, new)), field)
+    assert p.expected == expected
+    if found is not None:
+        assert p.found == found
+
+
+def test_safe_name_examples():
+    """Folder names: letters (either case), digits, '.', '_' and '-' kept, anything else '_',
+    no leading dot (no hidden folder); a trailing dot stays."""
+    assert safe_name("Recon 4DOF/east") == "Recon_4DOF_east"
+    assert safe_name("..hidden.v2.") == "hidden.v2."
+    assert safe_name("a-b_c.D") == "a-b_c.D"
