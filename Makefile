@@ -39,9 +39,12 @@ fuzz: install
 	AMPLAN_FUZZ_PROFILE=fuzz $(BIN)/python -m pytest tests/test_fuzz.py --hypothesis-show-statistics
 
 # Mutation testing of the core modules (mutmut; README "Testing"): all of them, or MODULES="junit
-# compare" (keys in tests/mutation.py), BUDGET=seconds per module. Not part of `make test`.
+# compare" (keys in tests/mutation.py); BUDGET=seconds per module (default 900: each module's
+# first run fits it on two cores; later runs go on from mutmut's cache in mutants/<module>/).
+# Not part of `make test`.
+BUDGET ?= 900
 mutation: install
-	$(BIN)/python tests/mutation.py $(MODULES) $(if $(BUDGET),--budget $(BUDGET))
+	$(BIN)/python tests/mutation.py $(MODULES) --budget $(BUDGET)
 
 clean:
 	rm -rf $(VENV) outputs plants/build build *.egg-info .pytest_cache mutants

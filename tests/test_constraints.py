@@ -14,6 +14,8 @@ Each margin is (limit − value)/scale at the tighter side, the worst over sampl
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -334,3 +336,107 @@ def test_unknown_backend_and_no_arm():
         ev = SegmentConstraints(vm, LIMITS, None, backend=backend).evaluate(path, T, s)
         for name in ("corridor", "joint_position", "joint_velocity", "joint_torque"):
             assert ev.margins[name] == Margin(np.inf, 0, "")
+
+
+def test_corridor_values_of_a_full_state(case):
+    """corridor_values takes the full state too (FlatKinematics, the chain state it carries or,
+    without one, the arm's configuration): the same values as the surface points give, with
+    one box or a box per sample."""
+    from amplan.plan.constraints import corridor_values
+    from amplan.vehicle.model import ArmJets
+
+    vm, path, s, (want, kin, *_) = case
+    b = BOXES[0]
+    half = (b.hi - b.lo) / 2
+    groups = vm.geometry.groups
+    by_hand = np.array([np.hstack([(lo - b.lo) / half, (b.hi - hi) / half]).ravel()
+                        for lo, hi in (vehicle_bounds(vm, kin.R[n], kin.p[n], kin.eta[n], n=256)
+                                       for n in range(len(s)))])
+    assert by_hand.shape == (len(s), 6 * len(groups))
+    stateless = dataclasses.replace(kin, arm=ArmJets(kin.arm.c, kin.arm.dc, kin.arm.ddc, None))
+    for k in (kin, stateless):
+        got = corridor_values(vm, k, b.lo, b.hi, half)
+        np.testing.assert_allclose(got, by_hand, atol=CORRIDOR_TOL)
+        assert (got <= by_hand + 1e-12).all()
+        per_sample = corridor_values(vm, k, np.tile(b.lo, (len(s), 1)), np.tile(b.hi, (len(s), 1)),
+                                     np.tile(half, (len(s), 1)))
+        np.testing.assert_array_equal(per_sample, got)
+    # no arm: the base's solids alone
+    q = model("quad_boom")
+    qpath = small_path(q, 7, pieces=1)
+    qkin = kinematics(q, jets_by_hand(qpath, s, T))
+    got = corridor_values(q, qkin, b.lo, b.hi, half)
+    for n in (0, 20, len(s) - 1):
+        lo, hi = vehicle_bounds(q, qkin.R[n], qkin.p[n], np.zeros(0), n=256)
+        np.testing.assert_allclose(got[n], np.hstack([(lo - b.lo) / half, (b.hi - hi) / half])
+                                   .ravel(), atol=CORRIDOR_TOL)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_one_box_for_every_piece_and_empty_heads(case, backend):
+    """A single corridor box holds for every piece (value_table too); a head of 0 samples has
+    no worst sample (every margin +inf at sample 0, no label); evaluate without inputs has the
+    kinematic margins only; one sample with one component (a 1-joint arm's velocity) is a
+    margin like any other."""
+    vm, path, s, (want, *_) = case
+    sc = SegmentConstraints(vm, LIMITS, BOXES[:1], backend=backend)
+    ev = sc.evaluate(path, T, s)
+    b = BOXES[0]
+    half = (b.hi - b.lo) / 2
+    kin = kinematics(vm, jets_by_hand(path, s, T))
+    v = min(np.hstack([(lo - b.lo) / half, (b.hi - hi) / half]).min()
+            for lo, hi in (vehicle_bounds(vm, kin.R[n], kin.p[n], kin.eta[n], n=256)
+                           for n in range(len(s))))
+    assert ev.margins["corridor"].value == pytest.approx(v, abs=CORRIDOR_TOL)
+    jets = np.hstack([path.eval(s, d) / T ** d for d in range(5)])
+    assert sc.value_table(jets, s, path.breaks).shape[0] == len(s)
+    ev0, ev_h, _ = sc.screen_split(path, T, s, 0)
+    assert len(ev_h.t) == 0
+    assert all(m == Margin(np.inf, 0, "") for m in ev_h.margins.values())
+    _, none_h, _ = sc.screen_split(path, T, s, None)
+    assert none_h is None
+    kin_only = sc.evaluate(path, T, s, with_inputs=False)
+    assert "joint_torque" not in kin_only.margins and "rotor_thrust" not in kin_only.margins
+    one = model("quad_1dof")
+    p1 = small_path(one, 2, pieces=1)
+    ev1 = SegmentConstraints(one, LIMITS, None, backend=backend).evaluate(p1, T, np.array([0.4]))
+    d = p1.eval(np.array([0.4]), 1)[0, 4] / T
+    lim = one.eta_vel_hi[0] if d >= 0 else -one.eta_vel_lo[0]
+    assert ev1.margins["joint_velocity"] == Margin(pytest.approx((lim - abs(d)) / lim), 0,
+                                                   one.desc.joint_names[0])
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_singular_at_the_first_sample_and_non_finite_values(backend):
+    """Free fall at t = 0 is named at sample 0; non-finite jets are a total-thrust violation
+    whose detail says so, at the first bad sample; the Evaluation keeps T and the times."""
+    vm = model("quad_boom")
+    ctrl = np.zeros((1, 8, 4))
+    ctrl[0, :, 2] = [1.5, 9.0, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5]   # z̈(0) = 42·(1.5 − 18 + 1.5) < −g
+    path = PiecewisePath(ctrl, np.array([0.0, 1.0]))
+    s = control_samples(1.0, 20.0)
+    assert path.eval(s[:1], 2)[0, 2] + G < 0
+    sc = SegmentConstraints(vm, LIMITS, None, backend=backend)
+    ev = sc.evaluate(path, 1.0, s)
+    assert ev.margins == {"total_thrust": Margin(-np.inf, 0, "min")}
+    assert ev.T == 1.0 and np.array_equal(ev.t, s)
+    ev, ev_h, _ = sc.screen_split(path, 1.0, s, 5)
+    assert ev_h.T == 1.0 and len(ev_h.t) == 5 and ev_h.margins == ev.margins
+    # the second of two pieces has a NaN control point: its samples (from s = 0.5 on) are bad
+    two = np.full((2, 8, 4), 1.5)
+    two[1, 3, 0] = np.nan
+    ev = sc.evaluate(PiecewisePath(two, np.array([0.0, 0.5, 1.0])), 2.0, s)
+    first = int(np.argmax(s >= 0.5))
+    assert ev.margins == {"total_thrust": Margin(-np.inf, first, "NaN or inf in σ-jets")}
+
+
+def test_the_violation_boundary_is_minus_tol():
+    ev = Evaluation(1.0, np.zeros(2), {"tilt": Margin(-TOL, 0, "roll")}, None)
+    assert ev.feasible and ev.violations() == []
+
+
+def test_a_duration_just_over_whole_periods_keeps_them_all():
+    """T = 3 periods + 0.05 ns: the 4 period samples (the last 0.05 ns before the end) and the
+    end itself."""
+    s = control_samples(0.3 + 5e-11, 10.0)
+    assert len(s) == 5 and s[-1] == 1.0 and s[-2] < 1.0

@@ -92,19 +92,11 @@ class FlatState:
     inp: FlatInputs
 
 
-def _dot(a, b):
-    return np.einsum("ni,ni->n", a, b)
-
-
 def _cross(a, b):
     """Row-wise cross product of (N, 3) arrays (np.cross is slow on small arrays)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _unit(a):
-    return a / np.linalg.norm(a, axis=1, keepdims=True)
 
 
 def non_finite_error(t: float) -> SingularityError:
