@@ -15,6 +15,9 @@ Each margin is (limit − value)/scale at the tighter side, the worst over sampl
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -440,3 +443,57 @@ def test_a_duration_just_over_whole_periods_keeps_them_all():
     end itself."""
     s = control_samples(0.3 + 5e-11, 10.0)
     assert len(s) == 5 and s[-1] == 1.0 and s[-2] < 1.0
+
+
+def test_native_backend_unavailable_is_said_and_the_default_falls_back(tmp_path):
+    """Without a C compiler: backend="native" is an error naming why, the default is numpy."""
+    code = ("import sys; sys.path.insert(0, 'tests')\n"
+            "from conftest import model\n"
+            "from amplan.plan.constraints import SegmentConstraints\n"
+            "from test_constraints import LIMITS\n"
+            "vm = model('quad_boom')\n"
+            "print(SegmentConstraints(vm, LIMITS, None).backend)\n"
+            "try:\n"
+            "    SegmentConstraints(vm, LIMITS, None, backend='native')\n"
+            "except RuntimeError as e:\n"
+            "    print(e)\n")
+    env = dict(os.environ, CC="no-such-compiler-amplan", AMPLAN_NATIVE_DIR=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout.splitlines()
+    assert out[0] == "numpy"
+    assert out[1].startswith("the compiled flatness map is unavailable: ")
+    assert "no-such-compiler-amplan" in out[1] or "compiler" in out[1]
+
+
+def test_finish_defaults_and_what_each_backend_keeps(case):
+    vm, path, s, (want, *_) = case
+    for backend in ("numpy", "native"):
+        sc = SegmentConstraints(vm, LIMITS, BOXES, backend=backend)
+        ev, pk = sc.screen(path, T, s)
+        full = sc.finish(ev, pk)                       # inputs by default
+        assert full.margins["joint_torque"].value == pytest.approx(
+            want["joint_torque"][0].min(), abs=1e-9)
+        assert (full.kin is None) == (backend == "native")
+        _, ev_h, _ = sc.screen_split(path, T, s, 9)
+        assert ev_h.T == T and np.array_equal(ev_h.t, (s * T)[:9])
+
+
+def test_path_jets_on_pieces_without_samples_and_low_degrees():
+    """Pieces with no sample, or one, between others; a cubic's 3rd derivative (constant) and
+    4th (zero) — every one against PiecewisePath.eval."""
+    vm = model("quad_1dof")
+    path = small_path(vm, 5, pieces=3)
+    path = PiecewisePath(path.ctrl, np.array([0.0, 0.2, 0.7, 1.0]))
+    s = np.array([0.05, 0.1, 0.15, 0.8])           # none in the middle piece, one in the last
+    got = path_jets(path, s, 1.3)
+    for d in range(5):
+        np.testing.assert_allclose(got[d], path.eval(s, d) / 1.3 ** d, rtol=1e-10, atol=1e-10)
+    cubic = PiecewisePath(path.ctrl[:, ::2], path.breaks)
+    assert cubic.order == 3
+    s = np.linspace(0, 1, 9)
+    got = path_jets(cubic, s, 0.9)
+    for d in range(5):
+        np.testing.assert_allclose(got[d], cubic.eval(s, d) / 0.9 ** d, rtol=1e-10, atol=1e-10)
+    assert np.abs(got[3]).min() > 0 and np.abs(got[4]).max() == 0
