@@ -202,6 +202,22 @@ def test_certify_finds_the_same_boundary_from_any_guess(T_guess):
     assert tp.certify(sc, path, RATE, T_guess, T_cap=8.0) is None
 
 
+@pytest.mark.parametrize("T_guess", [2.0, 3.0, 8.0, 12.0])
+def test_certify_descends_from_a_guess_far_above_the_boundary(T_guess):
+    """A tilt-bound move whose boundary (2.764 s) lies far below a feasible guess: the
+    descent by steps of 1, 2, 4 … ms must not stop above it (it once stopped where the next
+    step would pass 2 ms: at 3.905 s from 8 s)."""
+    vm = quad()
+    path = move([1.0, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(v=0.8, tilt=0.1), None)
+    u = np.linspace(0, 1, 200001)
+    T_star = math.sqrt(1.0 * np.abs(h2(u)).max() / (G * math.tan(0.1)))
+    res = tp.certify(sc, path, RATE, T_guess, T_cap=20.0)
+    assert abs(res.T - T_star) <= MS + 1e-6 and res.binding == "tilt"
+    ok, below = boundary_by_evaluation(sc, path, res.T)
+    assert ok and not below.feasible
+
+
 def test_a_joint_beyond_its_limit_is_infeasible_at_any_duration():
     """The path ends 0.1 rad beyond the shoulder's upper limit (at rest: slowing down cannot
     help): infeasible, naming the waypoint, the joint and 0.1 rad."""

@@ -438,10 +438,11 @@ class _Search:
 
     def descend(self, ms: int, density: int, with_inputs: bool = True) -> int:
         """From a feasible ms, the nearest boundary below: the smallest feasible ms' ≤ ms whose
-        ms' − 1 is infeasible, found by steps of 1, 2, 4 … ms down, then the boundary search."""
+        ms' − 1 is infeasible, found by steps of 1, 2, 4 … ms down (the last one to 1 ms), then
+        the boundary search; 1 ms when even that is feasible."""
         hi, step = ms, 1
-        while hi - step >= 2:
-            t = hi - step
+        while hi > 1:
+            t = max(hi - step, 1)
             if not self.ok(t * MS, density, with_inputs):
                 return self.smallest_ms(t, hi, density, with_inputs)
             hi, step = t, step * 2
