@@ -273,6 +273,40 @@ def test_violation_texts_in_physical_units():
     assert text("rotor_thrust", "rotor 2 max") == "rotor 2 needs 22.5 N, allowed [0, 18] N"
     assert text("tilt", "pitch", -np.inf) == "pitch"
     assert text("corridor", "x upper (base)") == "x upper (base)"     # no boxes
+    assert text("body_torque", "x") == \
+        f"the base needs {tmax[0] * 1.25:.3g} N·m about x_b, limit {tmax[0]:.3g} N·m"
+    assert text("body_rate", "x") == "body rate about x_b 2.5 rad/s, limit 2 rad/s"
+    assert text("joint_position", "shoulder_pitch upper") == \
+        (f"joint 'shoulder_pitch' goes {0.25 * (vm.eta_upper[0] - vm.eta_lower[0]) / 2:.3g} "
+         f"rad beyond its upper limit")
+    # an asymmetric effort range [−6, 2] N·m
+    weak = VehicleModel(parse_vehicle(parse_yaml((ROOT / "plants" / "am3dof_gripper.yaml")
+                                                 .read_text().replace(
+        "velocity: 5.5, effort: 6.0}", "velocity: 5.5, effort: [-6.0, 2.0]}", 1), "w.yaml")))
+    sw = SegmentConstraints(weak, lim, None)
+    assert tp._violation(sw, None, ev, "joint_torque", Margin(-0.25, 2, "shoulder_pitch")) == \
+        ("joint 'shoulder_pitch' goes 0.25 of a limit beyond its effort limits [-6, 2] N·m")
+
+
+def test_corridor_violation_names_the_box_of_its_piece():
+    """A corridor margin of −0.25 at a sample in the second piece: a quarter of that box's
+    half-width beyond it, on the labelled side and body."""
+    from amplan.mission.types import Box
+
+    vm = quad()
+    boxes = (Box(np.array([-1.0, -1.0, 0.5]), np.array([1.0, 1.0, 2.5])),
+             Box(np.array([0.0, -2.0, 0.5]), np.array([3.0, 2.0, 2.5])))
+    sc = SegmentConstraints(vm, limits(), boxes)
+    path = PiecewisePath(np.zeros((2, 8, 4)), np.array([0.0, 0.4, 1.0]))
+    ev = Evaluation(5.0, np.linspace(0.0, 5.0, 11), {}, None)
+    # sample 6: t = 3 s, s = 0.6, the second piece: box 2, half-width 1.5 m on x, 2 m on y
+    assert tp._violation(sc, path, ev, "corridor", Margin(-0.25, 6, "x upper (base)")) == \
+        "the vehicle's base leaves corridor box 2 by 0.375 m on x upper"
+    assert tp._violation(sc, path, ev, "corridor", Margin(-0.25, 1, "y lower (tool)")) == \
+        "the vehicle's tool leaves corridor box 1 by 0.250 m on y lower"
+    zero = Evaluation(0.0, np.zeros(1), {}, None)
+    assert tp._violation(sc, path, zero, "corridor", Margin(-0.1, 0, "z lower (base)")) == \
+        "the vehicle's base leaves corridor box 1 by 0.100 m on z lower"
 
 
 def test_infeasible_message_names_sample_time_and_hint():
@@ -347,3 +381,38 @@ def test_inside_and_merge():
     assert m.margins == {"tilt": Margin(0.1, 4, "pitch"), "body_rate": Margin(0.5, 0, "x"),
                          "joint_position": Margin(0.9, 3, "j")}
     assert m.T == 2.0 and m.kin is None and m.profile is None
+
+
+def _every_dense_sample(sc, path, T):
+    s = np.union1d(control_samples(T, RATE, tp.DENSE), np.linspace(0, 1, tp.MIN_DENSE_SAMPLES))
+    return sc.evaluate(path, T, s)
+
+
+@pytest.mark.parametrize("L", [2.0, 0.4])     # 219 control periods (refined) and 29 (all dense)
+def test_dense_check_equals_evaluating_every_dense_sample(L):
+    """The search's dense check (only the control periods where a margin can dip, predicted
+    from a neighbouring duration, completed later, …) against SegmentConstraints over every
+    dense sample: the same feasibility and, when feasible, the same minimum of every
+    constraint — in whatever order the searches ask (kinematic first, control rate first,
+    a millisecond away from a known dense check)."""
+    vm = quad()
+    path = move([L, 0.3 * L, 0.0, 0.6])
+    sc = SegmentConstraints(vm, limits(v=0.5, tilt=0.1, rate=0.9), None)
+    T0 = tp.solve(vm, sc, path, RATE, "optimal", "w").T
+    search = tp._Search(sc, path, RATE)
+    trials = [(T0, False), (T0, True), (T0 - MS, True), (T0 + MS, False), (T0 + MS, True),
+              (T0 + 0.5, True), (T0 + 0.501, True), (0.8 * T0, True), (1.7 * T0, False)]
+    search.eval(T0 + 0.5, 1)                      # the control-rate evaluation known first
+    for T, with_inputs in trials:
+        ev = search.eval(T, tp.DENSE, with_inputs)
+        ref = _every_dense_sample(sc, path, T)
+        kin = {n: m for n, m in ref.margins.items() if n in tp.KINEMATIC}
+        ref_ok = ref.feasible if with_inputs else all(m.value >= -tp.TOL for m in kin.values())
+        assert ev.feasible == ref_ok, (T, with_inputs)
+        if ref_ok:
+            want = ref.margins if with_inputs else kin
+            for name, m in want.items():
+                assert ev.margins[name].value == pytest.approx(m.value, abs=1e-12), (T, name)
+        assert search.ok(T, tp.DENSE, with_inputs) == ref_ok
+    assert search.known_infeasible_below(int(round(T0 / MS)), tp.DENSE) == \
+        int(round((T0 - MS) / MS))
