@@ -416,3 +416,20 @@ def test_dense_check_equals_evaluating_every_dense_sample(L):
         assert search.ok(T, tp.DENSE, with_inputs) == ref_ok
     assert search.known_infeasible_below(int(round(T0 / MS)), tp.DENSE) == \
         int(round((T0 - MS) / MS))
+
+
+@pytest.mark.parametrize("L,kw", [(2.0, {"v": 0.5}), (0.1, {"v": 5.0, "tilt": 0.05}),
+                                  (1.0, {"v": 0.8, "tilt": 0.1})])
+def test_the_searches_need_fewer_evaluations_than_bisection(L, kw):
+    """The module's promise (docstring): trials placed from the margins find the 1 ms boundary
+    with fewer constraint evaluations than bisection, which needs ⌈log2(T/1 ms)⌉ from the
+    bracket (0, T] alone — here for the whole optimal search (presolve growth, boundary search,
+    dense re-check)."""
+    vm = quad()
+    path = move([L, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(**kw), None)
+    res = tp.solve(vm, sc, path, RATE, "optimal", "w")
+    bisection = math.ceil(math.log2(res.T / MS))
+    assert res.iterations < bisection, (res.iterations, bisection)
+    pre = tp.solve(vm, sc, path, RATE, "presolve", "w")
+    assert pre.iterations <= res.iterations
