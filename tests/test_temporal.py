@@ -35,10 +35,10 @@ RATE = 25.0
 MS = 1e-3
 
 
-def quad(com=(0.0, 0.0, 0.0)) -> VehicleModel:
+def quad(com=(0.0, 0.0, 0.0), mass=1.9) -> VehicleModel:
     text = f"""
 name: sym4
-base: {{mass: 1.9, com: {list(com)}, inertia: [0.02, 0.02, 0.035]}}
+base: {{mass: {mass}, com: {list(com)}, inertia: [0.02, 0.02, 0.035]}}
 rotors: {{layout: x, count: 4, arm_length: 0.22, max_thrust: 12.0, moment_ratio: 0.015}}
 tool: {{parent: base, origin: {{xyz: [0.1, 0, 0]}}}}
 d_am: [0.4, 0.4, 0.2]
@@ -123,11 +123,12 @@ def test_presolve_bound_thrust_roots_of_a_vertical_move():
     up, g + L·h''/T² ≤ F_hi/m gives 1/T² ≤ (F_hi/m − g)/(L·max h''); down, g − L·|h''|/T² ≥
     F_lo/m gives 1/T² ≤ (g − F_lo/m)/(L·max|h''|), and the tilt cone (a_z < 0 tilts it)
     1/T² ≤ g/(L·max|h''|) — the smallest is the bound."""
-    vm = quad()
-    lo, hi = presolve_thrust(vm).interval
     grid = np.linspace(0, 1, 201)
     a = np.abs(h2(grid)).max()                      # h'' is odd about ½: same peak both ways
-    for L in (1.5, -1.5, 8.0):
+    boom = model("quad_boom")                       # Lemma 2: [20.7, 51.3] N for 2.8 kg
+    for L, vm in ((1.5, quad()), (-1.5, quad()), (8.0, quad()), (1.5, quad(mass=3.5)),
+                  (1.5, boom), (-1.5, boom)):       # 3.5 kg, the boom: F_hi/m − g < g binds
+        lo, hi = presolve_thrust(vm).interval
         path = move([0, 0, L, 0])
         sc = SegmentConstraints(vm, limits(tilt=0.3), None)
         x_up = (hi / vm.m_t - G) / (abs(L) * a)
