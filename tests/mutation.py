@@ -3,8 +3,9 @@
     .venv/bin/python tests/mutation.py [MODULE ...] [--budget SECONDS] [--children N] [--report]
 
 MODULE is one of the keys of MODULES (default: all). Each module is run in its own work directory
-`mutants/<module>/` (links to amplan/, tests/, plants/, tasks/ and a generated pyproject.toml whose
-[tool.mutmut] mutates only that module's file and selects only that module's tests): mutmut forks
+`mutants/<module>/` (links to amplan/, tests/, plants/, tasks/, docs/ and a generated
+pyproject.toml whose [tool.mutmut] mutates only that module's file and selects only that
+module's tests): mutmut forks
 one process per mutant from a warm pytest session and runs, of the module's test selection, only
 the tests that execute the mutated function (mutmut's call map), fastest first, up to the first
 failure. Every module's result is read back with `mutmut results --all true` and summarized in
@@ -14,8 +15,9 @@ outputs/mutation/score.json and outputs/mutation/survivors.txt:
                                                 test executes as survived; not yet run: left out)
 
 --budget stops a module's run after that many seconds (what was not run is reported as not
-checked, and the next `make mutation` goes on from the cache: mutmut keeps every verdict in
-mutants/<module>/mutants/ until the source or the tests change).
+checked). mutmut keeps every verdict in mutants/<module>/mutants/ (a changed function's mutants
+are made anew): a rerun checks the mutants not yet run, then the survivors again, so the next
+`make mutation` goes on where a budget stopped.
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MUTMUT = [sys.executable, "-m", "mutmut"]
-LINKED = ["amplan", "tests", "plants", "tasks"]
+LINKED = ["amplan", "tests", "plants", "tasks", "docs"]
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,7 @@ def workdir(key: str) -> Path:
             link.symlink_to(ROOT / name)
     pytest_opts = '[tool.pytest.ini_options]\ntestpaths = ["tests"]\naddopts = "-q"\n\n'
     cfg = {"source_paths": ["amplan"], "only_mutate": list(mod.files),
-           "also_copy": ["plants", "tasks"], "use_git_change_detection": False,
+           "also_copy": ["plants", "tasks", "docs"], "use_git_change_detection": False,
            "pytest_add_cli_args": ["-p", "no:cacheprovider", "-q", "-x"],
            "pytest_add_cli_args_test_selection": list(mod.tests)}
     text = pytest_opts + "[tool.mutmut]\n" + "".join(

@@ -43,8 +43,8 @@ RATE = 20.0
 def asymmetric_gripper() -> VehicleModel:
     """am3dof_gripper with a shoulder that turns faster one way and lifts less than it holds."""
     text = (ROOT / "plants" / "am3dof_gripper.yaml").read_text()
-    text = text.replace("velocity: 5.5, effort: 6.0}", "velocity: [-0.4, 0.9], effort: [-6.0, 1.5]}",
-                        1)
+    text = text.replace("velocity: 5.5, effort: 6.0}",
+                        "velocity: [-0.4, 0.9], effort: [-6.0, 1.5]}", 1)
     return VehicleModel(parse_vehicle(parse_yaml(text, "asym.yaml")))
 
 

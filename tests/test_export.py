@@ -853,6 +853,7 @@ def test_message_definitions_are_the_upstream_files_in_rosbag2_order(msgtype):
         pkg, typ = name.replace("/msg/", "/").split("/")
         return (msg_dir / pkg / f"{typ}.msg").read_text("utf-8")
 
+    ros.message_definition.cache_clear()          # built here, not taken from an earlier test
     text = ros.message_definition(msgtype)
     blocks = text.split("\n" + "=" * 80 + "\n")
     assert blocks[0] == upstream(msgtype)
@@ -872,6 +873,8 @@ def test_msg_text_names_and_releases():
         want = (base / "px4_msgs" / f"release-{px4[1:]}" / "TrajectorySetpoint.msg").read_text()
         assert ros.msg_text("px4_msgs/msg/TrajectorySetpoint", px4) == want
         assert ros.px4_msg_text("px4_msgs/msg/TrajectorySetpoint", px4) == want
+    assert ros.msg_text("px4_msgs/msg/TrajectorySetpoint") == \
+        (base / "px4_msgs" / "release-1.16" / "TrajectorySetpoint.msg").read_text()
     assert ros.px4_msg_text("px4_msgs/msg/OffboardControlMode") == \
         (base / "px4_msgs" / "release-1.16" / "OffboardControlMode.msg").read_text()
     assert ros.msg_text("geometry_msgs/Pose") == ros.msg_text("geometry_msgs/msg/Pose") == \

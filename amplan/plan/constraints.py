@@ -422,6 +422,19 @@ class _Table:
     def __init__(self, table: np.ndarray, cols: _Columns):
         self.table, self.cols = table, cols
 
+    def split(self) -> dict:
+        """As a value dict (`_kinematic_values`' format)."""
+        out, c = {}, 0
+        present = dict(self.cols.present)
+        for name in self.cols.names:
+            labels = present.get(name)
+            if labels is None:
+                out[name] = None
+            else:
+                out[name] = (self.table[:, c:c + len(labels)], labels)
+                c += len(labels)
+        return out
+
     def margins(self, head: int | None, prof: dict | None) -> dict[str, Margin]:
         """`_margins` of the table (the same values, samples and labels as of `split()`)."""
         cols = self.cols
