@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 from typing import Iterable
 
-from .atomic import remove_stale_temporaries, write_bytes
+from .atomic import deferred_signals, remove_stale_temporaries, write_bytes
 from .errors import InputError
 
 try:
@@ -145,12 +145,15 @@ class FolderLocks:
             return self
         problems = []
         try:
-            for folder in self.folders:
-                got = self._lock(folder)
-                if isinstance(got, int):
-                    self._held.append((folder, got))
-                else:
-                    problems.append(got)
+            # a signal between taking a lock and recording it would leave that lock file
+            # behind: signals wait until every lock taken is recorded (then _release runs)
+            with deferred_signals():
+                for folder in self.folders:
+                    got = self._lock(folder)
+                    if isinstance(got, int):
+                        self._held.append((folder, got))
+                    else:
+                        problems.append(got)
         except BaseException:
             self._release()
             raise
@@ -181,6 +184,10 @@ class FolderLocks:
                f"elsewhere (-o)"
 
     def _release(self) -> None:
+        with deferred_signals():   # all of it, or a lock file and its folder stay behind
+            self._release_all()
+
+    def _release_all(self) -> None:
         for folder, fd in reversed(self._held):
             with contextlib.suppress(OSError):
                 os.unlink(folder / LOCK_NAME)   # while still held: see _try_lock

@@ -22,7 +22,7 @@ import psutil
 import pytest
 
 from amplan.atomic import (Terminated, atomic_path, check_interrupt, remove_stale_temporaries,
-                           write_bytes)
+                           terminate_raises, write_bytes)
 from amplan.export import read_mcap, write_mcap
 from amplan.errors import ExportError
 from conftest import ROOT
@@ -495,3 +495,27 @@ def test_sigterm_while_writing_an_mcap_in_process(tmp_path, monkeypatch):
     with pytest.raises(ExportError):  # and a truncated file is what read_mcap would refuse
         (tmp_path / "cut.mcap").write_bytes(before[: len(before) // 2])
         read_mcap(tmp_path / "cut.mcap")
+
+
+def test_a_signal_right_after_a_lock_is_taken_leaves_no_lock_behind(tmp_path, monkeypatch):
+    """SIGTERM arriving the instant a mission folder's lock is taken, before the run records it
+    (what test_sigterm_while_planning_writes_nothing hit once in CI): the run still ends with
+    Terminated, and neither the lock file nor the folder it created is left."""
+    import amplan.mission_folder as mf
+
+    taken = []
+    real = mf._try_lock
+
+    def take_then_signal(folder):
+        got = real(folder)
+        taken.append(folder)
+        os.kill(os.getpid(), signal.SIGTERM)   # delivered before _try_lock's caller goes on
+        return got
+
+    monkeypatch.setattr(mf, "_try_lock", take_then_signal)
+    folders = [tmp_path / "out" / "a", tmp_path / "out" / "b"]
+    with terminate_raises(), pytest.raises(Terminated):
+        with mf.FolderLocks(folders):
+            pytest.fail("the signal must end the run before it plans")
+    assert taken == folders   # both were taken: the signal waited for the second
+    assert not (tmp_path / "out").exists(), sorted((tmp_path / "out").rglob("*"))
