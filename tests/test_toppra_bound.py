@@ -167,6 +167,52 @@ def test_yaw_and_joint_velocity_limits_bound_a_pure_turn():
     assert T == pytest.approx(max(T_yaw, T_joint), rel=0.02, abs=CAPS_COST)
 
 
+@pytest.mark.parametrize("travel", [0.5, -0.5])
+def test_each_side_of_an_asymmetric_joint_velocity_limit_bounds_its_own_direction(travel):
+    """The first arm joint (column 4 of the flat outputs) of quad_1dof given velocity limits
+    [−1, 4] rad/s: a pure joint move (the CoM held, so thrust and tilt stay at hover) is a
+    velocity-only problem, whose optimum is the travel over the limit of its direction (the
+    path is monotone): 0.125 s forward, 0.5 s back. TOPPRA's duration, less what its ṡ/s̈ caps
+    may cost, is a lower bound: never above that optimum beyond the collocation's error on 201
+    points (1e-3 of it), and below it by at most the caps' cost."""
+    import dataclasses
+
+    desc = model("quad_1dof").desc
+    j = dataclasses.replace(desc.joints[0], velocity_min=-1.0, velocity=4.0)
+    vm = VehicleModel(dataclasses.replace(desc, joints=(j,)))
+    assert list(vm.eta_vel_lo) == [-1.0] and list(vm.eta_vel_hi) == [4.0]
+    b = np.array([0.0] * 5 + [1.0] * 5)
+    ctrl = np.zeros((1, 10, 5))
+    ctrl[0, :, 2] = 2.0
+    ctrl[0, :, 4] = 0.2 + travel * b
+    path = PiecewisePath(ctrl, np.array([0.0, 1.0]))
+    exact = abs(travel) / (4.0 if travel > 0 else 1.0)
+    T = toppra_duration(vm, path, TILT, limits=Limits(None, np.full(3, 1e3), np.full(3, 3.0), TILT))
+    assert exact - CAPS_COST - 1e-3 * exact <= T <= exact * (1 + 1e-3), (T, exact)
+
+
+def test_the_path_toppra_sees_is_the_flat_path():
+    """TOPPRA's geometric-path interface (toppra.interpolator.AbstractGeometricPath): called
+    with a scalar s it returns one vector of dof values, with an array one row per s; order d
+    is the d-th derivative in s; dof and path_interval describe the unit-time path. Checked
+    against a closed form: a degree-2 Bernstein piece with control points 0, 0, 1 is s²."""
+    from amplan.plan.toppra_bound import _path_class
+
+    ctrl = np.zeros((1, 3, 5))
+    ctrl[0, 2, :] = [1.0, 2.0, 3.0, 4.0, 5.0]    # column c: (c + 1) s²
+    fp = _path_class()(PiecewisePath(ctrl, np.array([0.0, 1.0])))
+    scale = np.arange(1.0, 6.0)
+    assert fp.dof == 5 and list(fp.path_interval) == [0.0, 1.0]
+    for s in (0.3, np.float64(0.3), np.array(0.3), 1):
+        got = fp(s)
+        assert got.shape == (5,)
+        np.testing.assert_allclose(got, scale * float(s) ** 2, atol=1e-14)
+    np.testing.assert_allclose(fp(0.3, 1), scale * 0.6, atol=1e-13)
+    grid = np.array([0.0, 0.25, 1.0])
+    np.testing.assert_allclose(fp(grid), np.outer(grid ** 2, scale), atol=1e-14)
+    np.testing.assert_allclose(fp([0.0, 0.5], 2), np.full((2, 5), 2.0) * scale, atol=1e-12)
+
+
 # ------------------------------------------------------------------------ 2. relaxations
 
 def _rows(vm, tilt: float):
@@ -243,6 +289,27 @@ def test_yaw_rate_bound_contains_every_allowed_body_rate():
     sup = float(np.max(wmax[1] * np.sin(phi) + wmax[2] * np.cos(phi))) / math.cos(t)
     assert sup <= bound
     assert worst == pytest.approx(sup, rel=1e-3)
+    # and all the bound gives away is that step: ω_z,max (1 − cos t)/cos t at most
+    assert bound - sup <= wmax[2] * (1 - math.cos(t)) / math.cos(t) + 1e-12
+
+
+def test_thrust_ball_directions_cover_the_sphere():
+    """The thrust ball's outer polytope has a face normal to each of these directions: they are
+    unit vectors, balanced, and every direction of the sphere is within θ_c of one of them, so
+    the polytope reaches at most 1/cos θ_c − 1 beyond the ball. A cap of area 4π/n has angular
+    radius arccos(1 − 2/n) (0.251 rad for n = 64), which no set of n points can beat; a
+    Fibonacci lattice comes within 1.5× of it (θ_c ≤ 0.376 rad: ≤ 7.5 % beyond the ball)."""
+    from amplan.plan.toppra_bound import _directions
+
+    n = 64
+    D = _directions(n)
+    assert D.shape == (n, 3)
+    np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, atol=1e-12)
+    assert np.linalg.norm(D.mean(axis=0)) < 0.01
+    X = np.random.default_rng(0).normal(size=(100_000, 3))
+    X /= np.linalg.norm(X, axis=1)[:, None]
+    theta_c = float(np.arccos(np.clip((X @ D.T).max(axis=1), -1, 1)).max())
+    assert math.acos(1 - 2 / n) <= theta_c <= 1.5 * math.acos(1 - 2 / n)
 
 
 def test_base_velocity_bound_contains_every_allowed_state():
