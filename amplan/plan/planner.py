@@ -11,6 +11,7 @@ import numpy as np
 
 from . import ik, spatial, temporal, trajopt
 from . import corridor as whole_vehicle  # (plan_segment has a parameter named corridor)
+from .rotor_text import hover_rotor_problem
 from .constraints import Evaluation, SegmentConstraints
 from ..errors import InfeasibleError
 from ..dynamics.flatness import FlatJets, flat_map, kinematics
@@ -157,7 +158,7 @@ def check_hover(vm: VehicleModel, cfg: ik.HoverConfig, waypoint: str, where: str
             raise InfeasibleError(waypoint, "joint_torque",
                                   f"{vm.desc.joints[j].name} needs {amount} {unit} {where}, "
                                   f"{lim} (joints {np.round(cfg.eta, 3).tolist()})")
-    rotors = whole_vehicle.hover_rotor_problem(vm, h.f_t[0], h.tau_b[0], where)
+    rotors = hover_rotor_problem(vm, h.f_t[0], h.tau_b[0], where)
     if rotors is not None:  # no allocation within [0, f_max] holds the hover (exact test)
         raise InfeasibleError(waypoint, "rotor_thrust",
                               f"{rotors} (CoM offset {np.round(vm.com_offset(cfg.eta), 3).tolist()} m)")

@@ -541,7 +541,7 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
     if name == "tilt":
         return f"{label} {lim.tilt * (1 + over):.3g} rad, limit {lim.tilt:.3g} rad"
     if name == "rotor_thrust":
-        from .corridor import rotor_shortfall
+        from .rotor_text import rotor_shortfall
 
         return rotor_shortfall(vm, label, mg.value)
     if name == "total_thrust":
