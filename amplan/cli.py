@@ -204,7 +204,12 @@ def plan(**options):
     except KeyboardInterrupt:
         echo("interrupted: each mission folder holds one consistent set of the files written "
              "so far (atomic writes)", err=True)
-        sys.exit(130)
+        # everything is released by now (locks, workers, temporaries). Not sys.exit: CPython
+        # ends with SIGINT instead of 130 when the KeyboardInterrupt was raised inside code an
+        # extension ran through PyRun_* (its "unhandled keyboard interrupt" flag), seen once in CI
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
     except Terminated as e:   # SIGTERM, SIGHUP (amplan.atomic)
         echo(f"terminated by signal {e.signum}: each mission folder holds one consistent set of "
              f"the files written so far (atomic writes)", err=True)
