@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from amplan.errors import SingularityError
 from amplan.dynamics.flatness import (FlatJets, flat_map, hover_inputs, hover_jets,
-                                      hover_summary, inputs, kinematics, pin_state)
+                                      hover_summary, inputs, kinematics, pin_states)
 from amplan.vehicle import VehicleModel
 from amplan.vehicle.model import ArmJets
 from amplan.vehicle.loader import parse_vehicle
@@ -355,9 +355,10 @@ def test_forward_dynamics_reproduces_planned_accelerations(name):
     for seed in (1, 2, 3):
         st = flat_map(vm, trajectory_samples(vm, seed))
         kin, inp = st.kin, st.inp
+        qs, vs, as_ = pin_states(kin)
         for n in range(kin.t.shape[0]):
             q, v, a = my_pin_state(kin, n)
-            q2, v2, a2 = pin_state(vm, kin, n)
+            q2, v2, a2 = qs[n], vs[n], as_[n]
             assert min(np.abs(q[3:7] - q2[3:7]).max(), np.abs(q[3:7] + q2[3:7]).max()) < 1e-12
             np.testing.assert_allclose(v2, v, atol=1e-12)
             np.testing.assert_allclose(a2, a, atol=1e-11)

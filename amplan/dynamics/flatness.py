@@ -258,20 +258,7 @@ def kinematics(vm: VehicleModel, jets: FlatJets, arm: ArmJets | None = None) -> 
     return complete(partial_kinematics(vm, jets, arm))
 
 
-def pin_state(vm: VehicleModel, kin: FlatKinematics, i: int):  # one sample (tests, tools)
-    """Pinocchio (q, v, a) of sample i (see vehicle.model for the conventions)."""
-    R = kin.R[i]
-    q = np.concatenate([kin.p[i], kin.quat[i], kin.eta[i]])
-    v_loc = R.T @ kin.v[i]
-    w = kin.omega[i]
-    v = np.concatenate([v_loc, w, kin.deta[i]])
-    wxv = np.array([w[1] * v_loc[2] - w[2] * v_loc[1], w[2] * v_loc[0] - w[0] * v_loc[2],
-                    w[0] * v_loc[1] - w[1] * v_loc[0]])
-    a = np.concatenate([R.T @ kin.a[i] - wxv, kin.alpha[i], kin.ddeta[i]])
-    return q, v, a
-
-
-def pin_states(vm: VehicleModel, kin: FlatKinematics):
+def pin_states(kin: FlatKinematics):
     """Pinocchio (q, v, a) of every sample, shapes (N, 7 + k), (N, 6 + k), (N, 6 + k)."""
     RT = np.transpose(kin.R, (0, 2, 1))
     v_loc = np.einsum("nij,nj->ni", RT, kin.v)
@@ -295,7 +282,7 @@ def inputs(vm: VehicleModel, kin: FlatKinematics, backend: str = "vdyn") -> Flat
     if backend == "pinocchio":
         import pinocchio as pin
 
-        q, v, a = pin_states(vm, kin)
+        q, v, a = pin_states(kin)
         N = q.shape[0]
         tau = np.empty((N, 6 + vm.k))
         rnea, model, data = pin.rnea, vm.model, vm.data
