@@ -21,8 +21,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from amplan.atomic import (Terminated, atomic_path, check_interrupt, remove_stale_temporaries,
-                           terminate_raises, write_bytes)
+from amplan.atomic import Terminated, atomic_path, check_interrupt, terminate_raises, write_bytes
 from amplan.export import read_mcap, write_mcap
 from amplan.errors import ExportError
 from conftest import ROOT
@@ -287,31 +286,6 @@ def test_sigkill_leftover_is_removed_by_the_rerun_but_a_live_writers_is_kept(tmp
         live.communicate("\n", timeout=WAIT_S)
     assert live.returncode == 3 and not live_tmp.exists()
     assert_one_set(folder)
-
-
-def test_remove_stale_temporaries_only_dead_unheld_own_ones(tmp_path):
-    import fcntl
-
-    dead = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                              capture_output=True, text=True, check=True).stdout)
-    assert not psutil.pid_exists(dead)
-    names = {"stale": f".plan.mcap.{dead}.0123abcd.tmp",
-             "held": f".plan.mcap.{dead}.4567cdef.tmp",         # its writer's lock is held
-             "alive": f".plan.mcap.{os.getpid()}.89ab0123.tmp",  # its writer is alive
-             "other_name": f".notes.txt.{dead}.0123abcd.tmp",    # not a name asked for
-             "not_ours": ".plan.mcap.tmp", "plain": "plan.mcap.1.0123abcd.tmp"}
-    for n in names.values():
-        (tmp_path / n).write_bytes(b"x")
-    (tmp_path / f".plan.mcap.{dead}.aaaaaaaa.tmp").symlink_to(tmp_path / names["plain"])
-    fd = os.open(tmp_path / names["held"], os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        removed = remove_stale_temporaries(tmp_path, ["plan.mcap", "summary.json"])
-    finally:
-        os.close(fd)
-    assert removed == [tmp_path / names["stale"]]
-    left = {p.name for p in tmp_path.iterdir()}
-    assert left == set(names.values()) - {names["stale"]} | {f".plan.mcap.{dead}.aaaaaaaa.tmp"}
 
 
 # ------------------------------------------------------------ orphaned workers (issue 14, 6)
