@@ -315,3 +315,90 @@ def test_a_run_with_a_good_verify_json_reads_both(tmp_path):
     (tmp_path / "x" / "m" / "verify.json").write_text(json.dumps(verify(failures=["f"])))
     r = read_runs(tmp_path / "x")["m"]
     assert r.verify == verify(failures=["f"]) and r.summary["segments"][0]["name"] == "a"
+
+
+def test_unreadable_and_invalid_files_in_full(tmp_path):
+    """A summary.json that cannot be read, that is not JSON, or not UTF-8: one Problem each, with
+    the reason as the OS or the json module states it (the oracle: the same call made here).
+    Unreadable: a link to /proc/self/mem, a regular file whose first page is never mapped (EIO;
+    a permission would not stop root, who runs these tests in CI)."""
+    (tmp_path / "x" / "dir").mkdir(parents=True)
+    (tmp_path / "x" / "dir" / "summary.json").symlink_to("/proc/self/mem")
+    try:
+        Path("/proc/self/mem").read_bytes()
+    except OSError as e:
+        eio = e.strerror
+    _write(tmp_path / "x", "brace", "{")
+    (tmp_path / "x" / "latin").mkdir()
+    (tmp_path / "x" / "latin" / "summary.json").write_bytes(b'{"status": "\xe9"}')
+    try:
+        json.loads("{")
+    except ValueError as e:
+        brace = f"invalid JSON ({e})"
+    try:
+        b'{"status": "\xe9"}'.decode("utf-8")
+    except UnicodeDecodeError as e:
+        latin = f"invalid JSON ({e})"
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "x")
+    got = sorted((Path(p.file).relative_to(tmp_path / "x").as_posix(), p.line, p.field,
+                  p.expected, p.found) for p in ei.value.problems)
+    assert got == [("brace/summary.json", 1, "", "JSON", brace),
+                   ("dir/summary.json", None, "", "a readable file", eio),
+                   ("latin/summary.json", None, "", "JSON", latin)]
+
+
+def test_what_compare_reads_may_be_null_or_absent(tmp_path):
+    """An infeasible mission has no durations (null); a summary may have no segment list and a
+    verify.json no failure list; a value of 41 characters is cut, as are longer ones."""
+    s = summary("infeasible", total=None, move=None)
+    del s["segments"]
+    _write(tmp_path / "x", "m", s)
+    v = verify(False)
+    del v["failures"]
+    (tmp_path / "x" / "m" / "verify.json").write_text(json.dumps(v))
+    r = read_runs(tmp_path / "x")["m"]
+    assert r.summary["total_duration_s"] is None and r.verify["passed"] is False
+    assert _full(run(v=verify()), {"m": MissionRun("m", Path("m"), summary(), v)}) == [
+        ("verify passed", True, False, REGRESSION, "failed")]
+    _write(tmp_path / "y", "m", dict(summary(), status="b" * 39))
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "y")
+    assert [p.found for p in ei.value.problems] == ['"' + "b" * 36 + "..."]
+    # a bad margins object does not hide the next segment's problems
+    _write(tmp_path / "z", "m", summary(segments=[{"name": "a", "margins": [1]}, {"name": 2}]))
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "z")
+    assert [p.field for p in ei.value.problems] == ["segments[0].margins", "segments[1].name"]
+
+
+def test_the_rules_at_their_boundaries():
+    """Exactly at rtol (+ atol) is no change, on both sides; a margin reaching 0 is not
+    violated, one going below 0 from exactly 0 is; the table gets both values."""
+    def full(b, n, **kw):
+        return [(c.metric, c.baseline, c.new, c.kind, c.detail)
+                for c in compare_runs(b, n, **kw).changes]
+
+    at = dict(rtol=0.25, atol=0.0)      # 8 · 1.25 = 10 and 8 · 0.75 = 6, exactly
+    assert full(run(s=summary(total=8.0)), run(s=summary(total=10.0)), **at) == []
+    assert full(run(s=summary(total=8.0)), run(s=summary(total=6.0)), **at) == []
+    assert full(run(s=summary(total=8.0)), run(s=summary(total=10.5)), **at) == [
+        ("total_duration_s", 8.0, 10.5, REGRESSION, "+31.2% (> 25.0%)")]
+    segs = lambda t: [{"name": "a", "duration_s": 4.0, "margins": {"tilt": t}}]  # noqa: E731
+    m = "segment a margin tilt"
+    assert full(run(s=summary(segments=segs(0.0))), run(s=summary(segments=segs(-0.001)))) == [
+        (m, 0.0, -0.001, REGRESSION, "margin now negative (violated)")]
+    assert full(run(s=summary(segments=segs(0.01))), run(s=summary(segments=segs(0.0)))) == []
+    half = dict(rtol=0.125, atol=0.0)    # 0.25 − 0.125: a drop of exactly rtol
+    assert full(run(s=summary(segments=segs(0.25))), run(s=summary(segments=segs(0.125))),
+                **half) == []
+    assert full(run(s=summary(segments=segs(0.25))), run(s=summary(segments=segs(0.0625))),
+                **half) == [(m, 0.25, 0.0625, REGRESSION, "dropped by 0.188 (> 0.125)")]
+    bad = summary("infeasible")
+    assert full(run(s=bad), run()) == [("status", "infeasible", "ok", IMPROVEMENT,
+                                        "now feasible")]
+    assert full(run(s=bad), run(s=summary("error"))) == [("status", "infeasible", "error",
+                                                          NOTE, "")]
+    # one run ok, the other not: durations are not compared
+    assert full(run(s=summary(total=10.0)), run(s=summary("infeasible", total=99.0))) == [
+        ("status", "ok", "infeasible", REGRESSION, "")]
