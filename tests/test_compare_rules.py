@@ -402,3 +402,34 @@ def test_the_rules_at_their_boundaries():
     # one run ok, the other not: durations are not compared
     assert full(run(s=summary(total=10.0)), run(s=summary("infeasible", total=99.0))) == [
         ("status", "ok", "infeasible", REGRESSION, "")]
+
+
+def test_table_order_and_the_regression_list():
+    """Regressions first, then improvements, then notes, whatever the missions' names; every
+    mission with a regression named, in order."""
+    base = {**run("a", s=summary(total=10.0)), **run("b", s=summary(total=10.0)),
+            **run("y", s=summary(total=10.0)), **run("z", s=summary(total=10.0))}
+    new = {**run("a", s=summary(total=9.0)), **run("y", s=summary(total=12.0)),
+           **run("z", s=summary(total=11.0))}
+    new["b"] = MissionRun("b", Path("b"), summary(total=10.0), verify())
+    rows = comparison_table(compare_runs(base, new)).splitlines()
+    kinds = [(r.split()[0], r.split()[4]) for r in rows[2:6]]
+    assert kinds == [("y", "regression"), ("z", "regression"), ("a", "improvement"),
+                     ("b", "note")]
+    # b has a note (verified only in the new run): it is not unchanged
+    assert rows[-2] == "4 missions: 2 with regressions (y, z), 1 with improvements, 0 unchanged"
+
+
+def test_folder_problems_in_full(tmp_path):
+    with pytest.raises(InputError) as ei:
+        read_runs(tmp_path / "nowhere")
+    assert str(ei.value) == f"{tmp_path / 'nowhere'}: expected an output folder of amplan " \
+                            f"plan, found no such folder"
+    _write(tmp_path / "b", "m", summary())
+    assert read_runs(tmp_path / "b")["m"].name == "m"
+    _write(tmp_path / "x", "bad", "{")
+    with pytest.raises(InputError) as ei:
+        compare_dirs(tmp_path / "x", tmp_path / "missing")
+    lines = str(ei.value).splitlines()
+    assert len(lines) == 2 and "invalid JSON" in lines[0] and lines[1].endswith(
+        "found no such folder")

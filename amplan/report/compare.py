@@ -325,10 +325,8 @@ def comparison_table(cmp: Comparison) -> str:
                          f"{_fmt(c.new):>10s}  {c.kind:11s}  {c.detail}")
     else:
         lines.append("no differences beyond the tolerance")
-    per = {}
-    for c in cmp.changes:
-        per.setdefault(c.mission, set()).add(c.kind)
-    unchanged = [m for m in cmp.missions if m not in per]
+    changed = {c.mission for c in cmp.changes}
+    unchanged = [m for m in cmp.missions if m not in changed]
     reg = sorted({c.mission for c in cmp.regressions})
     lines.append(f"{len(cmp.missions)} missions: {len(reg)} with regressions"
                  + (f" ({', '.join(reg)})" if reg else "")
