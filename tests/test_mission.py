@@ -163,8 +163,53 @@ def test_valid_mission_values(root):
     np.testing.assert_allclose(w2.corridor[0].hi, [6.0, 3.0, 3.0])
 
 
-def test_defaults(root):
-    text = """\
+# Each default as README.md documents it (the oracle: the documentation, not the loader's own
+# constants): the README line, whitespace-normalized, and the value the mission must then hold.
+# (the nearest README.md above this file: mutation runs copy tests/ into mutants/<module>/mutants/)
+README = next(d / "README.md" for d in Path(__file__).resolve().parents if (d / "README.md").is_file())
+DOCUMENTED_DEFAULTS = [
+    ("rate_hz: 20 # > 0 and ≤ 1000; setpoint rate and constraint sampling; default 20",
+     lambda m: m.rate_hz, 20.0),
+    ("yaw: 0.0 # yaw (rad, default 0),", lambda m: m.start.yaw, 0.0),
+    ("corridor: {lo: [x, y, z], hi: [x, y, z]} # optional mission-wide box (m); absent = unbounded",
+     lambda m: m.limits.corridor, None),
+    ("base_velocity: 1.0 # m/s, > 0, scalar or [vx, vy, vz]; default 1.0",
+     lambda m: m.limits.base_velocity.tolist(), [1.0, 1.0, 1.0]),
+    ("body_rate: [2.0, 2.0, 1.0] # rad/s, > 0, scalar or 3-vector; default [2, 2, 1]",
+     lambda m: m.limits.body_rate.tolist(), [2.0, 2.0, 1.0]),
+    ("tilt: 0.35 # rad, |roll|, |pitch| ≤ tilt, in (0, π/2); default 0.35",
+     lambda m: m.limits.tilt, 0.35),
+    ("mode: optimal # optimal | presolve; default optimal", lambda m: m.planner.mode, "optimal"),
+    ("# default 9 (the optimal mode's pieces are degree 9, C⁴)", lambda m: m.planner.order, 9),
+    ("hover_derivatives: 4 # integer ≥ 4, ≤ (order − 1) / 2; default 4",
+     lambda m: m.planner.hover_derivatives, 4),
+    ("kinetic_energy: 0.01 # ≥ 0, s²/m² for position weight 1; default 0.01",
+     lambda m: m.planner.objective.kinetic_energy, 0.01),
+    ("position: 1.0 # scalar or 3-list; default 1", lambda m: m.planner.weights[:3].tolist(),
+     [1.0, 1.0, 1.0]),
+    ("yaw: 0.1 # scalar; default 0.1", lambda m: m.planner.weights[3], 0.1),
+    ("joints: 0.5 # scalar or k-list; default 0.5", lambda m: m.planner.weights[4:].tolist(),
+     [0.5] * 4),
+    ("feedforward: full # none | velocity | full; default full",
+     lambda m: m.verify.feedforward, "full"),
+    ("tool_rms_m: 0.05 # default 0.05, ≤ tool_max_m", lambda m: m.verify.tool_rms_m, 0.05),
+    ("tool_max_m: 0.15 # default 0.15", lambda m: m.verify.tool_max_m, 0.15),
+    ("base_rms_m: 0.05 # default 0.05, ≤ base_max_m", lambda m: m.verify.base_rms_m, 0.05),
+    ("base_max_m: 0.15 # default 0.15", lambda m: m.verify.base_max_m, 0.15),
+    ("final_tool_error_m: 0.05 # default 0.05", lambda m: m.verify.final_tool_error_m, 0.05),
+    ("`lead_in_s` (default 3 s,", lambda m: m.export.lead_in_s, 3.0),
+    ("`tail_s` (default 3 s)", lambda m: m.export.tail_s, 3.0),
+    ("`--px4 v1.16` (default;", lambda m: m.export.px4, "v1.16"),
+    ("A replayed file cannot know PX4's clock, so both PX4 topics carry **0**",
+     lambda m: m.export.px4_timestamp, "zero"),
+    ("hold_s: 2.0 # hover time at the waypoint (s), ≥ 0; default 0",
+     lambda m: m.waypoints[0].hold_s, 0.0),
+    ("# hold; only for a vehicle with a gripper; absent = unchanged",
+     lambda m: m.waypoints[0].gripper, None),
+    ("# (the whole vehicle stays inside); absent = the mission corridor",
+     lambda m: m.waypoints[0].corridor, ()),
+]
+MINIMAL = """\
 name: minimal
 plant: ../plants/am4dof_camera.yaml
 start:
@@ -173,17 +218,26 @@ start:
 waypoints:
   - {name: a, position: [1, 0, 1.5], rpy: [0, 0, 0]}
 """
-    (m,) = load_missions(write(root, text))
-    assert m.rate_hz == 20.0 and m.start.yaw == 0.0
-    assert m.limits.corridor is None
-    np.testing.assert_allclose(m.limits.base_velocity, [1, 1, 1])
-    np.testing.assert_allclose(m.limits.body_rate, [2, 2, 1])
-    assert m.limits.tilt == 0.35
-    assert (m.planner.mode, m.planner.order, m.planner.hover_derivatives) == ("optimal", 9, 4)
-    np.testing.assert_allclose(m.planner.weights, [1, 1, 1, 0.1, 0.5, 0.5, 0.5, 0.5])
-    assert m.planner.weights.shape == (4 + m.vehicle.k,)
-    d = type(m.verify)()
-    assert m.verify == d
+
+
+@pytest.mark.parametrize("doc,got,value", DOCUMENTED_DEFAULTS,
+                         ids=[re.sub(r"\W+", "_", d[0])[:40] for d in DOCUMENTED_DEFAULTS])
+def test_defaults_are_the_documented_ones(root, doc, got, value):
+    """A mission that omits every optional field holds the defaults README.md states."""
+    readme = " ".join(README.read_text().split())
+    assert doc in readme, f"README no longer says {doc!r}"
+    (m,) = load_missions(write(root, MINIMAL))
+    assert got(m) == value
+
+
+def test_defaults_of_an_empty_section_are_those_of_an_absent_one(root):
+    """`planner: {}`, `verify: {}` and the like: every field at its default, as without them."""
+    (a,) = load_missions(write(root, MINIMAL))
+    text = MINIMAL + "limits: {}\nplanner: {weights: {}, objective: {}}\nverify: {}\nexport: {}\n"
+    (b,) = load_missions(write(root, text))
+    assert b.limits.corridor is None and a.planner.weights.shape == (4 + a.vehicle.k,)
+    for doc, got, value in DOCUMENTED_DEFAULTS:
+        assert got(b) == got(a) == value, doc
 
 
 def test_start_tool_pose_and_no_joints(root):
@@ -302,121 +356,313 @@ def test_shipped_tasks_present():
 
 # ---------------------------------------------------------------------------------- invalid cases
 
-# (old text, new text, field path, text in `expected`/`found` or None[, line snippet]): the
-# problem's line is the edited line unless a snippet names another one.
+# am4dof_camera's base at hover, level (geometry.base_clearance, its oracle by hand): x layout,
+# arm 0.25 m, prop radius 0.16 m — at the best yaw the rotor arms are at 45° to the world axes
+# and the discs reach 0.25/√2 + 0.16 m on either side; the base box is 0.14 m tall about the
+# base origin; less base_clearance's 1 mm a side for its yaw grid.
+REACH = np.array([0.25 / math.sqrt(2) + 0.16] * 2 + [0.07]) - 1e-3
+WIDE = "[" + ", ".join(f"{2 * r:g}" for r in REACH) + "] m wide on x, y, z"
+
+
+def C(old, new, field, expected, found, line=None, also=()):
+    """An edit of BASE and its problem in full: the problem's line is that of `line` (default:
+    the first line of `new`); `also`: the fields of the other problems the edit causes."""
+    return old, new, field, expected, found, line, also
+
+
+# The user's contract for bad input: file, line, field, expected and found, every word of it.
 CASES = [
-    ("rate_hz: 25", "rate_hz: fast", "rate_hz", "rate"),
-    ("rate_hz: 25", "rate_hz: 0", "rate_hz", "rate"),
-    ("rate_hz: 25", "rate_hz: -3", "rate_hz", "rate"),
-    ("rate_hz: 25", "rate_hz: .inf", "rate_hz", None),
-    ("    hold_s: 2.0", "    hodl_s: 2.0", "waypoints[0].hodl_s", "did you mean 'hold_s'"),
-    ("  tilt: 0.3", "  tlt: 0.3", "limits.tlt", "did you mean 'tilt'"),
-    ("    position: [1.7, 0.0, 1.5]", "    position: [1.7, .nan, 1.5]", "waypoints[0].position[1]",
-     "finite"),
-    ("    position: [1.7, 0.0, 1.5]", "    position: [1.7, 0.0]", "waypoints[0].position", "3"),
-    ("    position: [1.7, 0.0, 1.5]", "    position: here", "waypoints[0].position", None),
-    ("    hold_s: 2.0", "    hold_s: -1", "waypoints[0].hold_s", "≥ 0"),
-    ("    hold_s: 2.0", "    hold_s: .inf", "waypoints[0].hold_s", "finite"),
-    ("    rpy: [0.0, 0.2, 0.0]", "    rpy: [0.0, 0.2]", "waypoints[0].rpy", "3"),
-    ("    rpy: [0.0, 0.2, 0.0]", "    quaternion: [0, 0, 0, 2]", "waypoints[0].quaternion", "unit"),
-    ("    rpy: [0.0, 0.2, 0.0]", "    quaternion: [0, 0, 0, 0]", "waypoints[0].quaternion", "unit"),
-    ("    rpy: [0.0, 0.2, 0.0]", "    rpy: [0, 0, 0]\n    quaternion: [0, 0, 0, 1]",
-     "waypoints[0].quaternion", "exactly one"),
-    ("  joints: [0.0, 0.6, -0.3, 0.0]", "  joints: [0.0, 0.6, -0.3]", "start.joints", "4 joint"),
-    ("  joints: [0.0, 0.6, -0.3, 0.0]", "  joints: [0.0, 0.6, -0.3, 3.0]", "start.joints[3]",
-     "wrist_roll"),
-    ("  joints: [0.0, 0.6, -0.3, 0.0]", "  joints: [-1.7, 0.6, -0.3, 0.0]", "start.joints[0]",
-     "[-1.6, 1.6]"),
-    ("    hold_s: 2.0", "    gripper: open", "waypoints[0].gripper", "no gripper"),
-    ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
-     "  corridor: {lo: [-2.0, 3.0, 0.5], hi: [6.0, 3.0, 3.5]}", "limits.corridor.hi", "lo < hi"),
-    ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
-     "  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0]}", "limits.corridor.hi", "3"),
-    ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
-     "  corridor: {lo: [-2.0, -3.0, 0.5]}", "limits.corridor.hi", "required"),
-    ("  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}",
-     "  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 0.6]}", "limits.corridor",
-     "must fit at hover"),
-    ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
-     "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 0.5]}", "waypoints[1].corridor[1].hi", "lo < hi"),
-    ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
-     "      - {lo: [2.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}", "waypoints[1].corridor[1]", "overlaps"),
-    ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
-     "      - {lo: [1.9, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}", "waypoints[1].corridor[1]",
-     "overlap with the previous box"),
-    ("      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
-     "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -2.5, 3.0]}", "waypoints[1].corridor[1]",
-     "must fit at hover"),
-    ("    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}",
-     "    corridor: {lo: [7.0, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}", "waypoints[2].corridor",
-     "intersects the mission corridor"),
-    ("    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}",
-     "    corridor: {lo: [5.5, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}", "waypoints[2].corridor",
-     "clipped to the mission corridor"),
-    ("    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}", "    corridor: []",
-     "waypoints[2].corridor", "at least 1"),
-    ("  - name: east", "  - name: west", "waypoints[2].name", "unique waypoint names"),
-    ("  - name: east", "  - name: ''", "waypoints[2].name", "non-empty"),
-    ("  tilt: 0.3", "  tilt: 1.6", "limits.tilt", "(0, π/2)"),
-    ("  tilt: 0.3", "  tilt: 0", "limits.tilt", "(0, π/2)"),
-    ("  tilt: 0.3", "  tilt: -0.2", "limits.tilt", "(0, π/2)"),
-    ("  base_velocity: [1.0, 1.0, 0.5]", "  base_velocity: [1.0, 0.0, 0.5]",
-     "limits.base_velocity[1]", "> 0"),
-    ("  base_velocity: [1.0, 1.0, 0.5]", "  base_velocity: [1.0, 1.0]", "limits.base_velocity", "3"),
-    ("  body_rate: 1.5", "  body_rate: -1", "limits.body_rate", "> 0"),
-    ("  body_rate: 1.5", "  body_rate: true", "limits.body_rate", None),
-    ("  hover_derivatives: 4", "  hover_derivatives: 5", "planner.hover_derivatives",
-     "(order − 1)/2 = 4"),
-    ("  hover_derivatives: 4", "  hover_derivatives: 2", "planner.hover_derivatives",
-     "σ⁽³⁾ = σ⁽⁴⁾ = 0"),
-    ("  hover_derivatives: 4", "  hover_derivatives: 3", "planner.hover_derivatives",
-     "Lemma 1"),
-    ("  order: 9", "  order: 7", "planner.order", "[9, 20]"),
-    ("  order: 9", "  order: 3", "planner.order", "integer"),
-    ("  order: 9", "  order: 9.5", "planner.order", "integer"),
-    ("  order: 9", "  order: 21", "planner.order", None),
-    ("  mode: presolve", "  mode: optimol", "planner.mode", "did you mean 'optimal'"),
-    ("joints: [0.5, 0.5, 0.4, 0.3]}", "joints: [0.5, 0.5, 0.4]}", "planner.weights.joints", "4"),
-    ("weights: {position: [1.0, 1.0, 2.0]", "weights: {position: [1.0, -1.0, 2.0]",
-     "planner.weights.position[1]", "> 0"),
-    ("yaw: 0.2, joints", "yaw: 0, joints", "planner.weights.yaw", "> 0"),
-    ("  feedforward: velocity", "  feedforward: ful", "verify.feedforward", "did you mean 'full'"),
-    ("  tool_max_m: 0.2", "  tool_max_m: 0.01", "verify.tool_rms_m", "≤ tool_max_m", "verify:"),
-    ("  tool_max_m: 0.2", "  tool_max_m: -0.2", "verify.tool_max_m", "> 0"),
-    ("  tool_max_m: 0.2", "  tool_maxm: 0.2", "verify.tool_maxm", "did you mean 'tool_max_m'"),
-    ("plant: ../plants/am4dof_camera.yaml", "plant: ../plants/nope.yaml", "plant", "readable"),
-    ("plant: ../plants/am4dof_camera.yaml", "plant: 3", "plant", "path"),
-    ("name: recon test", "name: '...'", "name", "at least one character"),
-    ("name: recon test", "name: " + "n" * 201, "name", "at most 200 characters"),
-    ("  tool_max_m: 0.2", "  tool_max_m: 0.2\n  base_max_m: 0.04\n  base_rms_m: 0.05",
-     "verify.base_rms_m", "≤ base_max_m = 0.04", "base_rms_m: 0.05"),
-    ("name: recon test", "name: 42", "name", "string"),
-    ("name: recon test", "nmae: recon test", "nmae", "did you mean 'name'"),
-    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 0.55]", "start.base_position",
-     "mission corridor"),
-    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [-1.8, 0.0, 1.5]", "start.base_position",
-     "the base's reach at hover"),
-    ("  base_position: [0.0, 0.0, 1.5]", "  base_position: [0.0, 0.0, 1.5]\n  tool: {position: [0, 0, 1]}",
-     "start.base_position", "not both"),
-    ("  yaw: 0.1", "  yaw: north", "start.yaw", "number"),
+    C('rate_hz: 25', 'rate_hz: fast', 'rate_hz', 'a rate in (0, 1000] Hz', "string 'fast'"),
+    C('rate_hz: 25', 'rate_hz: 0', 'rate_hz', 'a rate in (0, 1000] Hz', '0'),
+    C('rate_hz: 25', 'rate_hz: -3', 'rate_hz', 'a rate in (0, 1000] Hz', '-3'),
+    C('rate_hz: 25', 'rate_hz: .inf', 'rate_hz', 'a finite rate in (0, 1000] Hz', 'inf'),
+    C('    hold_s: 2.0', '    hodl_s: 2.0', 'waypoints[0].hodl_s',
+      "one of the keys ['name', 'position', 'rpy', 'quaternion', 'hold_s', 'gripper', 'corridor'] (did you mean 'hold_s'?)",
+      "unknown key 'hodl_s'"),
+    C('  tilt: 0.3', '  tlt: 0.3', 'limits.tlt',
+      "one of the keys ['corridor', 'base_velocity', 'body_rate', 'tilt'] (did you mean 'tilt'?)",
+      "unknown key 'tlt'"),
+    C('    position: [1.7, 0.0, 1.5]', '    position: [1.7, .nan, 1.5]',
+      'waypoints[0].position[1]', 'a finite number', 'nan'),
+    C('    position: [1.7, 0.0, 1.5]', '    position: [1.7, 0.0]', 'waypoints[0].position',
+      'a list of 3 items', '2 items'),
+    C('    position: [1.7, 0.0, 1.5]', '    position: here', 'waypoints[0].position', 'a list',
+      "string 'here'"),
+    C('    hold_s: 2.0', '    hold_s: -1', 'waypoints[0].hold_s', 'a number ≥ 0', '-1'),
+    C('    hold_s: 2.0', '    hold_s: .inf', 'waypoints[0].hold_s', 'a finite number ≥ 0', 'inf'),
+    C('    rpy: [0.0, 0.2, 0.0]', '    rpy: [0.0, 0.2]', 'waypoints[0].rpy', 'a list of 3 items',
+      '2 items'),
+    C('    rpy: [0.0, 0.2, 0.0]', '    quaternion: [0, 0, 0, 2]', 'waypoints[0].quaternion',
+      'a unit quaternion [x, y, z, w] (norm 1 ± 1e-6)', 'norm 2'),
+    C('    rpy: [0.0, 0.2, 0.0]', '    quaternion: [0, 0, 0, 0]', 'waypoints[0].quaternion',
+      'a unit quaternion [x, y, z, w] (norm 1 ± 1e-6)', 'norm 0'),
+    C('    rpy: [0.0, 0.2, 0.0]', '    rpy: [0, 0, 0]\n    quaternion: [0, 0, 0, 1]',
+      'waypoints[0].quaternion', 'exactly one of rpy or quaternion', 'both',
+      line='quaternion: [0, 0, 0, 1]'),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: [0.0, 0.6, -0.3]', 'start.joints',
+      "a list of 4 joint values ['shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_roll']",
+      'a list of 3'),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: [0.0, 0.6, -0.3, 3.0]', 'start.joints[3]',
+      "joint 'wrist_roll' within its limits [-2.6, 2.6]", '3'),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: [-1.7, 0.6, -0.3, 0.0]', 'start.joints[0]',
+      "joint 'shoulder_pitch' within its limits [-1.6, 1.6]", '-1.7'),
+    C('    hold_s: 2.0', '    gripper: open', 'waypoints[0].gripper',
+      "no gripper command (vehicle 'am4dof_camera' has no gripper)", 'gripper: open'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, 3.0, 0.5], hi: [6.0, 3.0, 3.5]}', 'limits.corridor.hi',
+      'a box with lo < hi on every axis', 'lo.y = 3 ≥ hi.y = 3'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0]}', 'limits.corridor.hi',
+      'a list of 3 items', '2 items'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, -3.0, 0.5]}', 'limits.corridor.hi', 'this required field',
+      'nothing'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 0.6]}', 'limits.corridor',
+      f'a corridor at least {WIDE} (the base with its rotors must fit at hover, at its best yaw)',
+      'width 0.1 m on z',
+      also=('start.base_position', 'waypoints[1].corridor[0]', 'waypoints[1].corridor[1]', 'waypoints[2].corridor')),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 0.5]}', 'waypoints[1].corridor[1].hi',
+      'a box with lo < hi on every axis', 'lo.z = 0.8 ≥ hi.z = 0.5'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [2.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}', 'waypoints[1].corridor[1]',
+      'a box that overlaps the previous box [0] of the sequence',
+      'a gap on x: [-1, 2.2] then [2.5, 5.5]'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [1.9, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}', 'waypoints[1].corridor[1]',
+      f'an overlap with the previous box [0] at least {WIDE} (the base must pass from one box to the next inside both)',
+      'overlap 0.3 m wide on x'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -2.5, 3.0]}', 'waypoints[1].corridor[1]',
+      f'a box (clipped to the mission corridor) at least {WIDE} (the base with its rotors must fit at hover, at its best yaw)',
+      'width 0.5 m on y'),
+    C('    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}',
+      '    corridor: {lo: [7.0, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}', 'waypoints[2].corridor',
+      'a box that intersects the mission corridor limits.corridor ([-2, -3, 0.5] .. [6, 3, 3.5])',
+      'no overlap on x (box [7, -3, 0.8] .. [9, 3, 3])'),
+    C('    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}',
+      '    corridor: {lo: [5.5, -3.0, 0.8], hi: [9.0, 3.0, 3.0]}', 'waypoints[2].corridor',
+      f'a box (clipped to the mission corridor) at least {WIDE} (the base with its rotors must fit at hover, at its best yaw)',
+      'width 0.5 m on x'),
+    C('    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}', '    corridor: []',
+      'waypoints[2].corridor', 'a list of at least 1 items', '0 items'),
+    C('  - name: east', '  - name: west', 'waypoints[2].name',
+      'unique waypoint names within the mission', "'west' again (first at waypoints[0])"),
+    C('  - name: east', "  - name: ''", 'waypoints[2].name', 'a non-empty string', "string ''"),
+    C('  tilt: 0.3', '  tilt: 1.6', 'limits.tilt', 'a tilt angle in (0, π/2) rad', '1.6'),
+    C('  tilt: 0.3', '  tilt: 0', 'limits.tilt', 'a tilt angle in (0, π/2) rad', '0'),
+    C('  tilt: 0.3', '  tilt: -0.2', 'limits.tilt', 'a tilt angle in (0, π/2) rad', '-0.2'),
+    C('  base_velocity: [1.0, 1.0, 0.5]', '  base_velocity: [1.0, 0.0, 0.5]',
+      'limits.base_velocity[1]', 'a number > 0', '0.0'),
+    C('  base_velocity: [1.0, 1.0, 0.5]', '  base_velocity: [1.0, 1.0]', 'limits.base_velocity',
+      'a list of 3 items', '2 items'),
+    C('  body_rate: 1.5', '  body_rate: -1', 'limits.body_rate',
+      'a number > 0 or a list of 3 numbers > 0 (rad/s)', '-1'),
+    C('  body_rate: 1.5', '  body_rate: true', 'limits.body_rate',
+      'a number > 0 or a list of 3 numbers > 0 (rad/s)', 'boolean true'),
+    C('  hover_derivatives: 4', '  hover_derivatives: 5', 'planner.hover_derivatives',
+      'at most (order − 1)/2 = 4 for order 9 (the 2·(h + 1) endpoint conditions must fit the order + 1 coefficients)',
+      '5'),
+    C('  hover_derivatives: 4', '  hover_derivatives: 2', 'planner.hover_derivatives',
+      "an integer ≥ 4 (a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap; the paper's Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques jumping at the ends)",
+      '2'),
+    C('  hover_derivatives: 4', '  hover_derivatives: 3', 'planner.hover_derivatives',
+      "an integer ≥ 4 (a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap; the paper's Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques jumping at the ends)",
+      '3'),
+    C('  order: 9', '  order: 7', 'planner.order',
+      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      '7'),
+    C('  order: 9', '  order: 3', 'planner.order',
+      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      '3'),
+    C('  order: 9', '  order: 9.5', 'planner.order',
+      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      '9.5'),
+    C('  order: 9', '  order: 21', 'planner.order',
+      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      '21'),
+    C('  mode: presolve', '  mode: optimol', 'planner.mode',
+      "one of ['optimal', 'presolve'] (did you mean 'optimal'?)", "string 'optimol'"),
+    C('joints: [0.5, 0.5, 0.4, 0.3]}', 'joints: [0.5, 0.5, 0.4]}', 'planner.weights.joints',
+      "a number > 0 or a list of 4 numbers > 0 ['shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_roll']",
+      'a list of 3'),
+    C('weights: {position: [1.0, 1.0, 2.0]', 'weights: {position: [1.0, -1.0, 2.0]',
+      'planner.weights.position[1]', 'a number > 0', '-1.0'),
+    C('yaw: 0.2, joints', 'yaw: 0, joints', 'planner.weights.yaw', 'a number > 0', '0'),
+    C('  feedforward: velocity', '  feedforward: ful', 'verify.feedforward',
+      "one of ['none', 'velocity', 'full'] (did you mean 'full'?)", "string 'ful'"),
+    C('  tool_max_m: 0.2', '  tool_max_m: 0.01', 'verify.tool_rms_m',
+      'tool_rms_m ≤ tool_max_m = 0.01', '0.05', line='verify:'),
+    C('  tool_max_m: 0.2', '  tool_max_m: -0.2', 'verify.tool_max_m', 'a number > 0', '-0.2'),
+    C('  tool_max_m: 0.2', '  tool_maxm: 0.2', 'verify.tool_maxm',
+      "one of the keys ['feedforward', 'tool_rms_m', 'tool_max_m', 'base_rms_m', 'base_max_m', 'final_tool_error_m'] (did you mean 'tool_max_m'?)",
+      "unknown key 'tool_maxm'"),
+    C('plant: ../plants/am4dof_camera.yaml', 'plant: ../plants/nope.yaml', 'plant',
+      'a readable, valid vehicle file', 'no such file ({plants}/nope.yaml)'),
+    C('plant: ../plants/am4dof_camera.yaml', 'plant: 3', 'plant', 'a vehicle file path (string)',
+      '3'),
+    C('name: recon test', "name: '...'", 'name',
+      'a name with at least one character of [A-Za-z0-9_-] (it names the output folder)',
+      "string '...'"),
+    C('name: recon test',
+      'name: ' + 'n' * 201,
+      'name', 'a name of at most 200 characters', '201 characters'),
+    C('  tool_max_m: 0.2', '  tool_max_m: 0.2\n  base_max_m: 0.04\n  base_rms_m: 0.05',
+      'verify.base_rms_m', 'base_rms_m ≤ base_max_m = 0.04', '0.05', line='base_rms_m: 0.05'),
+    C('name: recon test', 'name: 42', 'name', 'a non-empty string', '42'),
+    C('name: recon test', 'nmae: recon test', 'nmae',
+      "one of the keys ['name', 'plant', 'rate_hz', 'start', 'limits', 'planner', 'verify', 'export', 'waypoints'] (did you mean 'name'?)",
+      "unknown key 'nmae'", also=('name',)),
+    C('  base_position: [0.0, 0.0, 1.5]', '  base_position: [0.0, 0.0, 0.55]',
+      'start.base_position',
+      "a base position inside the mission corridor limits.corridor"
+      f" shrunk by the base's reach at hover: z in [{0.5 + REACH[2]:g}, {3.5 - REACH[2]:g}]",
+      '[0, 0, 0.55]'),
+    C('  base_position: [0.0, 0.0, 1.5]', '  base_position: [-1.8, 0.0, 1.5]',
+      'start.base_position',
+      "a base position inside the mission corridor limits.corridor"
+      f" shrunk by the base's reach at hover: x in [{-2 + REACH[0]:g}, {6 - REACH[0]:g}]",
+      '[-1.8, 0, 1.5]'),
+    C('  base_position: [0.0, 0.0, 1.5]',
+      '  base_position: [0.0, 0.0, 1.5]\n  tool: {position: [0, 0, 1]}', 'start.base_position',
+      'either base_position/yaw/joints or tool (IK), not both', "both 'base_position' and 'tool'"),
+    C('  yaw: 0.1', '  yaw: north', 'start.yaw', 'a number', "string 'north'"),
+    C('rate_hz: 25', 'rate_hz: 1000.5', 'rate_hz', 'a rate in (0, 1000] Hz', '1000.5'),
+    C('  base_velocity: [1.0, 1.0, 0.5]', '  base_velocity: 0', 'limits.base_velocity',
+      'a number > 0 or a list of 3 numbers > 0 (m/s)', '0'),
+    C('  base_velocity: [1.0, 1.0, 0.5]', '  base_velocity: fast', 'limits.base_velocity',
+      'a number > 0 or a list of 3 numbers > 0 (m/s)', "string 'fast'"),
+    C('weights: {position: [1.0, 1.0, 2.0]', 'weights: {position: -1', 'planner.weights.position',
+      'a number > 0 or a list of 3 numbers > 0 (dimensionless)', '-1'),
+    C('joints: [0.5, 0.5, 0.4, 0.3]}', 'joints: 0}', 'planner.weights.joints',
+      'a number > 0 or a list of k numbers > 0 (one per joint)', '0'),
+    C('joints: [0.5, 0.5, 0.4, 0.3]}', 'joints: [0.5, 0.5, 0.4, -0.3]}',
+      'planner.weights.joints[3]', 'a number > 0', '-0.3'),
+    C('  weights: {position', '  objective: {kinetic_energy: -0.01}\n  weights: {position',
+      'planner.objective.kinetic_energy', 'a number ≥ 0', '-0.01'),
+    C('  weights: {position', '  objective: 3\n  weights: {position', 'planner.objective',
+      'a mapping', '3'),
+    C('  weights: {position: [1.0, 1.0, 2.0], yaw: 0.2, joints: [0.5, 0.5, 0.4, 0.3]}',
+      '  weights: [1, 2]', 'planner.weights', 'a mapping', 'a list of 2'),
+    C('  tilt: 0.3', '  tilt: 1.5707963267948966', 'limits.tilt', 'a tilt angle in (0, π/2) rad',
+      '1.5707963267948966'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [7.0, -3.0, 4.0], hi: [6.0, 3.0, 3.5]}', 'limits.corridor.hi',
+      'a box with lo < hi on every axis', 'lo.x = 7 ≥ hi.x = 6'),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5], mid: 1}', 'limits.corridor.mid',
+      "one of the keys ['lo', 'hi']", "unknown key 'mid'"),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}',
+      '  corridor: {lo: [-2.0, -3.0, 0.5], hi: [-1.5, -2.8, 3.5]}', 'limits.corridor',
+      f'a corridor at least {WIDE} (the base with its rotors must fit at hover, at its best yaw)',
+      'width 0.5 m on x',
+      also=('start.base_position', 'waypoints[1].corridor[0]', 'waypoints[1].corridor[1]', 'waypoints[2].corridor')),
+    C('  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}', '  corridor: [1, 2]',
+      'limits.corridor', 'a mapping', 'a list of 2'),
+    C('limits:\n', 'limits: 3\nold_limits:\n', 'limits', 'a mapping', '3'),
+    C('planner:\n', 'planner: 3\nold_planner:\n', 'planner', 'a mapping', '3'),
+    C('verify:\n', 'verify: 3\nold_verify:\n', 'verify', 'a mapping', '3'),
+    C('  tool_max_m: 0.2', '  tool_max_m: 0.2\n  final_tool_error_m: 0',
+      'verify.final_tool_error_m', 'a number > 0', '0', line='final_tool_error_m: 0'),
+    C('  tool_max_m: 0.2', '  tool_max_m: 0.2\n  base_max_m: .nan', 'verify.base_max_m',
+      'a finite number > 0', 'nan', line='base_max_m: .nan'),
+    C('start:\n', 'export: {lead_in_s: 3600.5}\nstart:\n', 'export.lead_in_s',
+      'a number in [0, 3600]', '3600.5'),
+    C('start:\n', 'export: {tail_s: -1}\nstart:\n', 'export.tail_s', 'a number in [0, 3600]',
+      '-1'),
+    C('start:\n', 'export: {px4: v1.17}\nstart:\n', 'export.px4',
+      "one of ['v1.14', 'v1.15', 'v1.16'] (did you mean 'v1.16'?)", "string 'v1.17'"),
+    C('start:\n', 'export: {px4_timestamp: now}\nstart:\n', 'export.px4_timestamp',
+      "one of ['zero', 'stamp']", "string 'now'"),
+    C('start:\n', 'export: {lead: 1}\nstart:\n', 'export.lead',
+      "one of the keys ['lead_in_s', 'tail_s', 'px4', 'px4_timestamp'] (did you mean 'lead_in_s'?)",
+      "unknown key 'lead'"),
+    C('start:\n', 'export: [1]\nstart:\n', 'export', 'a mapping', 'a list of 1'),
+    C('  base_position: [0.0, 0.0, 1.5]\n', '', 'start.base_position',
+      "this required field (or a start tool pose 'tool')", 'nothing', line='start:'),
+    C('  base_position: [0.0, 0.0, 1.5]', '  base_position: [0.0, 0.0]', 'start.base_position',
+      'a list of 3 items', '2 items'),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: 0.5', 'start.joints',
+      "a list of 4 joint values ['shoulder_pitch', 'elbow_pitch', 'wrist_pitch', 'wrist_roll']",
+      '0.5'),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: [0.0, 0.6, -0.3, x]', 'start.joints[3]',
+      'a number', "string 'x'"),
+    C('  joints: [0.0, 0.6, -0.3, 0.0]', '  joints: [2.0, 0.6, -0.3, 3.0]', 'start.joints[3]',
+      "joint 'wrist_roll' within its limits [-2.6, 2.6]", '3', also=('start.joints[0]',)),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {position: [0, 0, 1], rpy: [0, 0]}', 'start.tool.rpy', 'a list of 3 items',
+      '2 items', line='tool: {position: [0, 0, 1], rpy: [0, 0]}'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {position: [0, 1], rpy: [0, 0, 0]}', 'start.tool.position',
+      'a list of 3 items', '2 items', line='tool: {position: [0, 1], rpy: [0, 0, 0]}'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {rpy: [0, 0, 0]}', 'start.tool.position', 'this required field', 'nothing',
+      line='tool: {rpy: [0, 0, 0]}'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {position: [0, 0, 1]}', 'start.tool.rpy',
+      'a tool orientation: rpy [roll, pitch, yaw] or quaternion [x, y, z, w]', 'nothing',
+      line='tool: {position: [0, 0, 1]}'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: [0, 0, 1]', 'start.tool', 'a mapping', 'a list of 3',
+      line='tool: [0, 0, 1]'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {position: [0, 0, 1], quaternion: [0, 0, 0, 1], rpy: [0, 0, 0]}',
+      'start.tool.quaternion', 'exactly one of rpy or quaternion', 'both',
+      line='tool: {position: [0, 0, 1], quaternion: [0, 0, 0, 1], rpy: [0, 0, 0]}'),
+    C('start:\n  base_position: [0.0, 0.0, 1.5]\n  yaw: 0.1\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start:\n  tool: {position: [0, 0, 1], rpy: [0, 0, 0]}\n  joints: [0.0, 0.6, -0.3, 0.0]',
+      'start.joints', 'either base_position/yaw/joints or tool (IK), not both',
+      "both 'joints' and 'tool'", line='joints: [0.0, 0.6, -0.3, 0.0]'),
+    C('start:\n  base_position', 'start: [1]\nold_start:\n  base_position', 'start', 'a mapping',
+      'a list of 1'),
+    C('  - name: west\n', '  - 3\n  - name: west\n', 'waypoints[0]', 'a mapping', '3'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}', '      - [1, 2]',
+      'waypoints[1].corridor[1]', 'a mapping', 'a list of 2'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [0.5, -3.0, 3.1], hi: [5.5, -1.2, 3.4]}', 'waypoints[1].corridor[1]',
+      'a box that overlaps the previous box [0] of the sequence',
+      'a gap on z: [0.8, 3] then [3.1, 3.4]'),
+    C('      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}',
+      '      - {lo: [0.5, -3.0, 2.9], hi: [5.5, -1.2, 3.5]}', 'waypoints[1].corridor[1]',
+      f'an overlap with the previous box [0] at least {WIDE} (the base must pass from one box to the next inside both)',
+      'overlap 0.1 m wide on z'),
+    C('    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}',
+      '    corridor: {lo: [3.8, 3.0, 0.8], hi: [6.0, 4.0, 3.0]}', 'waypoints[2].corridor',
+      'a box that intersects the mission corridor limits.corridor ([-2, -3, 0.5] .. [6, 3, 3.5])',
+      'no overlap on y (box [3.8, 3, 0.8] .. [6, 4, 3])'),
+    C('    hold_s: 2.0',
+      '    hold_s: 2.0\n    corridor: {lo: [1.0, -3.0, 0.8], hi: [2.2, 3.0, 3.0]}',
+      'start.base_position',
+      "a base position inside the first corridor box of waypoint 'west'"
+      f" shrunk by the base's reach at hover: x in [{1 + REACH[0]:g}, {2.2 - REACH[0]:g}]",
+      '[0, 0, 1.5]', line='base_position: [0.0, 0.0, 1.5]'),
+    C('    rpy: [0.0, 0.2, 3.14]', '    rpy: [0.0, 0.2, 3.14]\n    gripper: shut',
+      'waypoints[2].gripper', "one of ['open', 'closed']", "string 'shut'", line='gripper: shut'),
+    C('waypoints:\n', 'waypoints: []\nold_waypoints:\n', 'waypoints', 'a list of at least 1 items',
+      '0 items'),
+    C('waypoints:\n', 'waypoints: 3\nold_waypoints:\n', 'waypoints', 'a list', '3'),
+    C('  - name: east', '  - name: 5', 'waypoints[2].name', 'a non-empty string', '5'),
+    C('name: recon test', 'name: "a\\tb"', 'name', 'a non-empty string of printable characters',
+      "string 'a\\tb' (character U+0009)"),
 ]
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{i:02d}-" + re.sub(r"\W+", "_", c[2]) for i, c in enumerate(CASES)])
 def test_invalid_field(root, case):
-    old, new, field, expect = case[:4]
+    old, new, field, expected, found, line, also = case
     text = edit(BASE, old, new)
     err = errors(root, text)
-    p = find(err, field)
-    if len(case) > 4:
-        assert p.line == line_of(text, case[4])
-    else:
-        first = BASE[:BASE.index(old)].count("\n") + 1
-        assert first <= p.line < first + len(new.splitlines())
-    assert p.file.endswith("m.yaml")
-    if expect:
-        assert expect in p.expected + " " + p.found, str(p)
-    assert str(p).startswith(f"{p.file}:{p.line}: {field}: expected ")
+    mine = [p for p in err.problems if p.field == field]
+    assert len(mine) == 1, f"{field}: {err}"
+    p = mine[0]
+    want = line_of(text, line) if line else BASE[:BASE.index(old)].count("\n") + 1
+    found = found.format(plants=root / "plants")
+    assert str(p) == f"{root / 'tasks' / 'm.yaml'}:{want}: {field}: expected {expected}, found {found}"
+    assert (p.file, p.line, p.expected, p.found) == (str(root / "tasks" / "m.yaml"), want, expected,
+                                                     found)
+    others = {q.field for q in err.problems if q is not p and not q.field.startswith("old_")}
+    assert others == set(also), str(err)
 
 
 def test_missing_required_fields(root):
@@ -485,18 +731,140 @@ def test_many_problems_at_once(root):
     assert msg.count("\n") == len(err.problems) - 1 and "m.yaml:3: rate_hz: expected" in msg
 
 
-@pytest.mark.parametrize("text,field", [
-    ("- 1\n- 2\n", ""),
-    ("just a string\n", ""),
-    ("missions: {}\n", "missions"),
-    ("missions: []\n", "missions"),
-    ("missions: [3]\n", "missions[0]"),
-    ("missions: []\nextra: 1\n", "extra"),
-    ("defaults: 3\nmissions: []\n", "defaults"),
+_TOP = "a mission (a mapping) or a mapping with a missions: list"
+
+
+@pytest.mark.parametrize("text,problems", [
+    ("- 1\n- 2\n", [(1, "", _TOP, "a list of 2")]),
+    ("just a string\n", [(1, "", _TOP, "plain text (13 characters), not YAML data")]),
+    ("missions: {}\n", [(1, "missions", "a list", "a mapping with keys []")]),
+    ("missions: []\n", [(1, "missions", "a list of at least 1 items", "0 items")]),
+    ("missions: [3]\n", [(1, "missions[0]", "a mission (a mapping)", "3")]),
+    ("missions: []\nextra: 1\n", [(2, "extra", "one of the keys ['missions', 'defaults']",
+                                   "unknown key 'extra'"),
+                                  (1, "missions", "a list of at least 1 items", "0 items")]),
+    ("defaults: 3\nmissions: []\n", [(1, "defaults", "a mapping of mission fields", "3"),
+                                     (2, "missions", "a list of at least 1 items", "0 items")]),
 ])
-def test_bad_top_level(root, text, field):
+def test_bad_top_level(root, text, problems):
+    """Every problem of a file that is not a mission, in full (file, line, field, expected,
+    found)."""
     err = errors(root, text)
-    assert field in {p.field for p in err.problems}
+    f = str(root / "tasks" / "m.yaml")
+    assert [(p.file, p.line, p.field, p.expected, p.found) for p in err.problems] == \
+        [(f, *q) for q in problems]
+
+
+def test_defaults_in_a_single_mission_file(root):
+    err = errors(root, edit(BASE, "rate_hz: 25\n", "rate_hz: 25\ndefaults: {tilt: 0.3}\n"))
+    p = find(err, "defaults")
+    assert (p.line, p.expected, p.found) == (4, "defaults only together with a missions: list",
+                                             "defaults in a single-mission file")
+
+
+def _entry(name: str, plant: str = "quad_boom") -> str:
+    return (f"  - name: {name}\n    plant: ../plants/{plant}.yaml\n"
+            "    start: {base_position: [0, 0, 1.5]}\n"
+            "    waypoints: [{name: a, position: [1, 0, 1.5], rpy: [0, 0.3, 0]}]\n")
+
+
+def test_duplicate_mission_names_in_full(root):
+    text = "missions:\n" + _entry("same") + _entry("same") + _entry("sa/me") + _entry("sa_me")
+    err = errors(root, text)
+    assert [(p.line, p.field, p.expected, p.found) for p in err.problems] == [
+        (6, "missions[1].name", "unique mission names within the file",
+         "'same' again (first at missions[0])"),
+        (14, "missions[3].name", "mission names giving distinct output folders",
+         "'sa_me' → outputs/sa_me, as missions[2]")]
+
+
+def test_a_bad_vehicle_shared_by_missions_is_reported_once(root):
+    """Two missions naming one invalid vehicle file: its problems once, at the vehicle file's
+    own lines; each mission's `plant` says why."""
+    boom = (root / "plants" / "quad_boom.yaml").read_text()
+    (root / "plants" / "weak.yaml").write_text(edit(boom, "mass: 2.80", "mass: -2.8"))
+    err = errors(root, "missions:\n" + _entry("a", "weak") + _entry("b", "weak"))
+    why = "an invalid vehicle file (1 problem(s), listed with their own file:line)"
+    assert [(Path(p.file).name, p.line, p.field, p.expected, p.found) for p in err.problems] == [
+        ("m.yaml", 3, "missions[0].plant", "a readable, valid vehicle file", why),
+        ("weak.yaml", line_of(boom, "mass: 2.80"), "base.mass", "a number > 0", "-2.8"),
+        ("m.yaml", 7, "missions[1].plant", "a readable, valid vehicle file", why)]
+
+
+def test_a_vehicle_file_that_is_not_yaml_is_reported_once(root):
+    (root / "plants" / "garbled.yaml").write_text("name: [1, 2\n")
+    err = errors(root, "missions:\n" + _entry("a", "garbled") + _entry("b", "garbled"))
+    plant = root / "plants" / "garbled.yaml"
+    yaml_says = "did not find expected ',' or ']'"
+    assert [(p.file, p.line, p.field, p.expected, p.found) for p in err.problems] == [
+        (str(root / "tasks" / "m.yaml"), 3, "missions[0].plant", "a readable, valid vehicle file",
+         f"{yaml_says} ({plant})"),
+        (str(plant), 2, "", "valid YAML", yaml_says),
+        (str(root / "tasks" / "m.yaml"), 7, "missions[1].plant", "a readable, valid vehicle file",
+         f"{yaml_says} ({plant})")]
+
+
+def test_checks_without_a_vehicle(root):
+    """With an invalid vehicle file the vehicle's size and joint count are unknown: the start is
+    checked against the corridor alone (no reach), joint values and weights as plain numbers."""
+    text = edit(BASE, "plant: ../plants/am4dof_camera.yaml", "plant: ../plants/nope.yaml")
+    plant = ("plant", "a readable, valid vehicle file",
+             f"no such file ({root / 'plants' / 'nope.yaml'})")
+    bad = edit(text, "joints: [0.0, 0.6, -0.3, 0.0]", "joints: [0.0, x]")
+    bad = edit(bad, "joints: [0.5, 0.5, 0.4, 0.3]}", "joints: [0.5, -1]}")
+    bad = edit(bad, "hi: [5.5, -1.2, 3.0]}", "hi: [5.5, -2.9, 3.0]}")  # 0.1 m wide: unchecked
+    assert [(p.field, p.expected, p.found) for p in errors(root, bad).problems] == [
+        plant, ("start.joints[1]", "a number", "string 'x'"),
+        ("planner.weights.joints[1]", "a number > 0", "-1")]
+    for base, axis in (("[0.0, 0.0, 0.4]", "z in [0.5, 3.5]"), ("[6.1, 0.0, 1.5]", "x in [-2, 6]")):
+        bad = edit(text, "  base_position: [0.0, 0.0, 1.5]", f"  base_position: {base}")
+        assert [(p.field, p.expected, p.found) for p in errors(root, bad).problems] == [
+            plant, ("start.base_position", "a base position inside the mission corridor "
+                    f"limits.corridor: {axis}", base.replace(".0", ""))]
+    # joint values and weights as lists of any length, a start inside the corridor: only `plant`
+    text = edit(edit(edit(BASE, "plant: ../plants/am4dof_camera.yaml", "plant: ../plants/nope.yaml"),
+                     "joints: [0.0, 0.6, -0.3, 0.0]", "joints: [0.0]"),
+                "joints: [0.5, 0.5, 0.4, 0.3]}", "joints: [0.5]}")
+    assert [p.field for p in errors(root, text).problems] == ["plant"]
+
+
+def test_a_waypoint_box_without_a_mission_corridor(root):
+    text = edit(BASE, "  corridor: {lo: [-2.0, -3.0, 0.5], hi: [6.0, 3.0, 3.5]}\n", "")
+    (m,) = load_missions(write(root, text))
+    assert m.limits.corridor is None
+    np.testing.assert_allclose(m.waypoints[2].corridor[0].hi, [6.0, 3.0, 3.0])  # as written
+    err = errors(root, edit(text, "hi: [6.0, 3.0, 3.0]}", "hi: [6.0, 3.0, 0.9]}"))
+    p = find(err, "waypoints[2].corridor")
+    assert (p.expected, p.found) == (f"a box at least {WIDE} (the base with its rotors must fit "
+                                     "at hover, at its best yaw)", "width 0.1 m on z")
+
+
+def test_waypoint_boxes_are_clipped_to_the_mission_corridor(root):
+    text = edit(BASE, "- {lo: [-1.0, -3.0, 0.8], hi: [2.2, 1.0, 3.0]}",
+                "- {lo: [-9.0, -9.0, 0.8], hi: [2.2, 1.0, 9.0]}")
+    (m,) = load_missions(write(root, text))
+    box = m.waypoints[1].corridor[0]
+    assert box.lo.tolist() == [-2.0, -3.0, 0.8] and box.hi.tolist() == [2.2, 1.0, 3.5]
+
+
+def test_values_on_the_boundaries_are_accepted(root):
+    """Every bound the README states inclusive: joints at their limits, 1000 Hz, order 20 with
+    hover_derivatives (20 − 1) // 2 = 9, lead-in and tail 0 s and 3600 s, tilt just below π/2."""
+    text = edit(BASE, "joints: [0.0, 0.6, -0.3, 0.0]", "joints: [-1.6, 2.0, -1.8, 2.6]")
+    text = edit(text, "rate_hz: 25", "rate_hz: 1000")
+    text = edit(text, "  order: 9\n  hover_derivatives: 4", "  order: 20\n  hover_derivatives: 9")
+    text = edit(text, "  tilt: 0.3", "  tilt: 1.5707963267948963")
+    text = edit(text, "start:\n", "export: {lead_in_s: 0, tail_s: 3600}\nstart:\n")
+    (m,) = load_missions(write(root, text))
+    assert m.start.joints.tolist() == [-1.6, 2.0, -1.8, 2.6] and m.rate_hz == 1000.0
+    assert (m.planner.order, m.planner.hover_derivatives) == (20, 9)
+    assert (m.export.lead_in_s, m.export.tail_s) == (0.0, 3600.0)
+    assert m.limits.tilt == 1.5707963267948963
+    (m,) = load_missions(write(root, edit(text, "lead_in_s: 0, tail_s: 3600",
+                                          "lead_in_s: 3600, tail_s: 0, px4: v1.14, "
+                                          "px4_timestamp: stamp")))
+    assert (m.export.lead_in_s, m.export.tail_s, m.export.px4, m.export.px4_timestamp) == \
+        (3600.0, 0.0, "v1.14", "stamp")
 
 
 def test_unreadable_and_malformed_files(root, tmp_path):
