@@ -90,11 +90,13 @@ def _rotors(c: Checker, value) -> tuple[list[Rotor] | None, float | None, float 
                 rm = c.mapping(rp, r, ["position", "spin"], ["position", "spin"])
                 if rm is None:
                     continue
-                pos = c.vector(rp + ("position",), rm.get("position"), 3)
-                spin = c.choice(rp + ("spin",), rm.get("spin"), ["ccw", "cw"])
+                pos = c.vector(rp + ("position",), rm["position"], 3) if "position" in rm else None
+                spin = c.choice(rp + ("spin",), rm["spin"], ["ccw", "cw"]) if "spin" in rm else None
                 if pos is not None and spin is not None and f_max is not None:
                     rotors.append(Rotor(pos, CCW if spin == "ccw" else CW, f_max))
-            if len(rotors) == len(seq) and rotors and not len(seq) % 2:
+            if len(rotors) != len(seq):
+                rotors = []  # a bad rotor is reported; the others alone say nothing (rank, torques)
+            if rotors and not len(seq) % 2:
                 spins = sum(r.spin for r in rotors)
                 if spins != 0:
                     c.add(path + ("positions",), "as many ccw as cw rotors (pairs)",
@@ -321,10 +323,8 @@ def _urdf_arm(c: Checker, value, file: str) -> tuple[list[Joint], list | None, B
         return [], None, None
     try:
         joints, base_extra = arm_from_urdf(full)
-    except VehicleError as e:
+    except VehicleError as e:  # (arm_from_urdf names every problem, with the URDF's file:line)
         c.problems.extend(e.problems)
-        if not e.problems:
-            c.add(("arm", "urdf"), "a serial-chain arm URDF", str(e))
         return [], None, None
     return joints, [j.name for j in joints], base_extra
 
@@ -377,14 +377,16 @@ def _tool(c: Checker, value, refs: _JointRefs) -> Tool | None:
 
 def _gripper(c: Checker, value, refs: _JointRefs, tool: Tool | None) -> Gripper | None:
     gm = c.mapping(("gripper",), value, ["joint", "open", "closed"], ["joint", "open", "closed"])
-    if gm is None:
+    if gm is None or "joint" not in gm:  # (a missing field is reported by the mapping check)
         return None
-    gi = refs.index(("gripper", "joint"), gm.get("joint"), "a joint name", False)
+    gi = refs.index(("gripper", "joint"), gm["joint"], "a joint name", False)
     if gi is None:
         return None
     jo = refs.joints[gi]
-    op = c.number(("gripper", "open"), gm.get("open"), lo=jo.lower, hi=jo.upper)
-    cl = c.number(("gripper", "closed"), gm.get("closed"), lo=jo.lower, hi=jo.upper)
+    op = c.number(("gripper", "open"), gm["open"], lo=jo.lower, hi=jo.upper) if "open" in gm \
+        else None
+    cl = c.number(("gripper", "closed"), gm["closed"], lo=jo.lower, hi=jo.upper) \
+        if "closed" in gm else None
     if tool is not None and tool.parent >= gi:
         c.add(("tool", "parent"), "a joint before the gripper joint (the tool frame must not "
               "move with the fingers)", refs.names[tool.parent])
