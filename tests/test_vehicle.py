@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import itertools
+import logging
+import math
 import re
 
 import numpy as np
@@ -9,7 +11,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from amplan.errors import VehicleError
+from amplan.errors import InputError, VehicleError
 from amplan.vehicle import VehicleModel, load_vehicle
 from amplan.vehicle.loader import parse_vehicle
 from amplan.vehicle.urdf import vehicle_urdf
@@ -654,3 +656,164 @@ def test_vehicle_urdf_loads_back_into_pinocchio(name):
         np.testing.assert_allclose(T1.homogeneous, T2.homogeneous, atol=1e-8)
         np.testing.assert_allclose(pin.rnea(m, d, q, v, a), pin.rnea(vm.model, dv, q, v, a),
                                    atol=1e-6)
+
+
+# ------------------------------------------------------------------ values, defaults, warnings
+def test_documented_defaults():
+    """README "Vehicle files": time_constant 0.02 s, height 0, com 0, tool parent the last joint;
+    and the defaults the README does not state yet (a layout x of count 4, first spin ccw, the
+    tool named 'tool' of kind 'none', a base 'base_link', link i named 'link<i>')."""
+    text = (GRIPPER.replace("  layout: x\n  count: 4\n", "").replace("  time_constant: 0.03\n", "")
+            .replace("  com: [-0.03, 0.0, 0.0]      # battery slid aft to balance the arm\n", "")
+            .replace("  name: gripper\n  kind: gripper\n  parent: wrist_roll\n", "")
+            .replace("gripper:\n  joint: gripper_finger\n  open: 0.04\n  closed: 0.005\n", "")
+            .replace("link: {name: forearm, ", "link: {"))
+    d = parse_text(text)
+    assert d.rotor_time_constant == 0.02
+    assert d.base.com.tolist() == [0.0, 0.0, 0.0] and d.base.name == "base_link"
+    assert d.tool.parent == 3 and (d.tool.name, d.tool.kind) == ("tool", "none")
+    assert d.joints[1].link.name == "link2" and d.joints[0].link.name == "upper_arm"
+    a = np.pi / 4 + np.pi / 2 * np.arange(4)
+    np.testing.assert_allclose([r.position for r in d.rotors],
+                               np.column_stack([0.25 * np.cos(a), 0.25 * np.sin(a), np.zeros(4)]),
+                               atol=1e-15)
+    assert [r.spin for r in d.rotors] == [1, -1, 1, -1] and d.gripper is None
+    # a vehicle without an arm: the tool's default parent is the base
+    boom = (ROOT / "plants" / "quad_boom.yaml").read_text().replace("  parent: base\n", "")
+    assert parse_text(boom).tool.parent == -1
+
+
+def test_gripper_tool_and_kinds():
+    d = parse_text(GRIPPER)
+    assert (d.gripper.joint, d.gripper.open, d.gripper.closed) == (3, 0.04, 0.005)
+    assert (d.tool.name, d.tool.kind, d.tool.parent) == ("gripper", "gripper", 2)
+    np.testing.assert_allclose(d.tool.origin_p, [0.09, 0, 0])
+    np.testing.assert_allclose(d.tool.size, [0.08, 0.08, 0.04])
+    for kind in ("camera", "gripper", "sensor", "none"):
+        assert parse_text(GRIPPER.replace("  kind: gripper", f"  kind: {kind}")).tool.kind == kind
+    # the gripper joint itself, or a joint after it, may not carry the tool; one before it may
+    for parent in ("shoulder_pitch", "base"):
+        t = parse_text(GRIPPER.replace("parent: wrist_roll", f"parent: {parent}")).tool
+        assert t.parent == {"shoulder_pitch": 0, "base": -1}[parent]
+
+
+def _hexa_urdf(overrides: str) -> str:
+    return (DATA / "hexa_3dof_urdf.yaml").read_text().replace(
+        "arm: {urdf: hexa_3dof_arm.urdf}",
+        "arm:\n  urdf: " + str(DATA / "hexa_3dof_arm.urdf") + "\n  limits:\n" + overrides)
+
+
+def test_urdf_limit_overrides_replace_each_field():
+    base = parse_text(_hexa_urdf("    joint1: {}\n"))
+    j1, j2, j3 = parse_text(_hexa_urdf(
+        "    joint1: {lower: -0.5, upper: 0.7, velocity: 2.0, effort: [-1.0, 3.0]}\n"
+        "    joint2: {velocity: [-1.5, 2.5]}\n")).joints
+    assert (j1.lower, j1.upper, j1.velocity_range, j1.effort_range) == (-0.5, 0.7, (-2.0, 2.0),
+                                                                        (-1.0, 3.0))
+    b2 = base.joints[1]
+    assert (j2.lower, j2.upper, j2.effort_range) == (b2.lower, b2.upper, b2.effort_range)
+    assert j2.velocity_range == (-1.5, 2.5)
+    assert [(j.lower, j.upper, j.velocity_range, j.effort_range) for j in (j3,)] == \
+        [(base.joints[2].lower, base.joints[2].upper, base.joints[2].velocity_range,
+          base.joints[2].effort_range)]
+
+
+@pytest.mark.parametrize("override,field,expected,found", [
+    ("{lower: 0.8, upper: 0.7}", "arm.limits.joint1", "lower < upper", "lower 0.8 ≥ upper 0.7"),
+    ("{lower: 0.7, upper: 0.7}", "arm.limits.joint1", "lower < upper", "lower 0.7 ≥ upper 0.7"),
+    ("{lower: x}", "arm.limits.joint1.lower", "a number", "string 'x'"),
+    ("{upper: .nan}", "arm.limits.joint1.upper", "a finite number", "nan"),
+    ("{velocity: [0.5, 2]}", "arm.limits.joint1.velocity",
+     "a pair [lower, upper] with lower < 0 < upper (the joint must be able to stand still and "
+     "turn both ways)", "[0.5, 2]"),
+    ("{effort: 0}", "arm.limits.joint1.effort",
+     "a number > 0 or a pair [lower, upper] with lower < 0 < upper", "0"),
+    ("{lowr: 1}", "arm.limits.joint1.lowr",
+     "one of the keys ['lower', 'upper', 'velocity', 'effort'] (did you mean 'lower'?)",
+     "unknown key 'lowr'"),
+    ("[1]", "arm.limits.joint1", "a mapping", "a list of 1"),
+])
+def test_bad_urdf_limit_overrides(override, field, expected, found):
+    text = _hexa_urdf(f"    joint1: {override}\n")
+    with pytest.raises(VehicleError) as ei:
+        parse_text(text)
+    (p,) = ei.value.problems
+    assert (p.field, p.line, p.expected, p.found) == (field, line_of(text, "joint1:"), expected,
+                                                      found)
+
+
+def test_load_vehicle_of_a_missing_file(tmp_path):
+    with pytest.raises(InputError) as ei:  # (yamlio's: not a VehicleError, see mission._Plants)
+        load_vehicle(tmp_path / "none.yaml")
+    (p,) = ei.value.problems
+    assert (p.file, p.expected) == (str(tmp_path / "none.yaml"), "a readable vehicle file")
+
+
+def test_urdf_root_link_is_merged_into_the_base(tmp_path):
+    """The URDF's root link (0.1 kg at x = 0.1 m) joins quad_boom's base: masses add, the CoM is
+    their weighted mean, the inertia is Pinocchio's sum of the two spatial inertias; the base
+    keeps its name and box."""
+    v = urdf_vehicle(tmp_path, ["r", "a"], [("j1", "revolute", "r", "a", 1)])
+    d = load_vehicle(v)
+    boom = load_vehicle(ROOT / "plants" / "quad_boom.yaml").base
+    ref = pin.Inertia(boom.mass, boom.com, boom.inertia) + pin.Inertia(
+        0.1, np.array([0.1, 0, 0]), 1e-4 * np.eye(3))
+    assert d.base.mass == pytest.approx(ref.mass, rel=1e-15)
+    np.testing.assert_allclose(d.base.com, ref.lever, atol=1e-15)
+    np.testing.assert_allclose(d.base.inertia, ref.inertia, atol=1e-15)
+    assert d.base.name == boom.name and d.base.size.tolist() == boom.size.tolist()
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_default_body_torque_max_of_an_uneven_layout(sign):
+    """Explicit rotors off centre (and mirrored: sign −1): each axis's capacity is the weaker
+    side's, all its rotors at f_max and the others at 0 — τx = f·min(Σ_{y>0} y, Σ_{y<0} |y|),
+    τy likewise in x, τz = c·f·min(#ccw, #cw)."""
+    xy = sign * np.array([[0.2, 0.1], [-0.3, 0.1], [-0.3, -0.4], [0.2, -0.4]])
+    rotors = "".join(f"    - {{position: [{x:g}, {y:g}, 0], spin: {s}}}\n"
+                     for (x, y), s in zip(xy, ["ccw", "cw", "ccw", "cw"]))
+    text = GRIPPER.replace("body_torque_max: [1.5, 1.5, 0.15]\n", "").replace(
+        "layout: x\n  count: 4\n  arm_length: 0.25\n", "layout: explicit\n  positions:\n" + rotors)
+    d = parse_text(text)
+    y, x = xy[:, 1], xy[:, 0]
+    tx = 18 * min(y[y > 0].sum(), -y[y < 0].sum())
+    ty = 18 * min(x[x > 0].sum(), -x[x < 0].sum())
+    np.testing.assert_allclose(d.body_torque_max, [tx, ty, 0.016 * 2 * 18], rtol=1e-12)
+    assert (tx, ty) == pytest.approx((18 * 0.2, 18 * 0.4))  # the small sides: 0.1 + 0.1, 0.2 + 0.2
+
+
+def test_d_am_warning_in_full_and_once(tmp_path, caplog):
+    """A d_am that the geometry exceeds: one warning per file content, with the file, d_am, the
+    reach per short axis (and the joints where, for an arm) and the d_am to set (reach rounded up
+    to the mm)."""
+    from amplan.vehicle import loader
+    from amplan.vehicle.geometry import reach
+
+    for name, d_am in (("quad_boom", [0.1, 0.45, 0.25]), ("am3dof_gripper", [0.5, 0.1, 0.1])):
+        path = tmp_path / f"{name}.yaml"
+        text = (ROOT / "plants" / f"{name}.yaml").read_text()
+        old = next(line for line in text.splitlines() if line.startswith("d_am:"))
+        path.write_text(text.replace(old, f"d_am: {d_am}"))
+        loader._WARNED.clear()
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="amplan.vehicle.loader"):
+            desc = load_vehicle(path)
+            load_vehicle(path)  # the same content: warned once
+        r, eta = reach(VehicleModel(desc))
+        short = [a for a in range(3) if r[a] > d_am[a]]
+        parts = ", ".join(f"{r[a]:.3f} m along {'xyz'[a]}_b" + (
+            f" (joints {[round(float(e), 2) + 0.0 for e in eta[a]]})" if desc.k else "")
+            for a in short)
+        want = [max(d_am[a], math.ceil(r[a] * 1000) / 1000) for a in range(3)]
+        assert [rec.getMessage() for rec in caplog.records] == [
+            f"{path}: d_am {d_am} m is smaller than the vehicle's geometry (rotors, links, tool), "
+            f"which reaches {parts} from the base origin; amplan checks the corridor on the "
+            f"geometry, not on d_am: set d_am to at least {want} m"]
+        assert short == ([0] if name == "quad_boom" else [1, 2])
+        # a d_am that covers the geometry, or none: no warning
+        caplog.clear()
+        for new in (f"d_am: {[round(w + 0.001, 3) for w in want]}", ""):
+            path.write_text(text.replace(old, new))
+            with caplog.at_level(logging.WARNING, logger="amplan.vehicle.loader"):
+                load_vehicle(path)
+        assert not caplog.records
