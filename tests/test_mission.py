@@ -1084,3 +1084,12 @@ def test_safe_name_examples():
     assert safe_name("Recon 4DOF/east") == "Recon_4DOF_east"
     assert safe_name("..hidden.v2.") == "hidden.v2."
     assert safe_name("a-b_c.D") == "a-b_c.D"
+
+
+def test_an_unreadable_mission_file_is_one_problem(tmp_path):
+    with pytest.raises(MissionError) as ei:
+        load_missions(tmp_path / "missing.yaml")
+    (p,) = ei.value.problems
+    assert (p.file, p.line, p.field, p.expected, p.found) == (
+        str(tmp_path / "missing.yaml"), None, "", "a readable mission file", "no such file")
+    assert ei.value.exit_code == 2

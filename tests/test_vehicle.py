@@ -1,6 +1,7 @@
 """Vehicle descriptions, the Pinocchio model built from them, validation messages, URDF in/out."""
 from __future__ import annotations
 
+import hashlib
 import itertools
 import logging
 import math
@@ -303,6 +304,24 @@ BAD = [
     ("missing urdf file", "arm:\n  joints:", "arm:\n  urdf: no_such_arm.urdf\n  old_joints:",
      "arm.urdf", 'a readable URDF file (path relative to the vehicle file)', "no such file 'no_such_arm.urdf'", "urdf:"),
     # every other field, in full (issue 18: the user's contract is every word)
+    ('missing base inertia', '  inertia: [0.030, 0.030, 0.052]\n', '',
+     'base.inertia', 'this required field', 'nothing', 'base:'),
+    ('negative base size', 'size: [0.22, 0.22, 0.14]', 'size: [-0.22, 0.22, 0.14]',
+     'base.size[0]', 'a number > 0', '-0.22', None),
+    ('tool size over 10 m', 'size: [0.08, 0.08, 0.04]', 'size: [0.08, 0.08, 10.5]',
+     'tool.size', 'a size in (0, 10] m', 'a list of 3', None),
+    ('missing velocity', 'upper: 2.2, velocity: 5.5, effort: 6.0}', 'upper: 2.2, effort: 6.0}',
+     'arm.joints[1].limits.velocity', 'this required field', 'nothing', None),
+    ('missing name', 'name: am3dof_gripper\n', '',
+     'name', 'this required field', 'nothing', 'description:'),
+    ('missing base', 'base:\n  mass: 2.75', 'old_base:\n  mass: 2.75',
+     'base', 'this required field', 'nothing', 'name: am3dof_gripper'),
+    ('missing rotors', 'rotors:\n  layout: x', 'old_rotors:\n  layout: x',
+     'rotors', 'this required field', 'nothing', 'name: am3dof_gripper'),
+    ('limits beside joints', 'arm:\n  joints:', 'arm:\n  limits: {}\n  joints:',
+     'arm.limits', 'limits overrides only with a URDF arm (a YAML joint has its own limits)', 'limits beside joints', 'limits: {}'),
+    ("gripper joint with inverted limits", "lower: 0.0, upper: 0.04", "lower: 0.05, upper: 0.04",
+     "arm.joints[3].limits", "lower < upper", "lower 0.05 ≥ upper 0.04", None),
     ('missing joint name', '    - name: elbow_pitch\n      type: revolute', '    - type: revolute',
      'arm.joints[1].name', 'this required field', 'nothing', None),
     ('missing joint type', '    - name: elbow_pitch\n      type: revolute\n', '    - name: elbow_pitch\n',
@@ -789,7 +808,7 @@ def test_d_am_warning_in_full_and_once(tmp_path, caplog):
     from amplan.vehicle import loader
     from amplan.vehicle.geometry import reach
 
-    for name, d_am in (("quad_boom", [0.1, 0.45, 0.25]), ("am3dof_gripper", [0.5, 0.1, 0.1])):
+    for name, d_am in (("quad_boom", [0.1, 0.4567, 0.25]), ("am3dof_gripper", [0.5, 0.1, 0.1])):
         path = tmp_path / f"{name}.yaml"
         text = (ROOT / "plants" / f"{name}.yaml").read_text()
         old = next(line for line in text.splitlines() if line.startswith("d_am:"))
@@ -804,9 +823,9 @@ def test_d_am_warning_in_full_and_once(tmp_path, caplog):
         parts = ", ".join(f"{r[a]:.3f} m along {'xyz'[a]}_b" + (
             f" (joints {[round(float(e), 2) + 0.0 for e in eta[a]]})" if desc.k else "")
             for a in short)
-        want = [max(d_am[a], math.ceil(r[a] * 1000) / 1000) for a in range(3)]
+        want = [round(max(d_am[a], math.ceil(r[a] * 1000) / 1000), 3) for a in range(3)]
         assert [rec.getMessage() for rec in caplog.records] == [
-            f"{path}: d_am {d_am} m is smaller than the vehicle's geometry (rotors, links, tool), "
+            f"{path}: d_am {[round(x, 3) for x in d_am]} m is smaller than the vehicle's geometry (rotors, links, tool), "
             f"which reaches {parts} from the base origin; amplan checks the corridor on the "
             f"geometry, not on d_am: set d_am to at least {want} m"]
         assert short == ([0] if name == "quad_boom" else [1, 2])
@@ -817,3 +836,53 @@ def test_d_am_warning_in_full_and_once(tmp_path, caplog):
             with caplog.at_level(logging.WARNING, logger="amplan.vehicle.loader"):
                 load_vehicle(path)
         assert not caplog.records
+
+
+def test_missing_moment_ratio_without_body_torque_max_is_one_problem():
+    text = GRIPPER.replace("body_torque_max: [1.5, 1.5, 0.15]\n", "").replace(
+        "  moment_ratio: 0.016\n", "")
+    with pytest.raises(VehicleError) as ei:
+        parse_text(text)
+    (p,) = ei.value.problems
+    assert (p.field, p.line, p.expected, p.found) == ("rotors.moment_ratio",
+                                                      line_of(text, "rotors:"),
+                                                      "this required field", "nothing")
+
+
+def test_description_fields_as_written():
+    d = parse_text(GRIPPER)
+    assert d.name == "am3dof_gripper" and d.file == "v.yaml"
+    assert d.description == "Quadrotor + 3-DoF arm + prismatic gripper"
+    assert d.source_text == GRIPPER.encode()
+    assert d.sha256 == hashlib.sha256(GRIPPER.encode()).hexdigest()
+    assert d.d_am.tolist() == [0.5, 0.5, 0.49] and d.prop_radius == 0.16
+    assert d.base.size.tolist() == [0.22, 0.22, 0.14] and d.joints[0].link.radius == 0.03
+    assert d.body_torque_max.tolist() == [1.5, 1.5, 0.15]
+    # the optional ones absent: description "", no d_am, prop_radius and sizes by default (None)
+    bare = (GRIPPER.replace("description: Quadrotor + 3-DoF arm + prismatic gripper\n", "")
+            .replace("d_am: [0.50, 0.50, 0.49]", "").replace("  prop_radius: 0.16\n", "")
+            .replace("  size: [0.22, 0.22, 0.14]", "").replace("link: {name: upper_arm, radius: 0.03,",
+                                                               "link: {name: upper_arm,"))
+    b = parse_text(bare)
+    assert (b.description, b.d_am, b.prop_radius, b.base.size, b.joints[0].link.radius) == \
+        ("", None, None, None, None)
+
+
+def test_origins_and_sizes():
+    """A joint or tool without `origin` sits at the previous frame (R = I, p = 0); `xyz` and
+    `rpy` default to zeros alone; sizes up to 10 m are accepted."""
+    text = GRIPPER.replace("      origin: {xyz: [0.14, 0.0, 0.0]}\n      limits: {lower: -2.2",
+                           "      limits: {lower: -2.2").replace(
+        "origin: {xyz: [0.09, 0.0, 0.0]}", "origin: {rpy: [0, 0.3, 0]}").replace(
+        "size: [0.08, 0.08, 0.04]", "size: [0.08, 0.08, 10]")
+    d = parse_text(text)
+    j = d.joints[1]
+    assert j.origin_R.tolist() == np.eye(3).tolist() and j.origin_p.tolist() == [0.0, 0.0, 0.0]
+    assert d.tool.origin_p.tolist() == [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(d.tool.origin_R, [[np.cos(0.3), 0, np.sin(0.3)], [0, 1, 0],
+                                                 [-np.sin(0.3), 0, np.cos(0.3)]], atol=1e-15)
+    assert d.tool.size.tolist() == [0.08, 0.08, 10.0]
+    VehicleModel(d)  # and the model builds from them
+    # an empty arm: no joints
+    boom = (ROOT / "plants" / "quad_boom.yaml").read_text().replace("tool:\n", "arm: {}\ntool:\n")
+    assert parse_text(boom).joints == ()
