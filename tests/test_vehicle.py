@@ -794,6 +794,9 @@ def test_default_body_torque_max_of_an_uneven_layout(sign):
     text = GRIPPER.replace("body_torque_max: [1.5, 1.5, 0.15]\n", "").replace(
         "layout: x\n  count: 4\n  arm_length: 0.25\n", "layout: explicit\n  positions:\n" + rotors)
     d = parse_text(text)
+    assert [r.position.tolist() for r in d.rotors] == [[x, y, 0.0] for x, y in xy.tolist()]
+    assert [r.spin for r in d.rotors] == [1, -1, 1, -1]
+    assert [r.max_thrust for r in d.rotors] == [18.0] * 4
     y, x = xy[:, 1], xy[:, 0]
     tx = 18 * min(y[y > 0].sum(), -y[y < 0].sum())
     ty = 18 * min(x[x > 0].sum(), -x[x < 0].sum())
