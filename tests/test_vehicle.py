@@ -889,3 +889,15 @@ def test_origins_and_sizes():
     # an empty arm: no joints
     boom = (ROOT / "plants" / "quad_boom.yaml").read_text().replace("tool:\n", "arm: {}\ntool:\n")
     assert parse_text(boom).joints == ()
+
+
+def test_every_bad_explicit_rotor_is_reported():
+    text = GRIPPER.replace("layout: x\n  count: 4\n  arm_length: 0.25", (
+        "layout: explicit\n  positions:\n    - [0.2, 0.2, 0]\n"
+        "    - {position: [-0.2, 0.2, 0], spin: cw}\n    - {position: [-0.2, -0.2, 0], spin: up}\n"
+        "    - {position: [0.2, -0.2, 0], spin: cw}"))
+    with pytest.raises(VehicleError) as ei:
+        parse_text(text)
+    assert [(p.field, p.expected, p.found) for p in ei.value.problems] == [
+        ("rotors.positions[0]", "a mapping", "a list of 3"),
+        ("rotors.positions[2].spin", "one of ['ccw', 'cw']", "string 'up'")]
