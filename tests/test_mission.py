@@ -1093,3 +1093,132 @@ def test_an_unreadable_mission_file_is_one_problem(tmp_path):
     assert (p.file, p.line, p.field, p.expected, p.found) == (
         str(tmp_path / "missing.yaml"), None, "", "a readable mission file", "no such file")
     assert ei.value.exit_code == 2
+
+
+def test_a_value_of_another_type_than_its_default_replaces_it(root):
+    """defaults are merged key by key only where both sides are mappings: a mission's scalar or
+    list replaces a default mapping (and is then checked, at the mission's own line), and a
+    mapping replaces a default scalar."""
+    text = """\
+defaults:
+  plant: ../plants/quad_boom.yaml
+  limits: {tilt: 0.3}
+  start: 3
+missions:
+  - name: a
+    limits: 5
+    start: {base_position: [0, 0, 1.5]}
+    waypoints: [{name: a, position: [1, 0, 1.5], rpy: [0, 0.3, 0]}]
+"""
+    err = errors(root, text)
+    assert [(p.line, p.field, p.expected, p.found) for p in err.problems] == [
+        (7, "missions[0].limits", "a mapping", "5")]
+    (m,) = load_missions(write(root, text.replace("    limits: 5\n", "")))
+    assert m.limits.tilt == 0.3 and m.start.base_position.tolist() == [0.0, 0.0, 1.5]
+
+
+def test_boxes_exactly_as_wide_as_the_base_fit(root):
+    """"At least as wide": a corridor, a waypoint box and an overlap exactly the base's width
+    (geometry.base_clearance's, written to the last digit) are accepted, 1 µm less is not; a
+    start exactly the base's reach inside the box is accepted, 1 µm beyond is not."""
+    from amplan.vehicle import load_vehicle
+    from amplan.vehicle.geometry import base_clearance
+
+    lower, upper, width = (v.tolist() for v in base_clearance(
+        load_vehicle(root / "plants" / "am4dof_camera.yaml")))
+    hi_x = -2.0 + width[0]
+    narrow = edit(BASE, "hi: [6.0, 3.0, 3.5]}", f"hi: [{hi_x!r}, 3.0, 3.5]}}")
+    narrow = edit(narrow, "  base_position: [0.0, 0.0, 1.5]",
+                  f"  base_position: [{-2.0 + lower[0]!r}, 0.0, 1.5]")
+    strip = ("    corridor:\n      - {lo: [-1.0, -3.0, 0.8], hi: [2.2, 1.0, 3.0]}\n"
+             "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}\n")
+    narrow = edit(edit(narrow, strip, ""), "    corridor: {lo: [3.8, -3.0, 0.8], hi: [6.0, 3.0, 3.0]}\n",
+                  "")
+    (m,) = load_missions(write(root, narrow))
+    assert m.limits.corridor.hi[0] == hi_x
+    p = find(errors(root, edit(narrow, f"hi: [{hi_x!r},", f"hi: [{hi_x - 1e-6!r},")),
+             "limits.corridor")
+    assert p.found == f"width {hi_x - 1e-6 + 2.0:g} m on x"
+    p = find(errors(root, edit(narrow, f"base_position: [{-2.0 + lower[0]!r},",
+                               f"base_position: [{-2.0 + lower[0] - 1e-6!r},")), "start.base_position")
+    assert p.expected.endswith(f"x in [{-2.0 + lower[0]:g}, {hi_x - upper[0]:g}]")
+    # an overlap of two boxes exactly as wide as the base, and one 1 µm narrower
+    lo1 = 2.2 - width[0]
+    text = edit(BASE, BOX1, f"      - {{lo: [{lo1!r}, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}}")
+    (m,) = load_missions(write(root, text))
+    assert m.waypoints[1].corridor[1].lo[0] == lo1
+    p = find(errors(root, edit(text, f"lo: [{lo1!r},", f"lo: [{lo1 + 1e-6!r},")),
+             "waypoints[1].corridor[1]")
+    assert p.found == f"overlap {2.2 - lo1 - 1e-6:g} m wide on x"
+
+
+def test_a_start_between_the_reach_below_and_above(root):
+    """Rotors 0.12 m above the base origin: the base reaches farther up than down, so a start
+    must keep a different distance from the corridor's floor and its ceiling."""
+    from amplan.vehicle import load_vehicle
+    from amplan.vehicle.geometry import base_clearance
+
+    boom = (root / "plants" / "quad_boom.yaml").read_text()
+    (root / "plants" / "high_rotors.yaml").write_text(
+        edit(edit(boom, "  arm_length: 0.25\n", "  arm_length: 0.25\n  height: 0.12\n"),
+             "name: quad_boom", "name: high_rotors"))
+    lower, upper, _ = (v.tolist() for v in base_clearance(
+        load_vehicle(root / "plants" / "high_rotors.yaml")))
+    assert upper[2] > lower[2] + 0.05
+    for z in (1.0 + lower[2], 2.0 - upper[2]):
+        text = f"""\
+name: high
+plant: ../plants/high_rotors.yaml
+limits: {{corridor: {{lo: [-2, -2, 1.0], hi: [3, 2, 2.0]}}}}
+start: {{base_position: [0, 0, {z!r}]}}
+waypoints: [{{name: a, position: [0.5, 0, 1.5], rpy: [0, 0.3, 0]}}]
+"""
+        (m,) = load_missions(write(root, text))
+        assert m.start.base_position[2] == z
+        for dz in (-1e-6, 1e-6):
+            if (dz < 0) == (z < 1.5):
+                p = find(errors(root, text.replace(f"{z!r}]", f"{z + dz!r}]")),
+                         "start.base_position")
+                assert p.expected == ("a base position inside the mission corridor "
+                                      "limits.corridor shrunk by the base's reach at hover: z in "
+                                      f"[{1.0 + lower[2]:g}, {2.0 - upper[2]:g}]")
+
+
+THREE = ("    corridor:\n      - {lo: [-1.0, -3.0, 0.8], hi: [2.2, 1.0, 3.0]}\n"
+         "      - {lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}\n")
+
+
+@pytest.mark.parametrize("boxes,problems", [
+    # a gap between the second and the third box: reported on the third, against the second
+    (["{lo: [-1.0, -3.0, 0.8], hi: [2.2, 1.0, 3.0]}", "{lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
+      "{lo: [0.5, -1.0, 0.8], hi: [5.5, 3.0, 3.0]}"],
+     [("waypoints[1].corridor[2]", "a box that overlaps the previous box [1] of the sequence",
+       "a gap on y: [-3, -1.2] then [-1, 3]")]),
+    # boxes that only touch, on y
+    (["{lo: [-1.0, -3.0, 0.8], hi: [2.2, 1.0, 3.0]}", "{lo: [-1.0, 1.0, 0.8], hi: [2.2, 3.0, 3.0]}"],
+     [("waypoints[1].corridor[1]", "a box that overlaps the previous box [0] of the sequence",
+       "a gap on y: [-3, 1] then [1, 3]")]),
+    # a bad first box does not hide a gap further on
+    (["{lo: [-1.0, -3.0, 0.8]}", "{lo: [0.5, -3.0, 0.8], hi: [5.5, -1.2, 3.0]}",
+      "{lo: [0.5, -1.0, 0.8], hi: [5.5, 3.0, 3.0]}"],
+     [("waypoints[1].corridor[0].hi", "this required field", "nothing"),
+      ("waypoints[1].corridor[2]", "a box that overlaps the previous box [1] of the sequence",
+       "a gap on y: [-3, -1.2] then [-1, 3]")]),
+    (["{lo: [0.5, -3.0], hi: [5.5, -1.2, 3.0]}"],
+     [("waypoints[1].corridor[0].lo", "a list of 3 items", "2 items")]),
+])
+def test_box_sequences(root, boxes, problems):
+    text = edit(BASE, THREE, "    corridor:\n" + "".join(f"      - {b}\n" for b in boxes))
+    err = errors(root, text)
+    assert [(p.field, p.expected, p.found) for p in err.problems] == problems
+
+
+def test_a_first_waypoint_with_a_bad_corridor_adds_no_start_problem(root):
+    """The start is checked against the first waypoint's first box only when its corridor is
+    valid: one fault, one message."""
+    text = edit(BASE, "    hold_s: 2.0", "    hold_s: 2.0\n    corridor:\n"
+                "      - {lo: [1.0, -3.0, 0.8], hi: [2.2, 3.0, 3.0]}\n"
+                "      - {lo: [3.0, -3.0, 0.8], hi: [4.0, 3.0, 3.0]}")
+    err = errors(root, text)
+    assert [(p.field, p.found) for p in err.problems] == [
+        ("waypoints[0].corridor[1]", "a gap on x: [1, 2.2] then [3, 4]")]

@@ -170,38 +170,29 @@ class _MissionDoc:
         return Problem(self.doc.file, self.doc.line(src), fmt_path(src), expected, found)
 
 
-def _record(value: Any, rel: tuple, src: tuple, origin: dict) -> None:
-    origin[rel] = src
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _record(v, rel + (k,), src + (k,), origin)
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            _record(v, rel + (i,), src + (i,), origin)
-
-
 def _merge(default: Any, dsrc: tuple, value: Any, vsrc: tuple, rel: tuple, origin: dict) -> Any:
-    """Merge `value` over `default` (mappings key by key, recursively), recording origins."""
-    if not (isinstance(default, dict) and isinstance(value, dict)):
-        _record(value, rel, vsrc, origin)
-        return value
+    """Merge `value` over `default` (mappings key by key, recursively), recording origins: a
+    value taken whole from one side is recorded at its root only (`_MissionDoc.source` appends
+    the rest of a path below it)."""
     origin[rel] = vsrc
+    if not (isinstance(default, dict) and isinstance(value, dict)):
+        return value
     out = {}
     for k, v in value.items():
         if k in default:
             out[k] = _merge(default[k], dsrc + (k,), v, vsrc + (k,), rel + (k,), origin)
         else:
-            _record(v, rel + (k,), vsrc + (k,), origin)
+            origin[rel + (k,)] = vsrc + (k,)
             out[k] = v
     for k, v in default.items():
         if k not in value:
-            _record(v, rel + (k,), dsrc + (k,), origin)
+            origin[rel + (k,)] = dsrc + (k,)
             out[k] = v
     return out
 
 
 def _fmt(v) -> str:
-    return "[" + ", ".join(f"{x:g}" for x in np.asarray(v, dtype=float)) + "]"
+    return "[" + ", ".join(f"{x:g}" for x in v) + "]"
 
 
 # ---------------------------------------------------------------------------------- fields
