@@ -1213,12 +1213,15 @@ def test_box_sequences(root, boxes, problems):
     assert [(p.field, p.expected, p.found) for p in err.problems] == problems
 
 
-def test_a_first_waypoint_with_a_bad_corridor_adds_no_start_problem(root):
+@pytest.mark.parametrize("second,found", [
+    ("{lo: [3.0, -3.0, 0.8], hi: [4.0, 3.0, 3.0]}", "a gap on x: [1, 2.2] then [3, 4]"),
+    ("{lo: [2.0, -3.0, 0.8], hi: [4.0, 3.0, 3.0]}", "overlap 0.2 m wide on x"),
+])
+def test_a_first_waypoint_with_a_bad_corridor_adds_no_start_problem(root, second, found):
     """The start is checked against the first waypoint's first box only when its corridor is
     valid: one fault, one message."""
     text = edit(BASE, "    hold_s: 2.0", "    hold_s: 2.0\n    corridor:\n"
                 "      - {lo: [1.0, -3.0, 0.8], hi: [2.2, 3.0, 3.0]}\n"
-                "      - {lo: [3.0, -3.0, 0.8], hi: [4.0, 3.0, 3.0]}")
+                f"      - {second}")
     err = errors(root, text)
-    assert [(p.field, p.found) for p in err.problems] == [
-        ("waypoints[0].corridor[1]", "a gap on x: [1, 2.2] then [3, 4]")]
+    assert [(p.field, p.found) for p in err.problems] == [("waypoints[0].corridor[1]", found)]

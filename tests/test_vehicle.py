@@ -304,6 +304,8 @@ BAD = [
     ("missing urdf file", "arm:\n  joints:", "arm:\n  urdf: no_such_arm.urdf\n  old_joints:",
      "arm.urdf", 'a readable URDF file (path relative to the vehicle file)', "no such file 'no_such_arm.urdf'", "urdf:"),
     # every other field, in full (issue 18: the user's contract is every word)
+    ("missing gripper open", "  open: 0.04\n", "", "gripper.open", "this required field", "nothing",
+     "gripper:"),
     ('missing base inertia', '  inertia: [0.030, 0.030, 0.052]\n', '',
      'base.inertia', 'this required field', 'nothing', 'base:'),
     ('negative base size', 'size: [0.22, 0.22, 0.14]', 'size: [-0.22, 0.22, 0.14]',
