@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -252,14 +253,16 @@ def test_thrust_and_tilt_rows_contain_every_true_attitude_and_thrust(tilt):
 
 
 def test_tilt_rows_reject_what_no_allowed_attitude_flies():
-    """Beyond the cone (tilt a little above arccos(cos² t)) some row is violated."""
+    """The tilt rows are no looser than a regular 32-gon circumscribing the cone: at height
+    A_z the polygon reaches at most κ A_z / cos(π/32) (its circumradius) in any azimuth, so
+    just beyond that radius some row is violated, whatever the azimuth."""
     vm = model("am4dof_camera")
     F, h = _rows(vm, TILT)
-    beyond = math.acos(math.cos(TILT) ** 2) * 1.08
-    for az in np.linspace(0, 2 * math.pi, 24, endpoint=False):
-        A = 12.0 * np.array([math.sin(beyond) * math.cos(az), math.sin(beyond) * math.sin(az),
-                             math.cos(beyond)])
-        assert np.max(F @ A - h) > 0, az
+    kappa = math.tan(math.acos(math.cos(TILT) ** 2))
+    rho = kappa / math.cos(math.pi / 32) * (1 + 1e-9)
+    az = np.linspace(0, 2 * math.pi, 3600, endpoint=False)
+    A = 12.0 * np.column_stack([rho * np.cos(az), rho * np.sin(az), np.ones_like(az)])
+    assert np.all(np.max(A @ F.T - h, axis=1) > 0)
 
 
 def test_yaw_rate_bound_contains_every_allowed_body_rate():
@@ -355,3 +358,115 @@ def test_base_velocity_bound_contains_every_allowed_state():
         assert np.max(sd_true) <= sd_bound[i] * (1 + 1e-9), (s, np.max(sd_true), sd_bound[i])
         closest = min(closest, float(np.min(sd_bound[i] - sd_true[feasible_at_rest])))
     assert np.isfinite(closest)
+
+
+# ------------------------------------------------------------------------ 3. boundaries
+
+def test_rest_to_rest_even_on_a_path_moving_at_its_ends(centred):
+    """toppra_duration parametrizes from rest to rest whatever the path's own speed at its
+    ends: on a line with a linear time law (p' = D û at s = 0 and 1) the optimum is still
+    bang-bang from rest, T* = 2 √(D/A), A the brute-force acceleration limit on the line
+    where the tilt cone is exact (test 1). A start or end at ṡ = 1 would be D m/s."""
+    vm = centred
+    u = _corner_direction(TILT)
+    D = 1.0
+    ctrl = np.zeros((1, 2, 4))
+    ctrl[0, :, :3] = np.array([0.0, 0.0, 2.0]) + D * np.array([0.0, 1.0])[:, None] * u
+    A = _max_acceleration(u, 0.0, TILT, float(vm.f_max.sum()) / vm.m_t)
+    T_star = 2.0 * math.sqrt(D / A)
+    T = toppra_duration(vm, PiecewisePath(ctrl, np.array([0.0, 1.0])), TILT,
+                        limits=Limits(None, np.full(3, 1e3), np.full(3, 3.0), TILT))
+    tol = 0.005 * T_star + CAPS_COST   # one switch of the 201-point grid, and the caps
+    assert T is not None and T_star - tol <= T <= T_star + tol, (T, T_star)
+
+
+@pytest.mark.parametrize("D, vmax", [(4.0, 0.8), (0.3, 0.1)])
+def test_base_velocity_relaxation_gives_away_the_body_rate_share_only(D, vmax):
+    """quad_boom without arm has its CoM at c = (0.02, 0, −0.01) m in B: ṗ_eb = ṗ_ec − R(ω×c),
+    so the relaxation allows |p'_ec,i| ṡ ≤ v_i + ‖ω_max‖‖c‖ (module docstring) and nothing
+    more. On the corner line (where the tilt cone is exact) the relaxed problem is then
+    bang–coast–bang with V = min_i (v_i + ‖ω_max‖‖c‖)/|û_i|: TOPPRA's duration is that
+    closed form, within the tolerance of test 1. The short line (|p'| < 1 m everywhere) has
+    its speed limited all the same."""
+    vm = model("quad_boom")
+    c = np.array([0.02, 0.0, -0.01])
+    assert np.allclose(com_offset(vm.desc, np.zeros(0)), c)
+    u = _corner_direction(TILT)
+    w = np.full(3, 3.0)
+    V = float(np.min((vmax + np.linalg.norm(w) * np.linalg.norm(c)) / np.abs(u[:2])))
+    A = _max_acceleration(u, 0.0, TILT, float(vm.f_max.sum()) / vm.m_t)
+    T_star = _bang_coast_bang(D, A, V)
+    T = toppra_duration(vm, _line(vm, u, D), TILT, limits=Limits(None, np.full(3, vmax), w, TILT))
+    tol = 3 * 0.005 * T_star + CAPS_COST
+    assert T is not None and T_star - tol <= T <= T_star + tol, (T, T_star)
+
+
+def _weak(vm, max_thrust: float) -> VehicleModel:
+    import dataclasses
+
+    rotors = tuple(dataclasses.replace(r, max_thrust=max_thrust) for r in vm.desc.rotors)
+    return VehicleModel(dataclasses.replace(vm.desc, rotors=rotors))
+
+
+def test_no_parametrization_when_the_rotors_cannot_hold_the_hover(caplog):
+    """Rotors giving 90 % of the hover thrust: no state of the path is feasible, TOPPRA finds
+    nothing with any caps, and the user (-vv) reads each retry and, once, that the
+    cross-check is skipped."""
+    vm = model("quad_boom")
+    weak = _weak(vm, 0.9 * vm.m_t * G / len(vm.desc.rotors))
+    caplog.set_level(logging.DEBUG, logger="amplan.plan.toppra_bound")
+    T = toppra_duration(weak, _line(weak, [1.0, 0.0, 0.0], 1.0), TILT,
+                        limits=Limits(None, np.full(3, 1.0), np.full(3, 3.0), TILT))
+    assert T is None
+    got = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "amplan.plan.toppra_bound"]
+    assert got == [(logging.DEBUG, f"TOPPRA failed with caps {caps}") for caps in CAPS] + [
+        (logging.WARNING,
+         "TOPPRA found no parametrization of this path (the cross-check is skipped)")]
+
+
+def test_a_speed_limit_of_zero_along_the_path_gives_no_duration(centred):
+    """A base-velocity limit of 0 on the axis the line runs along (the centred vehicle: no
+    body-rate share) allows only ṡ = 0: TOPPRA's profile stays at rest, no finite duration
+    exists, and the bound is None rather than infinite."""
+    vm = centred
+    T = toppra_duration(vm, _line(vm, [1.0, 0.0, 0.0], 1.0), TILT,
+                        limits=Limits(None, np.array([0.0, 1e3, 1e3]), np.full(3, 3.0), TILT))
+    assert T is None
+
+
+def test_toppra_errors_become_none_with_a_debug_line(caplog):
+    """TOPPRA raising (here on a grid it rejects: not ending at the path's end) is a failed
+    cross-check, not a crashed plan: None, and the error in the -vv log."""
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    from amplan.plan.toppra_bound import _solve
+
+    vm = model("quad_boom")
+    fp = _path_class()(_line(vm, [1.0, 0.0, 0.0], 1.0))
+    cons = [constraint.JointVelocityConstraint(np.full((4, 2), [-1e4, 1e4]))]
+    caplog.set_level(logging.DEBUG, logger="amplan.plan.toppra_bound")
+    assert _solve(algo, cons, fp, np.linspace(0.0, 0.5, 11)) is None
+    assert [r.getMessage() for r in caplog.records if r.name == "amplan.plan.toppra_bound"] == [
+        "TOPPRA failed: Invalid manually supplied gridpoints."]
+
+
+def test_a_nearly_still_com_is_retried_with_smaller_caps(caplog):
+    """A joint move with the CoM moving 1 mm (a gripper-only segment): TOPPRA's first caps
+    fail (the thrust rows are too badly scaled for its LP), the second succeed; the bound is
+    still the joint's travel over its velocity limit (0.125 s, the velocity-only optimum of
+    test 1's joint case), less at most what the second caps cost."""
+    vm = model("quad_1dof")
+    b = np.array([0.0] * 5 + [1.0] * 5)
+    ctrl = np.zeros((1, 10, 5))
+    ctrl[0, :, 0] = 1e-3 * b
+    ctrl[0, :, 2] = 2.0
+    ctrl[0, :, 4] = 0.2 + 0.5 * b
+    exact = 0.5 / float(vm.eta_vel[0])
+    caplog.set_level(logging.DEBUG, logger="amplan.plan.toppra_bound")
+    T = toppra_duration(vm, PiecewisePath(ctrl, np.array([0.0, 1.0])), TILT,
+                        limits=Limits(None, np.full(3, 1.0), np.full(3, 3.0), TILT))
+    assert [r.getMessage() for r in caplog.records if r.name == "amplan.plan.toppra_bound"] == [
+        f"TOPPRA failed with caps {CAPS[0]}"]
+    assert T is not None
+    assert exact - cap_cost(*CAPS[1]) - 1e-3 * exact <= T <= exact * (1 + 1e-3), (T, exact)

@@ -40,9 +40,8 @@ def _path_class():
             self.p = path
 
         def __call__(self, s, order=0):
-            if np.isscalar(s) or np.ndim(s) == 0:
-                return self.p.eval(np.array([float(s)]), order)[0]
-            return self.p.eval(np.asarray(s, dtype=float), order)
+            out = self.p.eval(s, order)  # rows of s (a scalar: one row, returned as a vector)
+            return out[0] if np.ndim(s) == 0 else out
 
         @property
         def dof(self):
@@ -68,7 +67,7 @@ def cap_cost(sd_max: float, sdd_max: float) -> float:
     return 1.0 / sd_max + 2.0 * sd_max / sdd_max
 
 
-def _directions(n: int = 64) -> np.ndarray:
+def _directions(n: int) -> np.ndarray:
     """Unit vectors spread over the sphere (Fibonacci lattice, deterministic), shape (n, 3)."""
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
@@ -85,7 +84,6 @@ def _linear_constraint(params):
     class _Linear(LinearConstraint):
         def __init__(self):
             super().__init__()
-            self.dof = -1
             self.identical = True
             self.set_discretization_type(DiscretizationType.Collocation)
 
@@ -123,19 +121,17 @@ def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float
     """The base-velocity relaxation (module docstring) as a TOPPRA bound on x = ṡ² per grid point."""
     def params(path, gridpoints):
         d1 = path(gridpoints, 1)
-        k = vm.k
-        if k:
-            eta = path(gridpoints, 0)[:, 4:4 + k]
-            c, J = vm.vdyn.com_jacobian(eta)
+        if vm.k:
+            c, J = vm.vdyn.com_jacobian(path(gridpoints)[:, 4:])
             cn = np.linalg.norm(c, axis=1)
-            dcn = np.linalg.norm(np.einsum("nij,nj->ni", J, d1[:, 4:4 + k]), axis=1)
+            dcn = np.linalg.norm(np.einsum("nij,nj->ni", J, d1[:, 4:]), axis=1)
         else:
             cn = np.full(len(gridpoints), float(np.linalg.norm(vm.com_offset(np.zeros(0)))))
             dcn = np.zeros(len(gridpoints))
         den = np.abs(d1[:, :3]) - dcn[:, None]
         num = v_max[None, :] + w_norm * cn[:, None]
-        with np.errstate(divide="ignore"):
-            sd = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), np.inf)
+        # the largest ṡ per axis; an axis whose path speed the arm's motion can cancel: none
+        sd = np.divide(num, den, out=np.full_like(den, np.inf), where=den > 1e-12)
         x_max = np.minimum(np.min(sd, axis=1) ** 2, sd_max ** 2)
         xbound = np.column_stack([np.zeros(len(gridpoints)), x_max])
         return None, None, None, None, None, None, xbound
@@ -146,8 +142,7 @@ def _base_velocity_constraint(vm: VehicleModel, v_max: np.ndarray, w_norm: float
 def yaw_rate_bound(body_rate, tilt: float) -> float:
     """The yaw-rate relaxation (module docstring): |ψ̇| ≤ (ω_y,max sin t + ω_z,max)/cos t (rad/s)
     for |φ|, |θ| ≤ t and |ω_i| ≤ body_rate_i."""
-    w = np.asarray(body_rate, dtype=float)
-    return float((w[1] * math.sin(tilt) + w[2]) / math.cos(tilt))
+    return float((body_rate[1] * math.sin(tilt) + body_rate[2]) / math.cos(tilt))
 
 
 def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
@@ -175,7 +170,7 @@ def toppra_duration(vm: VehicleModel, path: PiecewisePath, tilt: float,
                 _cone_constraint(float(vm.f_max.sum()) / vm.m_t,
                                  math.tan(math.acos(math.cos(tilt) ** 2)), caps=caps)]
         if limits is not None:
-            cons.append(_base_velocity_constraint(vm, np.asarray(limits.base_velocity, dtype=float),
+            cons.append(_base_velocity_constraint(vm, limits.base_velocity,
                                                   float(np.linalg.norm(limits.body_rate)), caps[0]))
         T = _solve(algo, cons, fp, grid)
         if T is not None:
