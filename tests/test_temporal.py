@@ -308,6 +308,22 @@ def test_corridor_violation_names_the_box_of_its_piece():
     zero = Evaluation(0.0, np.zeros(1), {}, None)
     assert tp._violation(sc, path, zero, "corridor", Margin(-0.1, 0, "z lower (base)")) == \
         "the vehicle's base leaves corridor box 1 by 0.100 m on z lower"
+    # a segment shorter than 1 s: s = t/T = 0.6 is still the second piece
+    short = Evaluation(0.8, np.linspace(0.0, 0.8, 11), {}, None)
+    assert tp._violation(sc, path, short, "corridor", Margin(-0.25, 6, "x upper (base)")) == \
+        "the vehicle's base leaves corridor box 2 by 0.375 m on x upper"
+    # a label without a body is the base's
+    assert tp._violation(sc, path, ev, "corridor", Margin(-0.25, 6, "y lower")) == \
+        "the vehicle's base leaves corridor box 2 by 0.500 m on y lower"
+    # one box for a path of two pieces: that box, wherever the sample; a 0.4 m wide box
+    one = SegmentConstraints(vm, limits(), (Box(np.array([-0.2, -1.0, 0.5]),
+                                                np.array([0.2, 1.0, 2.5])),))
+    assert tp._violation(one, path, ev, "corridor", Margin(-0.25, 6, "x lower (tool)")) == \
+        "the vehicle's tool leaves corridor box 1 by 0.050 m on x lower"
+    # without boxes (no corridor: nothing to measure against) the label alone, path or not
+    free = SegmentConstraints(vm, limits(), None)
+    assert tp._violation(free, path, ev, "corridor", Margin(-0.25, 6, "x upper (base)")) == \
+        "x upper (base)"
 
 
 def test_infeasible_message_names_sample_time_and_hint():
@@ -328,7 +344,23 @@ def test_infeasible_message_names_sample_time_and_hint():
                              "to fly it slower")
     odd = Evaluation(600.0, np.linspace(0, 600.0, 7), {"base_velocity": Margin(-0.1, 6, "x")},
                      None)
-    assert tp._infeasible("w", odd).detail.endswith("slowing down does not help")
+    assert tp._infeasible("w", odd).detail == (
+        "violated even at T = 600 s (slowest considered): (x margin -0.1) at t = 600.00 s "
+        "(s = 1.000 of the segment): slowing down does not help")
+    # a corridor violation is measured in its piece's box (the path and the samples' times)
+    from amplan.mission.types import Box
+
+    boxes = (Box(np.array([-1.0, -1.0, 0.5]), np.array([1.0, 1.0, 2.5])),
+             Box(np.array([0.0, -2.0, 0.5]), np.array([3.0, 2.0, 2.5])))
+    path = PiecewisePath(np.zeros((2, 8, 4)), np.array([0.0, 0.4, 1.0]))
+    out = Evaluation(600.0, np.linspace(0, 600.0, 7),
+                     {"corridor": Margin(-0.25, 5, "x upper (tool)")}, None)
+    e = tp._infeasible("w", out, SegmentConstraints(quad(), limits(), boxes), path,
+                       "the slowest considered: at least 600 s")
+    assert e.constraint == "corridor" and e.detail == (
+        "violated even at T = 600 s (the slowest considered: at least 600 s): the vehicle's "
+        "tool leaves corridor box 2 by 0.375 m on x upper (x upper (tool) margin -0.25) at "
+        "t = 500.00 s (s = 0.833 of the segment): " + tp._HINTS["corridor"])
 
 
 def test_slowest_duration_three_regimes():
@@ -434,3 +466,103 @@ def test_the_searches_need_fewer_evaluations_than_bisection(L, kw):
     assert res.iterations < bisection, (res.iterations, bisection)
     pre = tp.solve(vm, sc, path, RATE, "presolve", "w")
     assert pre.iterations <= res.iterations
+
+
+class CountingConstraints(SegmentConstraints):
+    """The real SegmentConstraints, counting its flatness-map calls (stage 1, `screen_split`:
+    every evaluation the searches make starts with one) and the durations they were made at."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.durations: list[float] = []
+
+    def screen_split(self, path, T, s, head):
+        self.durations.append(round(T, 9))
+        return super().screen_split(path, T, s, head)
+
+
+def _same_as_every_dense_sample(sc, path, res):
+    """res.evaluation is the dense check at res.T: SegmentConstraints over every dense sample
+    gives the same feasibility and the same minimum of every constraint."""
+    ref = _every_dense_sample(sc, path, res.T)
+    ev = res.evaluation
+    assert ev.T == pytest.approx(res.T, abs=1e-12) and ev.feasible and ref.feasible
+    assert set(ev.margins) == set(ref.margins)
+    for name, m in ref.margins.items():
+        assert ev.margins[name].value == pytest.approx(m.value, abs=1e-12), name
+
+
+# (move, limits, the fewest flatness-map calls the presolve and the optimal search can make)
+# - tilt, 1 m at 0.1 rad (69 control periods): eq. (18) is the tilt constraint itself for this
+#   vehicle (CoM at the base origin, level move), so the presolve bound is the boundary: the
+#   presolve evaluates it at the control rate and on the dense samples (2); the optimal search
+#   only adds T − 1 ms, which a boundary needs (3).
+# - tilt, 0.1 m at 0.05 rad (< 40 periods: searched on the dense samples, which include the
+#   control-rate ones): the bound (1), then T − 1 ms (2).
+# - base velocity, 2 m at 0.5 m/s: the first trial is 0.998 × the velocity-limit estimate (the
+#   closed form L·max h'/v: infeasible by design), the 1/T scaling of the velocity margin puts
+#   the next on the boundary, then T − 1 ms and the dense check at T (4); the optimal search
+#   starts from the presolve's boundary and adds no flatness-map call (4).
+# - the same with a yaw turn (yaw rate far from its limit): the same 4 and 4.
+# - 3 m up or down in 1.5 s (< 40 periods): bound by free fall at the top (or the bottom), where
+#   the thrust would have to pull down: Lemma 2's F_lo = 0 makes eq. (18) exact, the presolve
+#   bound is the boundary (1); below it the flatness map is singular (margin −inf: nothing to
+#   place a trial by), so the optimal search tries T − 1 ms first (2), once more for the
+#   kinematic verdict there (3). It once bracketed from 0 instead and bisected: 15 calls.
+# - a 3 rad yaw turn at 20 rad/s: bound by a rotor's thrust (an input limit). The presolve
+#   grows to it (its count is the growth's, not derived here) and ends on a boundary whose
+#   T − 1 ms fails the rotor limit; the optimal search needs only the kinematic verdict there
+#   (+1). It once stepped down by 1, 2, 4 … ms while the kinematics held, to 1 ms: +13.
+COUNT_CASES = [([1.0, 0, 0, 0], {"v": 0.8, "tilt": 0.1}, 2, 3),
+               ([0.1, 0, 0, 0], {"v": 5.0, "tilt": 0.05}, 1, 2),
+               ([2.0, 0, 0, 0], {"v": 0.5}, 4, 4),
+               ([1.0, 0.3, 0, 0.6], {"v": 0.5, "tilt": 0.1, "rate": 0.9}, 4, 4),
+               ([0, 0, 3.0, 0], {"v": 10.0, "tilt": 0.8, "rate": 20.0}, 1, 3),
+               ([0, 0, -3.0, 0], {"v": 10.0, "tilt": 0.8, "rate": 20.0}, 1, 3),
+               ([0, 0, 0, 3.0], {"rate": 20.0}, None, 1)]
+
+
+@pytest.mark.parametrize("delta,kw,n_presolve,n_optimal", COUNT_CASES)
+def test_the_searches_make_the_fewest_flatness_map_calls_a_boundary_needs(delta, kw, n_presolve,
+                                                                           n_optimal):
+    """On moves whose binding margin has a closed form (test 1, 2: the base velocity scales
+    exactly as 1/T, the tilt bound is eq. (18)), the trials the margins place land on the
+    boundary: each search makes no more flatness-map calls than a boundary needs (the count
+    above, derived per move), counted on the real evaluator. A search that misplaces its
+    trials (or forgets what the presolve established) needs more — a real slowdown, since the
+    flatness-map calls are the searches' whole cost."""
+    vm = quad()
+    path = move(delta)
+    made = {}
+    for mode in ("presolve", "optimal"):
+        sc = CountingConstraints(vm, limits(**kw), None)
+        res = tp.solve(vm, sc, path, RATE, mode, "w")
+        made[mode] = len(sc.durations)
+        want = n_presolve if mode == "presolve" else \
+            (n_optimal if n_presolve is not None else made["presolve"] + n_optimal)
+        if want is not None:
+            assert made[mode] <= want, (mode, sc.durations)
+        # every flatness-map call served an evaluation the search counts
+        assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
+        _same_as_every_dense_sample(sc, path, res)
+        if mode == "optimal":
+            ok, below = boundary_by_evaluation(sc, path, res.T)
+            assert ok and not below.feasible and res.binding == below.binding
+
+
+@pytest.mark.parametrize("T_guess,want", [(8.75, 3), (5.0, 4), (2.0, 4)])
+def test_certify_makes_the_fewest_flatness_map_calls_a_boundary_needs(T_guess, want):
+    """certify of the velocity-bound move (boundary 8.75 s): from the boundary itself it needs
+    T, T − 1 ms and the dense check (3); from an infeasible guess, even one 4× below, the 1/T
+    scaling of the velocity margin puts the next trial on the boundary: the guess, the two
+    sides of the boundary and the dense check (4). Its result is the dense check at T (every dense sample
+    by SegmentConstraints), with its duration cap as T_presolve."""
+    vm = quad()
+    path = move([2.0, 0, 0, 0])
+    sc = CountingConstraints(vm, limits(v=0.5), None)
+    res = tp.certify(sc, path, RATE, T_guess, T_cap=20.0)
+    assert res.T == pytest.approx(8.75, abs=1e-9) and res.binding == "base_velocity"
+    assert len(sc.durations) <= want, sc.durations
+    assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
+    assert res.T_presolve == 20.0 and res.T_lower == 0.0
+    _same_as_every_dense_sample(sc, path, res)

@@ -509,8 +509,7 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
     vm, lim, label, over = sc.vm, sc.limits, mg.detail, -mg.value
     if not np.isfinite(over):
         return label
-    axis = "xyz".find(label[:1]) if label[:1] and label[:1] in "xyz" and label[1:2] in ("", " ") \
-        else -1
+    axis = {"x": 0, "y": 1, "z": 2}.get(label.split(" ", 1)[0], -1)  # "x", "x upper (tool)"
     if name in ("joint_torque", "joint_velocity", "joint_position"):
         jname = label.rsplit(" ", 1)[0] if name == "joint_position" else label
         if jname not in sc.names:
@@ -554,7 +553,7 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
         b = sc.boxes[k]
         half = max(float(b.hi[axis] - b.lo[axis]) / 2, 1e-9)
         side, _, body = label.partition(" (")
-        return (f"the vehicle's {body.rstrip(')') or 'base'} leaves corridor box {k + 1} by "
+        return (f"the vehicle's {body.removesuffix(')') or 'base'} leaves corridor box {k + 1} by "
                 f"{over * half:.3f} m on {side}")
     return label
 
@@ -591,7 +590,7 @@ def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = N
     a hint (slowing down does not help, so the violation is static)."""
     name = ev.binding
     mg = ev.margins[name]
-    t = float(ev.t[mg.sample]) if len(ev.t) else 0.0
+    t = float(ev.t[mg.sample])
     amount = f"{_violation(sc, path, ev, name, mg)} " if sc is not None else ""
     if "samples at" in cap:  # the sample budget, not the physics, ended the search
         hint = "split the move with intermediate waypoints, or lower rate_hz, to fly it slower"
@@ -652,15 +651,21 @@ def _presolve(search: _Search, sc: SegmentConstraints, path: PiecewisePath, wayp
 def _exact(search: _Search, T_full: float, T_lo: float, d: int) -> float:
     """The boundary below a feasible T_full at the search's samples: the smallest T on the
     1 ms grid whose T − 1 ms is infeasible. Bracket: hi = T_full, lo the largest duration known
-    infeasible below it, else the necessary joint-velocity (and TOPPRA) bound T_lo."""
+    infeasible below it, else the necessary joint-velocity (and TOPPRA) bound T_lo.
+
+    When nothing below T_full is known infeasible (the closed-form bound held at once), T_full −
+    1 ms is tried first: eq. (18) is exact where the thrust or the tilt binds, and a margin
+    that is −inf below its boundary (free fall) gives the trials nothing to place them by."""
     hi_ms = int(round(T_full / MS))
     lo_ms = search.known_infeasible_below(hi_ms, d)
+    if lo_ms is None and hi_ms > 1 and not search.ok((hi_ms - 1) * MS, d):
+        lo_ms = hi_ms - 1
+    known = lo_ms is not None  # lo evaluated infeasible (not only a bound)
     if lo_ms is None:
         lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
-    if lo_ms >= hi_ms:
-        lo_ms = max(0, hi_ms - 1)
     lo_key = (round(lo_ms * MS, 9), d, False)
-    if lo_key in search.cache and search.cache[lo_key].feasible:
+    if search.ok(lo_ms * MS, d, with_inputs=False) if known else \
+            lo_key in search.cache and search.cache[lo_key].feasible:
         # lo fails an input limit only: the boundary is an input one, in (lo, hi]
         T = search.smallest_ms(lo_ms, hi_ms, d) * MS
     else:
