@@ -127,9 +127,10 @@ def test_presolve_bound_thrust_roots_of_a_vertical_move():
     a = np.abs(h2(grid)).max()                      # h'' is odd about ½: same peak both ways
     boom = model("quad_boom")                       # Lemma 2: [20.7, 51.3] N for 2.8 kg
     for L, vm in ((1.5, quad()), (-1.5, quad()), (8.0, quad()), (1.5, quad(mass=3.5)),
-                  (1.5, boom), (-1.5, boom)):       # 3.5 kg, the boom: F_hi/m − g < g binds
+                  (1.5, boom), (-1.5, boom),        # 3.5 kg, the boom: F_hi/m − g < g binds
+                  (0.1, quad(mass=3.5)), (-0.1, boom)):   # |z̈| < 1 m/s² at T = 1 s
         lo, hi = presolve_thrust(vm).interval
-        path = move([0, 0, L, 0])
+        path = move([0, 0, L, 1.0])                 # with a yaw turn: ψ'' is no acceleration
         sc = SegmentConstraints(vm, limits(tilt=0.3), None)
         x_up = (hi / vm.m_t - G) / (abs(L) * a)
         x_down = (G - max(lo, 0.0) / vm.m_t) / (abs(L) * a)
@@ -550,12 +551,15 @@ def test_the_searches_make_the_fewest_flatness_map_calls_a_boundary_needs(delta,
             assert ok and not below.feasible and res.binding == below.binding
 
 
-@pytest.mark.parametrize("T_guess,want", [(8.75, 3), (5.0, 4), (2.0, 4)])
+@pytest.mark.parametrize("T_guess,want", [(8.75, 3), (5.0, 4), (2.0, 4), (8.8, 10)])
 def test_certify_makes_the_fewest_flatness_map_calls_a_boundary_needs(T_guess, want):
     """certify of the velocity-bound move (boundary 8.75 s): from the boundary itself it needs
     T, T − 1 ms and the dense check (3); from an infeasible guess, even one 4× below, the 1/T
     scaling of the velocity margin puts the next trial on the boundary: the guess, the two
-    sides of the boundary and the dense check (4). Its result is the dense check at T (every dense sample
+    sides of the boundary and the dense check (4). From a feasible guess g ms above the
+    boundary b the descent steps 1, 2, 4 … ms down: ⌈log2(g − b + 1)⌉ trials pass below b (6 for
+    50 ms), the boundary search in the last step then needs the two sides of the boundary at
+    most, and the dense check 1: with the guess itself, 10. Its result is the dense check at T (every dense sample
     by SegmentConstraints), with its duration cap as T_presolve."""
     vm = quad()
     path = move([2.0, 0, 0, 0])
@@ -566,3 +570,54 @@ def test_certify_makes_the_fewest_flatness_map_calls_a_boundary_needs(T_guess, w
     assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
     assert res.T_presolve == 20.0 and res.T_lower == 0.0
     _same_as_every_dense_sample(sc, path, res)
+
+
+def test_binding_is_what_t_minus_1_ms_violates_not_the_smallest_margin_at_t():
+    """A velocity-bound move with the shoulder held at its upper limit all along: at T the
+    smallest margin is that joint limit (0: the path touches it, feasible), but what limits T
+    is the base velocity, which T − 1 ms violates (SegmentConstraints alone, every dense
+    sample)."""
+    vm = asymmetric_gripper()
+    sc = SegmentConstraints(vm, limits(v=0.5), None)
+    delta = np.zeros(4 + vm.k)
+    delta[0] = 2.0
+    start = np.r_[0.0, 0.0, 1.5, 0.0, vm.eta_upper[0], np.zeros(vm.k - 1)]
+    path = move(delta, 4 + vm.k, start=tuple(start))
+    res = tp.solve(vm, sc, path, RATE, "optimal", "w")
+    ok, below = boundary_by_evaluation(sc, path, res.T)
+    assert ok and not below.feasible and below.binding == "base_velocity"
+    assert _every_dense_sample(sc, path, res.T).binding == "joint_position"
+    assert res.binding == "base_velocity" and res.evaluation.binding == "joint_position"
+
+
+def test_a_violation_only_between_control_samples_is_infeasible_at_any_duration():
+    """A vertical bump (5 m up and back) under a corridor top 20 nm below the vehicle's highest
+    point at the peak (s = ½, computed by SegmentConstraints): a window ~3e-5 of the segment
+    wide. At 24.995 Hz the control samples at the slowest duration (600 s: 14 997 periods) sit
+    1/29 994 either side of s = ½ and miss it, so some duration passes at the control rate; the
+    dense check (10×, and the 41 fixed points, s = ½ among them) finds it at every duration:
+    infeasible, naming the corridor and the dense check's worst sample at 600 s."""
+    from amplan.mission.types import Box
+
+    rate = 24.995
+    vm = quad()
+    ctrl = np.zeros((8, 4))
+    ctrl[:, 2] = 1.5 + 5.0 * np.array([0.0, 0, 0, 1, 1, 0, 0, 0])
+    path = PiecewisePath(ctrl[None], np.array([0.0, 1.0]))
+    probe = SegmentConstraints(vm, limits(v=1.0), (Box(np.array([-5.0, -5.0, 0.0]),
+                                                       np.array([5.0, 5.0, 8.0])),))
+    m = probe.evaluate(path, 600.0, np.array([0.5])).margins["corridor"]
+    assert m.detail == "z upper (base)"
+    top = 8.0 - m.value * 4.0                          # the margin is normalized by the half-height
+    box = Box(np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, top - 2e-8]))
+    sc = SegmentConstraints(vm, limits(v=1.0), (box,))
+    assert sc.evaluate(path, 600.0, control_samples(600.0, rate)).feasible
+    assert not sc.evaluate(path, 600.0, control_samples(600.0, rate, tp.DENSE)).feasible
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, path, rate, "optimal", "bump")
+    e = ei.value
+    assert e.waypoint == "bump" and e.constraint == "corridor"
+    assert e.detail.startswith(
+        "violated even at T = 600 s (the slowest considered: at least 600 s): the vehicle's base "
+        "leaves corridor box 1 by 0.000 m on z upper (z upper (base) margin -9.")
+    assert e.detail.endswith("at t = 300.00 s (s = 0.500 of the segment): " + tp._HINTS["corridor"])
