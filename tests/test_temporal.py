@@ -137,6 +137,10 @@ def test_presolve_bound_thrust_roots_of_a_vertical_move():
         x_tilt = G / (abs(L) * a)
         want = 1 / math.sqrt(min(x_up, x_down, x_tilt))
         assert tp.presolve_bound(vm, sc, path) == pytest.approx(want, rel=1e-9), L
+    # a turn in place has no CoM acceleration: eq. (18) bounds nothing (the yaw rate is left
+    # to the search)
+    assert tp.presolve_bound(quad(), SegmentConstraints(quad(), limits(), None),
+                             move([0, 0, 0, 2.0])) == 0.0
 
 
 def asymmetric_gripper() -> VehicleModel:
@@ -154,10 +158,9 @@ def test_joint_velocity_lower_bound_each_way_by_its_own_limit():
         delta[4] = d
         path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.0, 0.5))
         want = abs(d) * 2.1875 / lim
-        assert tp.lower_bound(vm, sc, path) == pytest.approx(want, rel=1e-12)
+        assert tp.lower_bound(vm, path) == pytest.approx(want, rel=1e-12)
         assert tp.rate_estimate(vm, sc, path) >= want - 1e-12
-    assert tp.lower_bound(quad(), SegmentConstraints(quad(), limits(), None),
-                          move([1, 0, 0, 0])) == 0.0
+    assert tp.lower_bound(quad(), move([1, 0, 0, 0])) == 0.0
 
 
 def test_rate_estimate_of_a_yawing_offset_com():
@@ -183,7 +186,7 @@ def test_rate_estimate_of_a_yawing_offset_com():
                     (min(s + hs, 1.0) - max(s - hs, 0.0)) for s in grid])
     v = d1[:, :3] - drc
     want = max(np.max(np.abs(v) / 0.4), np.max(np.abs(d1[:, 3])) / 0.7,
-               tp.lower_bound(vm, sc, path))
+               tp.lower_bound(vm, path))
     assert tp.rate_estimate(vm, sc, path) == pytest.approx(want, rel=1e-6)
     assert d0.shape == (201, 4 + vm.k)
 
@@ -621,3 +624,51 @@ def test_a_violation_only_between_control_samples_is_infeasible_at_any_duration(
         "violated even at T = 600 s (the slowest considered: at least 600 s): the vehicle's base "
         "leaves corridor box 1 by 0.000 m on z upper (z upper (base) margin -9.")
     assert e.detail.endswith("at t = 300.00 s (s = 0.500 of the segment): " + tp._HINTS["corridor"])
+
+
+def _first_violation(a: np.ndarray, f_lo: float, f_hi: float, tan_t: float) -> float:
+    """Brute force: the smallest x = 1/T² > 0 at which some acceleration a_i·x (the samples
+    σ''/T², a (n, 3)) needs a thrust per unit mass outside [f_lo, f_hi] or a tilt beyond
+    atan(tan_t) (thrust direction a_i·x + g e3), by scanning x and bisecting the first
+    violating step of each sample."""
+    def bad(x):                                        # x (n, m) → (n, m) bool
+        A = a[:, None, :] * x[..., None] + np.array([0.0, 0.0, G])
+        f = np.linalg.norm(A, axis=2)
+        return (f > f_hi) | (f < f_lo) | (A[..., 2] <= 0) | \
+            (np.hypot(A[..., 0], A[..., 1]) > tan_t * A[..., 2])
+    xs = np.geomspace(1e-6, 1e4, 3000)
+    b = bad(np.broadcast_to(xs, (len(a), len(xs))))
+    rows = np.flatnonzero(b.any(axis=1))
+    if rows.size == 0:
+        return math.inf
+    a = a[rows]
+    hit = b[rows].argmax(axis=1)
+    lo = np.where(hit > 0, xs[np.maximum(hit - 1, 0)], 0.0)
+    hi = xs[hit]
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        worse = bad(mid[:, None])[:, 0]
+        lo, hi = np.where(worse, lo, mid), np.where(worse, mid, hi)
+    return float(hi.min())
+
+
+@pytest.mark.parametrize("delta,tilt", [([1.0, 0.0, -1.5, 0.0], 0.8), ([1.5, 0.5, 1.0, 0.0], 0.8),
+                                        ([0.5, 0.0, -3.0, 0.0], 0.6), ([2.0, 0.0, 0.3, 0.0], 0.3),
+                                        ([0.5, 0.0, 3.0, 0.0], 0.8)])
+@pytest.mark.parametrize("name", ["quad_boom", "sym4"])
+@pytest.mark.parametrize("step", [STEP, np.array([0.0, 0, 0, 0.15, 0.9, 1, 1, 1])])
+def test_presolve_bound_is_the_first_violation_of_thrust_and_tilt(delta, tilt, name, step):
+    """Eq. (18) with Lemma 2's thrust interval [F_lo, F_hi] on tilting moves (up and down with
+    a horizontal part): the bound is where, on the 201-point unit grid, some sample's
+    acceleration σ''/T² first needs a thrust outside [F_lo, F_hi]/m or a tilt beyond the limit,
+    found here by brute force on x = 1/T² (on the boom, F_lo > 0 binds the two moves down, F_hi
+    the steep one up; the tilt the others). Also on an asymmetric step (no sample mirrors
+    another's acceleration)."""
+    vm = model(name) if name != "sym4" else quad()
+    lo, hi = presolve_thrust(vm).interval
+    ctrl = np.array([0.0, 0.0, 1.5, 0.0]) + step[:, None] * np.asarray(delta, float)[None, :]
+    path = PiecewisePath(ctrl[None], np.array([0.0, 1.0]))
+    sc = SegmentConstraints(vm, limits(tilt=tilt), None)
+    a2 = path.eval(np.linspace(0, 1, 201), 2)[:, :3]
+    x = _first_violation(a2, max(lo, 0.0) / vm.m_t, hi / vm.m_t, math.tan(tilt))
+    assert tp.presolve_bound(vm, sc, path) == pytest.approx(1 / math.sqrt(x), rel=1e-6)

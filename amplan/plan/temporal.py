@@ -93,7 +93,7 @@ def rate_estimate(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath)
     lim = sc.limits
     T = float(np.max(np.abs(v) / lim.base_velocity))
     T = max(T, float(np.max(np.abs(dpsi))) / float(lim.body_rate[2]))
-    return max(T, lower_bound(vm, sc, path))
+    return max(T, lower_bound(vm, path))
 
 
 def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
@@ -124,12 +124,12 @@ def presolve_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath
     pos = coef > 1e-15
     if np.any(pos):
         x_max = min(x_max, float(np.min(tan_t * G / coef[pos])))
-    T = 1.0 / math.sqrt(x_max) if np.isfinite(x_max) and x_max > 0 else 0.0
-    T = max(T, lower_bound(vm, sc, path))
+    T = 1.0 / math.sqrt(x_max) if x_max > 0 else 0.0  # x_max = inf: nothing binds, T = 0
+    T = max(T, lower_bound(vm, path))
     return T
 
 
-def lower_bound(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
+def lower_bound(vm: VehicleModel, path: PiecewisePath) -> float:
     """Necessary T from joint velocities (exact: η̇ = η'/T within [lo, hi])."""
     if vm.k == 0:
         return 0.0
@@ -619,7 +619,7 @@ def solve(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath, rate_hz
     # then holds by construction.
     d = DENSE if max(T_ps, T_rate) * rate_hz < REFINE_MIN_PERIODS else 1
     T_full, T_ps_ok = _presolve(search, sc, path, waypoint, T_ps, T_rate, d, cap)
-    T_lo = max(lower_bound(vm, sc, path), T_toppra or 0.0)
+    T_lo = max(lower_bound(vm, path), T_toppra or 0.0)
     T = T_ps_ok
     if mode != "presolve":
         T = _exact(search, T_full, T_lo, d)
