@@ -470,3 +470,9 @@ def test_a_nearly_still_com_is_retried_with_smaller_caps(caplog):
         f"TOPPRA failed with caps {CAPS[0]}"]
     assert T is not None
     assert exact - cap_cost(*CAPS[1]) - 1e-3 * exact <= T <= exact * (1 + 1e-3), (T, exact)
+    # the arm's swing moves the CoM relative to the base faster than the path moves the CoM
+    # (‖c'‖ > |p'_ec,i| on every axis), so ṗ_eb can vanish whatever ṡ: the base-velocity
+    # relaxation bounds nothing, however low the limit
+    slow = toppra_duration(vm, PiecewisePath(ctrl, np.array([0.0, 1.0])), TILT,
+                           limits=Limits(None, np.full(3, 0.01), np.full(3, 0.1), TILT))
+    assert slow == pytest.approx(T, rel=1e-9)
