@@ -189,6 +189,19 @@ def test_rate_estimate_of_a_yawing_offset_com():
                tp.lower_bound(vm, path))
     assert tp.rate_estimate(vm, sc, path) == pytest.approx(want, rel=1e-6)
     assert d0.shape == (201, 4 + vm.k)
+    # each part alone: the base velocity where the yaw rate and the joints are far from their
+    # limits, per axis (only that axis limited); the yaw rate where the base is
+    for axis in range(3):
+        vlim = np.full(3, 1e3)
+        vlim[axis] = 0.05
+        fast = SegmentConstraints(vm, Limits(None, vlim, np.full(3, 1e3), 0.8), None)
+        assert np.max(np.abs(v[:, axis])) / 0.05 > 10 * tp.lower_bound(vm, path)
+        assert tp.rate_estimate(vm, fast, path) == pytest.approx(
+            np.max(np.abs(v[:, axis])) / 0.05, rel=1e-6), axis
+    turn = SegmentConstraints(vm, Limits(None, np.full(3, 1e3), np.array([1e3, 1e3, 0.01]), 0.8),
+                              None)
+    assert tp.rate_estimate(vm, turn, path) == pytest.approx(
+        np.max(np.abs(d1[:, 3])) / 0.01, rel=1e-9)
 
 
 @pytest.mark.parametrize("T_guess", [5.0, 8.0, 12.0])
