@@ -46,7 +46,7 @@ quaternions in ROS order (x, y, z, w), Euler angles ZYX: R = Rz(yaw)·Ry(pitch)�
       lead_in_s: 3.0                 # hover at the start pose with the offboard heartbeat before
                                      # the mission (time to switch to Offboard), s in [0, 3600]
       tail_s: 3.0                    # hold at the final pose after the mission, s in [0, 3600]
-      px4: v1.16                     # v1.14 | v1.15 | v1.16 (also v1.17, v1.18, main): px4_msgs layout
+      px4: v1.16                     # v1.14 | v1.15 | v1.16 (v1.16 also for v1.17, v1.18, main): px4_msgs layout
       px4_timestamp: zero            # zero (PX4 stamps on arrival) | stamp (header stamp in µs)
     waypoints:                       # required, at least 1; visited in order
       - name: north_face             # required, unique within the mission
