@@ -364,6 +364,11 @@ REACH = np.array([0.25 / math.sqrt(2) + 0.16] * 2 + [0.07]) - 1e-3
 WIDE = "[" + ", ".join(f"{2 * r:g}" for r in REACH) + "] m wide on x, y, z"
 
 
+# the two expected texts of the planner's order checks (several cases each)
+HOVER_AT_LEAST_4 = ("an integer ≥ 4 (a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap; the paper's Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques jumping at the ends)")
+ORDER_9_TO_20 = ('an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)')
+
+
 def C(old, new, field, expected, found, line=None, also=()):
     """An edit of BASE and its problem in full: the problem's line is that of `line` (default:
     the first line of `new`); `also`: the fields of the other problems the edit causes."""
@@ -465,22 +470,22 @@ CASES = [
       'at most (order − 1)/2 = 4 for order 9 (the 2·(h + 1) endpoint conditions must fit the order + 1 coefficients)',
       '5'),
     C('  hover_derivatives: 4', '  hover_derivatives: 2', 'planner.hover_derivatives',
-      "an integer ≥ 4 (a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap; the paper's Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques jumping at the ends)",
+      HOVER_AT_LEAST_4,
       '2'),
     C('  hover_derivatives: 4', '  hover_derivatives: 3', 'planner.hover_derivatives',
-      "an integer ≥ 4 (a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap; the paper's Lemma 1 zeroes only σ̇ and σ̈, which leaves the body rates and torques jumping at the ends)",
+      HOVER_AT_LEAST_4,
       '3'),
     C('  order: 9', '  order: 7', 'planner.order',
-      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      ORDER_9_TO_20,
       '7'),
     C('  order: 9', '  order: 3', 'planner.order',
-      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      ORDER_9_TO_20,
       '3'),
     C('  order: 9', '  order: 9.5', 'planner.order',
-      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      ORDER_9_TO_20,
       '9.5'),
     C('  order: 9', '  order: 21', 'planner.order',
-      'an integer in [9, 20] (the hover ends fix 2·(4 + 1) = 10 coefficients: a hover end needs σ̇ = σ̈ = σ⁽³⁾ = σ⁽⁴⁾ = 0: body rates depend on the jerk, angular accelerations on the snap)',
+      ORDER_9_TO_20,
       '21'),
     C('  mode: presolve', '  mode: optimol', 'planner.mode',
       "one of ['optimal', 'presolve'] (did you mean 'optimal'?)", "string 'optimol'"),
