@@ -761,10 +761,11 @@ def test_bad_top_level(root, text, problems):
 
 
 def test_defaults_in_a_single_mission_file(root):
+    """One problem for one fault: not also "unknown key 'defaults'"."""
     err = errors(root, edit(BASE, "rate_hz: 25\n", "rate_hz: 25\ndefaults: {tilt: 0.3}\n"))
-    p = find(err, "defaults")
-    assert (p.line, p.expected, p.found) == (4, "defaults only together with a missions: list",
-                                             "defaults in a single-mission file")
+    assert [(p.line, p.field, p.expected, p.found) for p in err.problems] == [
+        (4, "defaults", "defaults only together with a missions: list",
+         "defaults in a single-mission file")]
 
 
 def _entry(name: str, plant: str = "quad_boom") -> str:

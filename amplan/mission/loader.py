@@ -671,7 +671,7 @@ def parse_missions(doc: Doc) -> list[Mission]:
         if "defaults" in data:
             top_c.add(("defaults",), "defaults only together with a missions: list",
                       "defaults in a single-mission file")
-        entries.append((data, {(): ()}))
+        entries.append(({k: v for k, v in data.items() if k != "defaults"}, {(): ()}))
     else:
         top_c.add((), "a mission (a mapping) or a mapping with a missions: list",
                   describe_document(data))
