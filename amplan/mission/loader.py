@@ -366,7 +366,9 @@ def _limits(c: Checker, value: Any, veh: VehicleDescription | None
     if tilt is not None and tilt >= math.pi / 2:
         c.add(path + ("tilt",), "a tilt angle in (0, π/2) rad", describe(tilt))
         tilt = None
-    if not corridor_ok or vel is None or rate is None or tilt is None:
+    if not corridor_ok:  # reported once: nothing is checked against a corridor that is wrong
+        return None, None
+    if vel is None or rate is None or tilt is None:
         return None, corridor
     return Limits(corridor, vel, rate, tilt), corridor
 
