@@ -275,8 +275,8 @@ BAD = [
      'a number > 0', '-0.16', None),
     ("base size", "size: [0.22, 0.22, 0.14]", "size: [0.22, 0.22]", "base.size",
      'a list of 3 items', '2 items', None),
-    ("huge tool size", "size: [0.08, 0.08, 0.04]", "size: [0.08, 80, 0.04]", "tool.size",
-     'a size in (0, 10] m', 'a list of 3', None),
+    ("huge tool size", "size: [0.08, 0.08, 0.04]", "size: [0.08, 80, 0.04]", "tool.size[1]",
+     'a size in (0, 10] m', '80', None),
     ("collinear rotors", "layout: x\n  count: 4\n  arm_length: 0.25",
      "layout: explicit\n  positions:\n    - {position: [0.2, 0, 0], spin: ccw}\n"
      "    - {position: [0.1, 0, 0], spin: cw}\n    - {position: [-0.1, 0, 0], spin: ccw}\n"
@@ -311,7 +311,7 @@ BAD = [
     ('negative base size', 'size: [0.22, 0.22, 0.14]', 'size: [-0.22, 0.22, 0.14]',
      'base.size[0]', 'a number > 0', '-0.22', None),
     ('tool size over 10 m', 'size: [0.08, 0.08, 0.04]', 'size: [0.08, 0.08, 10.5]',
-     'tool.size', 'a size in (0, 10] m', 'a list of 3', None),
+     'tool.size[2]', 'a size in (0, 10] m', '10.5', None),
     ('missing velocity', 'upper: 2.2, velocity: 5.5, effort: 6.0}', 'upper: 2.2, effort: 6.0}',
      'arm.joints[1].limits.velocity', 'this required field', 'nothing', None),
     ('missing name', 'name: am3dof_gripper\n', '',
@@ -393,7 +393,7 @@ BAD = [
     ('bad base com', 'com: [-0.03, 0.0, 0.0]', 'com: [-0.03, 0.0]',
      'base.com', 'a list of 3 items', '2 items', None),
     ('base size too large', 'size: [0.22, 0.22, 0.14]', 'size: [0.22, 0.22, 14]',
-     'base.size', 'a size in (0, 10] m', 'a list of 3', None),
+     'base.size[2]', 'a size in (0, 10] m', '14', None),
     ('positions with layout x', '  arm_length: 0.25\n', '  arm_length: 0.25\n  positions: []\n',
      'rotors.positions', 'no explicit positions unless layout: explicit', 'layout x', 'positions: []'),
     ('missing arm_length', '  arm_length: 0.25\n', '',

@@ -60,9 +60,12 @@ def _size(c: Checker, path, value, n: int):
     if value is None:
         return None
     v = c.vector(path, value, n, positive=True) if n else c.number(path, value, positive=True)
-    if v is None or np.any(np.asarray(v) > 10.0):
-        if v is not None:
-            c.add(path, "a size in (0, 10] m", describe(value))
+    if v is None:
+        return False
+    big = np.flatnonzero(np.atleast_1d(v) > 10.0)
+    if big.size:  # the component that is too large, by its index (as c.vector names them)
+        i = int(big[0])
+        c.add(path + (i,) if n else path, "a size in (0, 10] m", describe(value[i] if n else value))
         return False
     return v
 
