@@ -410,6 +410,37 @@ def test_the_readme_picture_is_rendered_from_the_urdf(tmp_path):
                                                              "robot_description.png").exists()
 
 
+def test_the_picture_reads_no_uninitialized_memory(tmp_path, monkeypatch):
+    """The flaky failure of the test above ("Axis limits cannot be NaN or Inf", overflow
+    warnings, only in full-suite runs): matplotlib 3.11 pads polygons of different vertex counts
+    (box faces 4, cylinder caps 24) into an `np.empty` array and autoscales and projects the
+    padding (matplotlib issue #32272). Uninitialized memory is made deterministic here: every
+    float array `np.empty` returns is filled with 1e308 while the picture is drawn, with
+    overflow an error. Before the fix this raised FloatingPointError in the projection."""
+    from amplan.report.urdf_view import placed_faces, render, uniform_polygons
+    from amplan.vehicle.loader import load_vehicle
+    from amplan.vehicle.urdf import vehicle_urdf
+
+    urdf = vehicle_urdf(load_vehicle(ROOT / CAMERA))
+    faces = [f for f, _ in placed_faces(urdf, {"shoulder_pitch": 0.5})]
+    assert len({len(f) for f in faces}) > 1           # ragged: the case that needs padding
+    drawn = uniform_polygons(faces)
+    for f, d in zip(faces, drawn):                    # the same polygon, its last vertex repeated
+        assert np.array_equal(d[:len(f)], f) and (d[len(f):] == f[-1]).all()
+    empty = np.empty
+
+    def poisoned(*args, **kwargs):
+        out = empty(*args, **kwargs)
+        if out.dtype.kind == "f":
+            out.fill(1e308)
+        return out
+
+    monkeypatch.setattr(np, "empty", poisoned)
+    with np.errstate(over="raise", invalid="raise"):
+        png = render(urdf, {"shoulder_pitch": 0.5}, tmp_path / "v.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 # ------------------------------------------------------------------------ the options
 
 def test_mission_export_section(tmp_path):

@@ -74,6 +74,17 @@ def placed_faces(urdf: str, joints: dict[str, float]) -> list[tuple[np.ndarray, 
     return out
 
 
+def uniform_polygons(polygons: list[np.ndarray]) -> np.ndarray:
+    """The polygons as one (n, k, 3) array, k their largest vertex count, each shorter one
+    padded by repeating its last vertex (a zero-length edge: the same picture).
+
+    Matplotlib (3.11, issue #32272) stores polygons of different lengths in an `np.empty`
+    array, projects the unused entries with the rest and autoscales from them: uninitialized
+    memory, so now and then values near the float maximum, an overflow, or infinite limits."""
+    k = max(len(p) for p in polygons)
+    return np.array([np.vstack([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in polygons])
+
+
 def render(urdf: str, joints: dict[str, float], path: Path, title: str = "") -> Path:
     """Write a PNG of the URDF's visual geometry at `joints` to `path` (atomically)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -86,8 +97,11 @@ def render(urdf: str, joints: dict[str, float], path: Path, title: str = "") -> 
     fig = Figure(figsize=(7, 5), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
-    ax.add_collection3d(Poly3DCollection([f for f, _ in faces], facecolors=[c for _, c in faces],
-                                         edgecolors=(0, 0, 0, 0.15), linewidths=0.2))
+    # the limits are set below from the polygons themselves (autolim off)
+    ax.add_collection3d(Poly3DCollection(uniform_polygons([f for f, _ in faces]),
+                                         facecolors=[c for _, c in faces],
+                                         edgecolors=(0, 0, 0, 0.15), linewidths=0.2),
+                        autolim=False)
     pts = np.concatenate([f for f, _ in faces])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mid, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05
