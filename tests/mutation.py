@@ -69,7 +69,7 @@ MODULES = {
     "constraints": Module(("amplan/plan/constraints.py",), ("amplan.plan.constraints.*",),
                           ("tests/test_constraints.py",)),
     "temporal": Module(("amplan/plan/temporal.py",), ("amplan.plan.temporal.*",),
-                       ("tests/test_temporal.py",)),
+                       ("tests/test_temporal.py", "tests/test_temporal_search.py")),
 }
 # Detected: a test failed, or the mutant made the test process hang (timeout), crash (segfault)
 # or end by a signal it should have deferred ("suspicious": an unknown exit status; "interrupted":

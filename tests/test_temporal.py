@@ -559,8 +559,9 @@ def test_the_searches_make_the_fewest_flatness_map_calls_a_boundary_needs(delta,
             (n_optimal if n_presolve is not None else made["presolve"] + n_optimal)
         if want is not None:
             assert made[mode] <= want, (mode, sc.durations)
-        # every flatness-map call served an evaluation the search counts
+        # every flatness-map call served an evaluation the search counts, on the 1 ms grid
         assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
+        assert all(abs(T / MS - round(T / MS)) < 1e-6 for T in sc.durations), sc.durations
         _same_as_every_dense_sample(sc, path, res)
         if mode == "optimal":
             ok, below = boundary_by_evaluation(sc, path, res.T)

@@ -60,6 +60,11 @@ class TemporalResult:
     binding: str                  # the constraint that T − 1 ms violates (what limits T)
 
 
+def _key(T: float) -> float:
+    """A duration's key in the search's caches: T (on the 1 ms grid) without its float noise."""
+    return round(T, 9)
+
+
 def _unit_grid(path: PiecewisePath, n: int = 201) -> np.ndarray:
     return np.unique(np.concatenate([np.linspace(0, 1, n), path.breaks]))
 
@@ -178,7 +183,7 @@ def _merge(base: Evaluation, extra: Evaluation) -> Evaluation:
         a = margins.get(name)
         if a is None or b.value < a.value:
             margins[name] = Margin(b.value, b.sample + n0, b.detail)
-    return Evaluation(base.T, np.concatenate([base.t, extra.t]), margins, None, None)
+    return Evaluation(base.T, np.concatenate([base.t, extra.t]), margins, None)
 
 
 class _Search:
@@ -206,20 +211,20 @@ class _Search:
         """The Evaluation at T. Kinematic-only ones come from stage 1 of the flatness map
         (SegmentConstraints.screen: no `kin`); the full map and the inputs are computed only
         when asked for and the kinematic constraints hold. density > 1: see `_dense`."""
-        key = (round(T, 9), density, with_inputs)
+        key = (_key(T), density, with_inputs)
         if key not in self.cache:
             if density > 1:
                 self.cache[key] = self._dense(T, density, with_inputs)
                 return self.cache[key]
             self.count += 1
-            kin_key = (round(T, 9), density, False)
+            kin_key = (_key(T), density, False)
             if kin_key not in self.cache:
                 s = control_samples(T, self.rate, density)
                 self.cache[kin_key], self.partial[kin_key] = self.sc.screen(self.path, T, s)
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
                 pk = self.partial.pop(kin_key, None)
-                joint = self.joint.pop(round(T, 9), None)
+                joint = self.joint.pop(_key(T), None)
                 if joint is not None:  # screened together with dense samples (`_dense`)
                     ev = self.sc.finish_split(*joint, with_inputs=True)[1]
                 else:
@@ -253,31 +258,31 @@ class _Search:
         n = len(s_c)
         short = n - 1 < REFINE_MIN_PERIODS
         pred = None
-        if (round(T, 9), 1, with_inputs) not in self.cache:
+        if (_key(T), 1, with_inputs) not in self.cache:
             pred = np.ones(n - 1, dtype=bool) if short else self._predicted_periods(T, n)
         self.count += 1
         if pred is not None:
-            got = self.dense_kin.pop(round(T, 9), None)
+            got = self.dense_kin.pop(_key(T), None)
             if with_inputs and got is not None and np.array_equal(got[0], pred):
                 _, ev, base, pk = got  # the kinematic-only dense check at T, to be completed
             else:
                 s_pred = _inside(s_all, s_c, pred)
                 ev, base, pk = self.sc.screen_split(self.path, T,
                                                     np.concatenate([s_c, s_pred]), n)
-                self.cache.setdefault((round(T, 9), 1, False), base)
+                self.cache.setdefault((_key(T), 1, False), base)
                 if not with_inputs:
-                    self.dense_kin[round(T, 9)] = (pred, ev, base, pk)
+                    self.dense_kin[_key(T)] = (pred, ev, base, pk)
             if with_inputs and base.feasible and ev.feasible:
                 ev, base = self.sc.finish_split(ev, base, pk, with_inputs=True)
-                self.cache[(round(T, 9), 1, True)] = base
+                self.cache[(_key(T), 1, True)] = base
             elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
-                self.joint[round(T, 9)] = (ev, base, pk)
+                self.joint[_key(T)] = (ev, base, pk)
             if not base.feasible:
                 return self._kin_known(T, density, base, False)
             if not ev.feasible or short:
                 return self._kin_known(T, density, ev, short)
             flags = refine_intervals(base.profile, n)
-            self.periods[round(T, 9)] = flags
+            self.periods[_key(T)] = flags
             more = flags & ~pred
             if not more.any():
                 return self._kin_known(T, density, ev, True)
@@ -291,7 +296,7 @@ class _Search:
                 s, base = s_all, None
             else:
                 flags = refine_intervals(base.profile, n)
-                self.periods[round(T, 9)] = flags
+                self.periods[_key(T)] = flags
                 s = _inside(s_all, s_c, flags)
                 if s.size == 0:
                     return self._kin_known(T, density, base, True)
@@ -307,7 +312,7 @@ class _Search:
         that looked at every sample the kinematic one would (`complete`: the periods the full
         margins call for include those the kinematic ones do). The searches then know that
         an input limit, not a kinematic one, fails there."""
-        key = (round(T, 9), density, False)
+        key = (_key(T), density, False)
         if key not in self.cache:
             kin = {n: m for n, m in ev.margins.items() if n in KINEMATIC}
             if complete or any(m.value < -TOL for m in kin.values()):
@@ -415,7 +420,7 @@ class _Search:
         too whenever three trials did not halve the bracket. Near the root the trials land on
         both sides of it and close the bracket."""
         pts = [self._point(t, density, with_inputs) for t in (lo, hi)
-               if t > 0 and (round(t * MS, 9), density, with_inputs) in self.cache]
+               if t > 0 and (_key(t * MS), density, with_inputs) in self.cache]
         widths = [hi - lo]
         while hi - lo > 1:
             r = self._secant(pts)
@@ -663,7 +668,7 @@ def _exact(search: _Search, T_full: float, T_lo: float, d: int) -> float:
     known = lo_ms is not None  # lo evaluated infeasible (not only a bound)
     if lo_ms is None:
         lo_ms = max(0, int(math.floor(T_lo / MS * (1 - 1e-9))) - 1)
-    lo_key = (round(lo_ms * MS, 9), d, False)
+    lo_key = (_key(lo_ms * MS), d, False)
     if search.ok(lo_ms * MS, d, with_inputs=False) if known else \
             lo_key in search.cache and search.cache[lo_key].feasible:
         # lo fails an input limit only: the boundary is an input one, in (lo, hi]
@@ -724,7 +729,7 @@ def _binding(search: _Search, T: float, ev: Evaluation) -> str:
     evaluation there that the search already made (control rate first, then dense; each is
     a violation at a dense sample, as the dense samples include the control-rate ones); else
     (a presolve duration from the closed-form bound, feasible at once) the smallest margin."""
-    below_key = round(T - MS, 9)
+    below_key = _key(T - MS)
     if T > MS:
         for density in (1, DENSE):
             for with_inputs in (True, False):
