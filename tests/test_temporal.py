@@ -306,6 +306,30 @@ def test_violation_texts_in_physical_units():
         ("joint 'shoulder_pitch' goes 0.25 of a limit beyond its effort limits [-6, 2] N·m")
 
 
+def test_violation_texts_name_each_axis_by_its_own_limit():
+    """Per-axis limits that differ on every axis: each component's text takes its own axis's
+    limit (x, y, z of the base velocity, the body rate and the body torque)."""
+    text = (ROOT / "plants" / "quad_boom.yaml").read_text()
+    assert "body_torque_max: [1.0, 1.0, 0.15]" in text
+    vm = VehicleModel(parse_vehicle(parse_yaml(
+        text.replace("body_torque_max: [1.0, 1.0, 0.15]", "body_torque_max: [1.0, 2.0, 0.15]"),
+        "boom.yaml")))
+    lim = Limits(corridor=None, base_velocity=np.array([0.5, 0.6, 0.7]),
+                 body_rate=np.array([2.0, 3.0, 4.0]), tilt=0.8)
+    sc = SegmentConstraints(vm, lim, None)
+    ev = Evaluation(4.0, np.linspace(0, 4.0, 5), {}, None)
+    tmax = vm.desc.body_torque_max
+    np.testing.assert_array_equal(tmax, [1.0, 2.0, 0.15])
+    for i, axis in enumerate("xyz"):
+        v, w = lim.base_velocity[i], lim.body_rate[i]
+        assert tp._violation(sc, None, ev, "base_velocity", Margin(-0.5, 2, axis)) == \
+            f"{axis} velocity {1.5 * v:.3g} m/s, limit {v:.3g} m/s"
+        assert tp._violation(sc, None, ev, "body_rate", Margin(-0.5, 2, axis)) == \
+            f"body rate about {axis}_b {1.5 * w:.3g} rad/s, limit {w:.3g} rad/s"
+        assert tp._violation(sc, None, ev, "body_torque", Margin(-0.5, 2, axis)) == \
+            (f"the base needs {1.5 * tmax[i]:.3g} N·m about {axis}_b, limit {tmax[i]:.3g} N·m")
+
+
 def test_corridor_violation_names_the_box_of_its_piece():
     """A corridor margin of −0.25 at a sample in the second piece: a quarter of that box's
     half-width beyond it, on the labelled side and body."""
@@ -487,15 +511,52 @@ def test_the_searches_need_fewer_evaluations_than_bisection(L, kw):
 
 class CountingConstraints(SegmentConstraints):
     """The real SegmentConstraints, counting its flatness-map calls (stage 1, `screen_split`:
-    every evaluation the searches make starts with one) and the durations they were made at."""
+    every evaluation the searches make starts with one) and the durations they were made at;
+    `asked`: the calls made from outside (a singular evaluation re-runs its head inside), and
+    `samples`: the samples of each of those."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.durations: list[float] = []
+        self.samples: list[np.ndarray] = []
+        self.asked_at: list[float] = []
+        self._depth = 0
+
+    @property
+    def asked(self) -> int:
+        return len(self.samples)
 
     def screen_split(self, path, T, s, head):
         self.durations.append(round(T, 9))
-        return super().screen_split(path, T, s, head)
+        if not self._depth:
+            self.samples.append(np.array(s, dtype=float))
+            self.asked_at.append(round(T, 9))
+        self._depth += 1
+        try:
+            return super().screen_split(path, T, s, head)
+        finally:
+            self._depth -= 1
+
+
+def samples_of_the_dense_checks(sc: CountingConstraints, rate: float = RATE):
+    """The samples of each call: the dense check's at its duration (the 10× dense samples, which
+    include the control-rate ones, and the 41 fixed points); no duration costs more samples
+    than evaluating each of those once; at a short duration (< 40 control periods) each call is
+    the whole dense check (the module: "A short segment's dense and control-rate samples are all
+    evaluated in one call")."""
+    by: dict[float, list[np.ndarray]] = {}
+    for T, s in zip(sc.asked_at, sc.samples):
+        by.setdefault(T, []).append(s)
+    for T, calls in by.items():
+        s_all = np.union1d(control_samples(T, rate, tp.DENSE),
+                           np.linspace(0, 1, tp.MIN_DENSE_SAMPLES))
+        for s in calls:
+            j = np.clip(np.searchsorted(s_all, s), 1, len(s_all) - 1)
+            gap = np.minimum(np.abs(s - s_all[j - 1]), np.abs(s - s_all[j]))
+            assert gap.max() < 1e-9, T
+        assert sum(len(s) for s in calls) <= len(s_all), (T, [len(s) for s in calls])
+        if len(control_samples(T, rate)) - 1 < tp.REFINE_MIN_PERIODS:
+            assert all(len(s) == len(s_all) for s in calls), (T, [len(s) for s in calls])
 
 
 def _same_as_every_dense_sample(sc, path, res):
@@ -524,19 +585,21 @@ def _same_as_every_dense_sample(sc, path, res):
 # - 3 m up or down in 1.5 s (< 40 periods): bound by free fall at the top (or the bottom), where
 #   the thrust would have to pull down: Lemma 2's F_lo = 0 makes eq. (18) exact, the presolve
 #   bound is the boundary (1); below it the flatness map is singular (margin −inf: nothing to
-#   place a trial by), so the optimal search tries T − 1 ms first (2), once more for the
-#   kinematic verdict there (3). It once bracketed from 0 instead and bisected: 15 calls.
+#   place a trial by), so the optimal search tries T − 1 ms first (2); that singular evaluation
+#   re-runs its control-rate head inside SegmentConstraints (3). It once bracketed from 0 instead and bisected: 15 calls.
 # - a 3 rad yaw turn at 20 rad/s: bound by a rotor's thrust (an input limit). The presolve
 #   grows to it (its count is the growth's, not derived here) and ends on a boundary whose
-#   T − 1 ms fails the rotor limit; the optimal search needs only the kinematic verdict there
-#   (+1). It once stepped down by 1, 2, 4 … ms while the kinematics held, to 1 ms: +13.
+#   T − 1 ms fails the rotor limit; the optimal search needs only the kinematic verdict there,
+#   which the presolve's dense check at T − 1 ms settled (it covered every period the kinematic
+#   margins call for): +0 (it was +1 before the dense check kept that verdict). It once stepped
+#   down by 1, 2, 4 … ms while the kinematics held, to 1 ms: +13.
 COUNT_CASES = [([1.0, 0, 0, 0], {"v": 0.8, "tilt": 0.1}, 2, 3),
                ([0.1, 0, 0, 0], {"v": 5.0, "tilt": 0.05}, 1, 2),
                ([2.0, 0, 0, 0], {"v": 0.5}, 4, 4),
                ([1.0, 0.3, 0, 0.6], {"v": 0.5, "tilt": 0.1, "rate": 0.9}, 4, 4),
                ([0, 0, 3.0, 0], {"v": 10.0, "tilt": 0.8, "rate": 20.0}, 1, 3),
                ([0, 0, -3.0, 0], {"v": 10.0, "tilt": 0.8, "rate": 20.0}, 1, 3),
-               ([0, 0, 0, 3.0], {"rate": 20.0}, None, 1)]
+               ([0, 0, 0, 3.0], {"rate": 20.0}, None, 0)]
 
 
 @pytest.mark.parametrize("delta,kw,n_presolve,n_optimal", COUNT_CASES)
@@ -559,9 +622,10 @@ def test_the_searches_make_the_fewest_flatness_map_calls_a_boundary_needs(delta,
             (n_optimal if n_presolve is not None else made["presolve"] + n_optimal)
         if want is not None:
             assert made[mode] <= want, (mode, sc.durations)
-        # every flatness-map call served an evaluation the search counts, on the 1 ms grid
-        assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
+        # the search counts its flatness-map calls, all on the 1 ms grid
+        assert res.iterations == sc.asked
         assert all(abs(T / MS - round(T / MS)) < 1e-6 for T in sc.durations), sc.durations
+        samples_of_the_dense_checks(sc)
         _same_as_every_dense_sample(sc, path, res)
         if mode == "optimal":
             ok, below = boundary_by_evaluation(sc, path, res.T)
@@ -584,7 +648,8 @@ def test_certify_makes_the_fewest_flatness_map_calls_a_boundary_needs(T_guess, w
     res = tp.certify(sc, path, RATE, T_guess, T_cap=20.0)
     assert res.T == pytest.approx(8.75, abs=1e-9) and res.binding == "base_velocity"
     assert len(sc.durations) <= want, sc.durations
-    assert len(set(sc.durations)) <= res.iterations <= 2 * len(sc.durations)
+    assert res.iterations == sc.asked
+    samples_of_the_dense_checks(sc)
     assert res.T_presolve == 20.0 and res.T_lower == 0.0
     _same_as_every_dense_sample(sc, path, res)
 

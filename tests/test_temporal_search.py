@@ -19,7 +19,7 @@ from amplan.plan import temporal as tp
 from amplan.plan.constraints import TOL, Evaluation, Margin, SegmentConstraints, control_samples
 
 from test_temporal import (RATE, CountingConstraints, asymmetric_gripper, boundary_by_evaluation,
-                           limits, move, quad)
+                           limits, move, quad, samples_of_the_dense_checks)
 
 MS = 1e-3
 
@@ -222,6 +222,8 @@ def test_a_torque_bound_move_needs_the_cap_one_secant_step_and_t_minus_1_ms():
         sc = CountingConstraints(vm, lim, None)
         res = tp.solve(vm, sc, path, RATE, mode, "w")
         made[mode] = list(sc.durations)
+        assert res.iterations == sc.asked == len(made[mode])
+        samples_of_the_dense_checks(sc)
         ok, below = boundary_by_evaluation(ref, path, res.T)
         assert ok and not below.feasible and below.binding == "body_torque"
         assert res.binding == "body_torque"
@@ -240,8 +242,34 @@ def test_a_torque_bound_move_needs_the_cap_one_secant_step_and_t_minus_1_ms():
     # presolve: T_ps (one call: a short segment's dense and control samples together), the cap,
     # the boundary (control rate, then the dense samples its margins call for), T − 1 ms (its
     # control-rate samples with the periods the boundary's dense check looked inside): 5.
-    # optimal: the kinematic verdict of T − 1 ms on the dense samples (the inputs failed
-    # there; is it an input limit only?): 6.
+    # optimal: nothing more (its boundary search needs T − 1 ms infeasible and whether it fails
+    # an input limit only: that dense check covered every period its kinematic margins call
+    # for, so it settled them too).
     want = [round(x * MS, 9) for x in (a, b, b_ms, b_ms, b_ms - 1)]
     assert made["presolve"] == want, made
-    assert made["optimal"] == want + [round((b_ms - 1) * MS, 9)], made
+    assert made["optimal"] == want, made
+
+
+def test_a_body_rate_bound_move_costs_less_than_bisection_and_optimal_adds_nothing():
+    """1 m along x with a 0.3 rad/s body-rate limit (the roll/pitch rate follows the jerk, ~1/T³:
+    no closed form places a trial). The presolve (eq. (18)'s 0.863 s, the ×4 cap, the
+    boundary search from the body rate's power fit) needs fewer flatness-map calls than
+    bisection's ⌈log2(T/1 ms)⌉ from (0, T]; its boundary is the 1 ms one (T − 1 ms infeasible on
+    the dense samples, by SegmentConstraints), so the optimal search has nothing left to
+    evaluate: the same calls."""
+    vm = quad()
+    path = move([1.0, 0, 0, 0])
+    lim = limits(v=5.0, tilt=0.8, rate=0.3)
+    ref = SegmentConstraints(vm, lim, None)
+    made = {}
+    for mode in ("presolve", "optimal"):
+        sc = CountingConstraints(vm, lim, None)
+        res = tp.solve(vm, sc, path, RATE, mode, "w")
+        made[mode] = list(sc.durations)
+        assert res.iterations == sc.asked
+        samples_of_the_dense_checks(sc)
+        ok, below = boundary_by_evaluation(ref, path, res.T)
+        assert ok and not below.feasible and below.binding == "body_rate"
+        assert res.binding == "body_rate" and res.T_presolve == res.T
+        assert len(made[mode]) < math.ceil(math.log2(res.T / MS)), made[mode]
+    assert made["optimal"] == made["presolve"]

@@ -56,7 +56,7 @@ class TemporalResult:
     T_presolve: float             # presolve duration (s), feasible
     T_lower: float                # necessary lower bound used for the search (s)
     evaluation: Evaluation        # dense-sample evaluation at T
-    iterations: int               # constraint evaluations used
+    iterations: int               # flatness-map calls (stage 1) the searches made
     binding: str                  # the constraint that T − 1 ms violates (what limits T)
 
 
@@ -214,13 +214,15 @@ class _Search:
         key = (_key(T), density, with_inputs)
         if key not in self.cache:
             if density > 1:
-                self.cache[key] = self._dense(T, density, with_inputs)
+                # kinematically infeasible at these samples: infeasible, nothing to evaluate
+                kin = self.cache.get((_key(T), density, False))
+                self.cache[key] = kin if with_inputs and kin is not None and not kin.feasible \
+                    else self._dense(T, density, with_inputs)
                 return self.cache[key]
-            self.count += 1
             kin_key = (_key(T), density, False)
             if kin_key not in self.cache:
                 s = control_samples(T, self.rate, density)
-                self.cache[kin_key], self.partial[kin_key] = self.sc.screen(self.path, T, s)
+                self.cache[kin_key], _, self.partial[kin_key] = self._screen(T, s)
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
                 pk = self.partial.pop(kin_key, None)
@@ -229,8 +231,7 @@ class _Search:
                     ev = self.sc.finish_split(*joint, with_inputs=True)[1]
                 else:
                     if pk is None:  # not kept: once more
-                        ev, pk = self.sc.screen(self.path, T,
-                                                control_samples(T, self.rate, density))
+                        ev, _, pk = self._screen(T, control_samples(T, self.rate, density))
                     ev = self.sc.finish(ev, pk, with_inputs=True)
             self.cache[key] = ev
         return self.cache[key]
@@ -260,15 +261,13 @@ class _Search:
         pred = None
         if (_key(T), 1, with_inputs) not in self.cache:
             pred = np.ones(n - 1, dtype=bool) if short else self._predicted_periods(T, n)
-        self.count += 1
         if pred is not None:
             got = self.dense_kin.pop(_key(T), None)
             if with_inputs and got is not None and np.array_equal(got[0], pred):
                 _, ev, base, pk = got  # the kinematic-only dense check at T, to be completed
             else:
                 s_pred = _inside(s_all, s_c, pred)
-                ev, base, pk = self.sc.screen_split(self.path, T,
-                                                    np.concatenate([s_c, s_pred]), n)
+                ev, base, pk = self._screen(T, np.concatenate([s_c, s_pred]), n)
                 self.cache.setdefault((_key(T), 1, False), base)
                 if not with_inputs:
                     self.dense_kin[_key(T)] = (pred, ev, base, pk)
@@ -277,15 +276,22 @@ class _Search:
                 self.cache[(_key(T), 1, True)] = base
             elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
                 self.joint[_key(T)] = (ev, base, pk)
-            if not base.feasible:
-                return self._kin_known(T, density, base, False)
-            if not ev.feasible or short:
-                return self._kin_known(T, density, ev, short)
+            # the kinematic verdict of these samples is settled when they include every period
+            # the kinematic margins call for (even where an input limit fails); not at a
+            # singularity (no kinematic margins)
+            kin = {c: p for c, p in (base.profile or {}).items() if c in KINEMATIC}
+            done = base.profile is not None and (short or not (refine_intervals(kin, n)
+                                                              & ~pred).any())
+            if not base.feasible:  # a control-rate sample violates: so does the dense check
+                self._kin_known(T, density, ev, done)
+                return base
+            if short:
+                return self._kin_known(T, density, ev, True)
             flags = refine_intervals(base.profile, n)
             self.periods[_key(T)] = flags
             more = flags & ~pred
-            if not more.any():
-                return self._kin_known(T, density, ev, True)
+            if not ev.feasible or not more.any():
+                return self._kin_known(T, density, ev, done)
             s = _inside(s_all, s_c, more)
         else:
             base = self.eval(T, 1, with_inputs)
@@ -301,10 +307,17 @@ class _Search:
                 if s.size == 0:
                     return self._kin_known(T, density, base, True)
             ev = base
-        extra, pk = self.sc.screen(self.path, T, s)
+        extra, _, pk = self._screen(T, s)
         if with_inputs and extra.feasible:
             extra = self.sc.finish(extra, pk, with_inputs=True)
         return self._kin_known(T, density, extra if ev is None else _merge(ev, extra), True)
+
+    def _screen(self, T: float, s: np.ndarray, head: int | None = None):
+        """Stage 1 of the flatness map at the samples s (SegmentConstraints.screen_split), counted:
+        `count` is the number of these calls, the searches' cost (each evaluation starts with
+        one; the inputs complete one)."""
+        self.count += 1
+        return self.sc.screen_split(self.path, T, s, head)
 
     def _kin_known(self, T: float, density: int, ev: Evaluation, complete: bool) -> Evaluation:
         """Returns ev, a dense check at T; what it says about the kinematic constraints alone
@@ -507,6 +520,9 @@ class _Search:
         return None
 
 
+_AXIS = {"x": 0, "y": 1, "z": 2}  # the component labels of the per-axis constraints
+
+
 def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluation, name: str,
                mg) -> str:
     """The violated limit in physical units, e.g. "joint 'elbow' needs 6.31 N·m, limit 6.00 N·m"
@@ -514,9 +530,9 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
     vm, lim, label, over = sc.vm, sc.limits, mg.detail, -mg.value
     if not np.isfinite(over):
         return label
-    axis = {"x": 0, "y": 1, "z": 2}.get(label.split(" ", 1)[0], -1)  # "x", "x upper (tool)"
     if name in ("joint_torque", "joint_velocity", "joint_position"):
-        jname = label.rsplit(" ", 1)[0] if name == "joint_position" else label
+        # "elbow" (torque, velocity), "elbow lower", "elbow upper" (position)
+        jname = label.removesuffix(" lower").removesuffix(" upper")
         if jname not in sc.names:
             return label
         j = sc.names.index(jname)
@@ -533,12 +549,12 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
                     f"[{lo:.3g}, {hi:.3g}] {unit}")
         half = (vm.eta_upper[j] - vm.eta_lower[j]) / 2
         return (f"joint '{jname}' goes {over * half:.3g} {'rad' if rev else 'm'} beyond its "
-                f"{label.rsplit(' ', 1)[-1]} limit")
-    if name == "body_torque" and axis >= 0:
-        L = sc.tau_max[axis]
+                f"{label[len(jname) + 1:]} limit")
+    if name == "body_torque":
+        L = sc.tau_max[_AXIS[label]]
         return f"the base needs {L * (1 + over):.3g} N·m about {label}_b, limit {L:.3g} N·m"
-    if name in ("body_rate", "base_velocity") and axis >= 0:
-        L = (lim.body_rate if name == "body_rate" else lim.base_velocity)[axis]
+    if name in ("body_rate", "base_velocity"):
+        L = (lim.body_rate if name == "body_rate" else lim.base_velocity)[_AXIS[label]]
         unit = "rad/s" if name == "body_rate" else "m/s"
         what = "body rate about " + label + "_b" if name == "body_rate" else label + " velocity"
         return f"{what} {L * (1 + over):.3g} {unit}, limit {L:.3g} {unit}"
@@ -551,11 +567,12 @@ def _violation(sc: SegmentConstraints, path: PiecewisePath | None, ev: Evaluatio
     if name == "total_thrust":
         f = -over * sc.ft_max if label == "min" else sc.ft_max * (1 + over)
         return f"total thrust {f:.3g} N, allowed (0, {sc.ft_max:.3g}] N"
-    if name == "corridor" and axis >= 0 and sc.boxes is not None and path is not None:
+    if name == "corridor" and sc.boxes is not None and path is not None:
         s = float(ev.t[mg.sample] / ev.T) if ev.T > 0 else 0.0
         # the box of the sample's piece (one box: that one, for a path of any number of pieces)
         k = min(int(path.piece_of(np.array([s]))[0]), len(sc.boxes) - 1)
         b = sc.boxes[k]
+        axis = _AXIS[label[0]]  # "x upper (tool)"
         half = max(float(b.hi[axis] - b.lo[axis]) / 2, 1e-9)
         side, _, body = label.partition(" (")
         return (f"the vehicle's {body.removesuffix(')') or 'base'} leaves corridor box {k + 1} by "
