@@ -212,10 +212,11 @@ d_am: [0.4, 0.4, 0.2]
     return VehicleModel(parse_vehicle(parse_yaml(text, "stiff.yaml")))
 
 
-def test_a_torque_bound_move_needs_the_cap_one_secant_step_and_t_minus_1_ms():
-    vm = torque_quad()
-    path = move([1.0, 0, 0, 0])
-    lim = limits(v=5.0, tilt=0.8, rate=50.0)
+def both_searches(vm, lim, path, binding: str):
+    """The presolve and the optimal search on the counting SegmentConstraints: the durations of
+    their flatness-map calls per mode, and the optimal result. Each counts its calls, evaluates
+    only the dense checks' samples, and ends on a boundary that `binding` limits (T feasible on
+    the dense samples, T − 1 ms not, by SegmentConstraints alone)."""
     ref = SegmentConstraints(vm, lim, None)
     made = {}
     for mode in ("presolve", "optimal"):
@@ -225,8 +226,17 @@ def test_a_torque_bound_move_needs_the_cap_one_secant_step_and_t_minus_1_ms():
         assert res.iterations == sc.asked == len(made[mode])
         samples_of_the_dense_checks(sc)
         ok, below = boundary_by_evaluation(ref, path, res.T)
-        assert ok and not below.feasible and below.binding == "body_torque"
-        assert res.binding == "body_torque"
+        assert ok and not below.feasible and below.binding == binding
+        assert res.binding == binding
+    return made, res
+
+
+def test_a_torque_bound_move_needs_the_cap_one_secant_step_and_t_minus_1_ms():
+    vm = torque_quad()
+    path = move([1.0, 0, 0, 0])
+    lim = limits(v=5.0, tilt=0.8, rate=50.0)
+    ref = SegmentConstraints(vm, lim, None)
+    made, res = both_searches(vm, lim, path, "body_torque")
     T_ps = tp.presolve_bound(vm, ref, path)
     a = math.ceil(T_ps / MS - 1e-9)
     b = 4 * a + 1                                     # the growth's cap: ×4 (+1 ms) per step
@@ -257,19 +267,241 @@ def test_a_body_rate_bound_move_costs_less_than_bisection_and_optimal_adds_nothi
     bisection's ⌈log2(T/1 ms)⌉ from (0, T]; its boundary is the 1 ms one (T − 1 ms infeasible on
     the dense samples, by SegmentConstraints), so the optimal search has nothing left to
     evaluate: the same calls."""
+    made, res = both_searches(quad(), limits(v=5.0, tilt=0.8, rate=0.3), move([1.0, 0, 0, 0]),
+                              "body_rate")
+    assert res.T_presolve == res.T
+    for calls in made.values():
+        assert len(calls) < math.ceil(math.log2(res.T / MS)), calls
+    assert made["optimal"] == made["presolve"]
+
+
+def test_a_dense_check_within_a_quarter_period_predicts_the_periods_to_look_inside():
+    """A dense check at T evaluates, in the control-rate call, the periods that the nearest dense
+    check within a quarter control period (10 ms at 25 Hz) looked inside (its flags, the last,
+    partial period always), and after it only the periods the margins at T call for beyond
+    those: one call, or two. Farther away there is nothing to predict from: the control samples
+    first, then the periods their margins call for (two calls). Flags from SegmentConstraints'
+    control-rate margins (`refine_intervals`); results against every dense sample."""
     vm = quad()
-    path = move([1.0, 0, 0, 0])
-    lim = limits(v=5.0, tilt=0.8, rate=0.3)
+    path = move([2.0, 0.6, 0.0, 0.6])
+    lim = limits(v=0.5, tilt=0.1, rate=0.9)
     ref = SegmentConstraints(vm, lim, None)
-    made = {}
+    sc = CountingConstraints(vm, lim, None)
+    s = tp._Search(sc, path, RATE)
+    T0 = 9.0
+
+    def flags(T):
+        s_c = control_samples(T, RATE)
+        return s_c, tp.refine_intervals(ref.evaluate(path, T, s_c).profile, len(s_c))
+
+    looked: dict[float, np.ndarray] = {}
+    # (offset from T0 in ms, the offset it predicts from or None)
+    for off, near in ((0, None), (9, 0), (20, None), (14, 9), (29, 20), (40, None), (-11, None), (-2, 0)):
+        T = T0 + off * MS
+        n0 = sc.asked
+        ev = s.eval(T, tp.DENSE)
+        calls = sc.samples[n0:]
+        s_c, f = flags(T)
+        s_all = np.union1d(control_samples(T, RATE, tp.DENSE),
+                           np.linspace(0, 1, tp.MIN_DENSE_SAMPLES))
+        if near is None:
+            assert len(calls) == 2, (off, len(calls))
+            np.testing.assert_allclose(calls[0], s_c, atol=1e-12)
+            np.testing.assert_allclose(calls[1], tp._inside(s_all, s_c, f), atol=1e-12)
+            looked[off] = f
+        else:
+            w = looked[near]
+            pred = np.ones(len(s_c) - 1, dtype=bool)
+            m = min(len(s_c) - 1, len(w))
+            pred[:m] = w[:m]
+            pred[m - 1] = True
+            more = f & ~pred
+            assert len(calls) == 1 + bool(more.any()), (off, len(calls))
+            np.testing.assert_allclose(calls[0], np.r_[s_c, tp._inside(s_all, s_c, pred)],
+                                       atol=1e-12)
+            if more.any():
+                np.testing.assert_allclose(calls[1], tp._inside(s_all, s_c, more), atol=1e-12)
+            looked[off] = f
+        want = ref.evaluate(path, T, s_all)
+        assert ev.feasible == want.feasible
+        for name, m_ in want.margins.items():
+            assert ev.margins[name].value == pytest.approx(m_.value, abs=1e-12), (off, name)
+
+
+def _flags_by_loop(profile: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """refine_intervals' rule (its docstring) written period by period: the dip bound of period
+    i is the largest second difference |μ_{j−1} − 2μ_j + μ_{j+1}| at the samples j of periods
+    i − 1 … i + 1 (an end sample takes its neighbour's); the period is looked inside when
+    min(μ_i, μ_{i+1}) − bound falls below the constraint's lowest sample, or to REFINE_ABS
+    with some curvature."""
+    out = np.zeros(n - 1, dtype=bool)
+    for mu in profile.values():
+        d2 = [abs(mu[j - 1] - 2 * mu[j] + mu[j + 1]) for j in range(1, n - 1)]
+        at = [d2[0]] + d2 + [d2[-1]]                     # at every sample
+        per = [max(at[i], at[i + 1]) for i in range(n - 1)]
+        for i in range(n - 1):
+            w = max(per[max(i - 1, 0)], per[i], per[min(i + 1, n - 2)])
+            low = min(mu[i], mu[i + 1]) - w
+            if low < min(mu) - 1e-12 or (low <= tp.REFINE_ABS and w > 1e-12):
+                out[i] = True
+    return out
+
+
+def test_refine_intervals_is_its_rule_period_by_period():
+    """Random margins of one to three constraints on 3 … 14 samples (smooth, kinked, near 0,
+    flat) against the rule written as a loop; a boolean per period, whatever n."""
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(3, 15))
+        s = np.linspace(0, 1, n)
+        prof = {}
+        for c in ("tilt", "body_rate", "joint_position")[:int(rng.integers(1, 4))]:
+            kind = trial % 4
+            if kind == 0:
+                mu = rng.uniform(0.0, 1.0) + rng.normal(size=n).cumsum() * 0.05
+            elif kind == 1:
+                mu = np.abs(s - rng.uniform()) * rng.uniform(0.1, 2) + rng.uniform(0, 0.01)
+            elif kind == 2:
+                mu = (s - rng.uniform()) ** 2 * rng.uniform(0, 1e-2) + rng.uniform(-1e-3, 2e-3)
+            else:
+                mu = np.full(n, rng.uniform(-0.5, 0.5))
+            prof[c] = mu
+        got = tp.refine_intervals(prof, n)
+        assert got.dtype == bool and got.shape == (n - 1,)
+        np.testing.assert_array_equal(got, _flags_by_loop(prof, n), err_msg=str((trial, prof)))
+    # three samples of a straight margin: nothing to look inside (two or fewer: everything)
+    assert not tp.refine_intervals({"tilt": np.array([0.2, 0.4, 0.6])}, 3).any()
+    for n in (0, 1, 2):
+        got = tp.refine_intervals({"tilt": np.full(n, 0.5)}, n)
+        assert got.dtype == bool and got.shape == (max(n - 1, 0),) and got.all()
+    for bad in ({}, {"tilt": np.r_[0.2, np.nan, 0.3, 0.4]}, {"tilt": np.ones(3)}):
+        got = tp.refine_intervals(bad, 4)
+        assert got.dtype == bool and got.shape == (3,) and got.all()
+
+
+def weak_yaw_quad():
+    """sym4 with a rotor moment ratio of 0.001 m: a yaw turn is bound by the rotors' thrust (the
+    yaw torque needs a large thrust difference), an input limit none of the scaling guesses
+    models."""
+    from amplan.vehicle import VehicleModel
+    from amplan.vehicle.loader import parse_vehicle
+    from amplan.yamlio import parse_yaml
+
+    text = """
+name: weakyaw
+base: {mass: 1.9, com: [0, 0, 0], inertia: [0.02, 0.02, 0.035]}
+rotors: {layout: x, count: 4, arm_length: 0.22, max_thrust: 12.0, moment_ratio: 0.001}
+tool: {parent: base, origin: {xyz: [0.1, 0, 0]}}
+d_am: [0.4, 0.4, 0.2]
+"""
+    return VehicleModel(parse_vehicle(parse_yaml(text, "weakyaw.yaml")))
+
+
+def test_the_dense_recheck_steps_by_milliseconds_from_the_control_rate_boundary():
+    """A 6 rad yaw turn at 5 Hz bound by rotor thrust, with a 1.5 rad/s yaw-rate limit (8.75 s:
+    ≥ 40 control periods, so searched at the control rate). The control samples miss the thrust
+    peak: the control-rate boundary b_c fails the dense check (by SegmentConstraints). The
+    presolve's dense re-check then steps +1 ms first (nothing models the rotor margin's scaling:
+    the yaw rate's guess lies below b_c), then the secant through those two dense trials places
+    the boundary b, then b − 1 ms: its last four calls. certify with a cap below b (b_c passes
+    the control samples, the dense check nothing up to the cap): None."""
+    rate = 5.0
+    vm = weak_yaw_quad()
+    path = move([0, 0, 0, 6.0])
+    lim = limits(rate=1.5)
+    ref = SegmentConstraints(vm, lim, None)
+
+    def dense(ms):
+        T = ms * MS
+        return ref.evaluate(path, T, np.union1d(control_samples(T, rate, tp.DENSE),
+                                                np.linspace(0, 1, tp.MIN_DENSE_SAMPLES)))
+
+    def ctrl(ms):
+        return ref.evaluate(path, ms * MS, control_samples(ms * MS, rate))
+
     for mode in ("presolve", "optimal"):
         sc = CountingConstraints(vm, lim, None)
-        res = tp.solve(vm, sc, path, RATE, mode, "w")
-        made[mode] = list(sc.durations)
-        assert res.iterations == sc.asked
-        samples_of_the_dense_checks(sc)
-        ok, below = boundary_by_evaluation(ref, path, res.T)
-        assert ok and not below.feasible and below.binding == "body_rate"
-        assert res.binding == "body_rate" and res.T_presolve == res.T
-        assert len(made[mode]) < math.ceil(math.log2(res.T / MS)), made[mode]
-    assert made["optimal"] == made["presolve"]
+        res = tp.solve(vm, sc, path, rate, mode, "w")
+        b = round(res.T / MS)
+        assert res.binding == "rotor_thrust" and res.iterations == sc.asked
+        samples_of_the_dense_checks(sc, rate)
+        assert dense(b).feasible and not dense(b - 1).feasible
+        b_c = round(sc.asked_at[-4] / MS)
+        assert ctrl(b_c).feasible and not ctrl(b_c - 1).feasible and b_c < b - 1
+        assert not dense(b_c).feasible and not dense(b_c + 1).feasible
+        assert sc.asked_at[-4:] == [round(x * MS, 9) for x in (b_c, b_c + 1, b, b - 1)], \
+            sc.asked_at
+        assert res.T_presolve == res.T
+    s_guess = tp._Search(ref, path, rate)
+    assert s_guess.guess(b_c, 1, True) < b_c
+    assert tp.certify(ref, path, rate, b_c * MS, T_cap=(b - 1) * MS) is None
+    got = tp.certify(ref, path, rate, b_c * MS, T_cap=b * MS)
+    assert got is not None and got.T == pytest.approx(b * MS, abs=1e-12)
+
+
+def test_certify_at_the_edges_of_its_cap_and_objective():
+    """The velocity-bound move (boundary 8.75 s): a cap exactly at the boundary admits it, 1 ms
+    below does not (from a guess at the cap too); a duration the objective prefers exactly on
+    the grid is taken as it is; with no objective the boundary itself, also below 1 s (a tilt
+    bound 0.05 m move: T* = √(L·max|h''|/(g tan θ)) ≈ 0.875 s, searched on the dense samples)."""
+    vm = quad()
+    path = move([2.0, 0, 0, 0])
+    sc = SegmentConstraints(vm, limits(v=0.5), None)
+    for guess in (5.0, 8.75):
+        got = tp.certify(sc, path, RATE, guess, T_cap=8.75)
+        assert got is not None and got.T == pytest.approx(8.75, abs=1e-12), guess
+        assert tp.certify(sc, path, RATE, guess, T_cap=8.749) is None, guess
+    assert tp.certify(sc, path, RATE, 5.0, T_cap=20.0, T_objective=11.25).T == \
+        pytest.approx(11.25, abs=1e-12)
+    assert tp.certify(sc, path, RATE, 5.0, T_cap=20.0, T_objective=30.0).T == \
+        pytest.approx(20.0, abs=1e-12)                  # the objective's duration, capped
+    L, tilt = 0.05, 0.05
+    u = np.linspace(0, 1, 200001)
+    h2 = 420 * u ** 2 * (1 - u) ** 2 * (1 - 2 * u)
+    T_star = math.sqrt(L * np.abs(h2).max() / (9.80665 * math.tan(tilt)))
+    assert T_star < 1.0
+    short = move([L, 0, 0, 0])
+    sct = SegmentConstraints(vm, limits(v=5.0, tilt=tilt), None)
+    for guess in (0.5, T_star, 1.5):
+        got = tp.certify(sct, short, RATE, guess, T_cap=5.0)
+        assert abs(got.T - T_star) <= MS + 1e-6 and got.binding == "tilt", guess
+        ok, below = boundary_by_evaluation(sct, short, got.T)
+        assert ok and not below.feasible
+
+
+def test_binding_is_the_most_violated_constraint_of_an_evaluation_made_at_t_minus_1_ms():
+    """_binding looks up what the search already evaluated at T − 1 ms — control rate first, with
+    inputs or kinematic only, then the dense samples — and names its most violated constraint
+    (not the first by name); nothing there (or T = 1 ms, whose T − 1 ms is no duration): the
+    smallest margin at T."""
+    at_T = Evaluation(5.0, np.zeros(1), {"rotor_thrust": Margin(0.01, 0, "r"),
+                                         "tilt": Margin(0.2, 0, "roll")}, None)
+
+    def viol(**m):
+        return Evaluation(4.999, np.zeros(1), {k: Margin(v, 0, k) for k, v in m.items()}, None)
+
+    below = tp._key(5.0 - MS)
+    cases = [({(below, 1, True): viol(tilt=-0.3, base_velocity=-0.1, corridor=0.5)}, "tilt"),
+             ({(below, 1, False): viol(joint_velocity=-0.4, body_rate=-0.2)}, "joint_velocity"),
+             ({(below, tp.DENSE, True): viol(tilt=-0.1, rotor_thrust=-0.2)}, "rotor_thrust"),
+             ({(below, tp.DENSE, False): viol(corridor=-0.1, base_velocity=-0.05)}, "corridor"),
+             ({(below, 1, True): viol(tilt=0.1),
+               (below, tp.DENSE, True): viol(tilt=-0.01, body_torque=-0.02)}, "body_torque"),
+             ({(below, 1, True): viol(tilt=-0.1), (below, 1, False): viol(body_rate=-0.9)},
+              "tilt"),
+             ({(tp._key(5.0), 1, True): viol(tilt=-0.1)}, "rotor_thrust"),
+             ({}, "rotor_thrust")]
+    for entries, want in cases:
+        s = search_of()
+        s.cache.update(entries)
+        assert tp._binding(s, 5.0, at_T) == want, entries
+    s = search_of()
+    s.cache[(tp._key(0.0), 1, True)] = viol(tilt=-0.5)
+    assert tp._binding(s, MS, at_T) == "rotor_thrust"
+
+
+def test_merge_keeps_the_first_sample_of_a_tie():
+    """Like argmin: where the extra samples only equal the minimum, the base's sample stays."""
+    a = Evaluation(2.0, np.array([0.0, 1.0]), {"tilt": Margin(0.2, 1, "roll")}, None)
+    b = Evaluation(2.0, np.array([0.5, 1.5]), {"tilt": Margin(0.2, 0, "pitch")}, None)
+    assert tp._merge(a, b).margins["tilt"] == Margin(0.2, 1, "roll")
