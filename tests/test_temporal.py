@@ -520,11 +520,17 @@ class CountingConstraints(SegmentConstraints):
         self.durations: list[float] = []
         self.samples: list[np.ndarray] = []
         self.asked_at: list[float] = []
+        self.inputs_at: list[float] = []   # durations whose input margins were computed
         self._depth = 0
 
     @property
     def asked(self) -> int:
         return len(self.samples)
+
+    def finish_split(self, ev, ev_head, pk, with_inputs=True):
+        if with_inputs and pk is not None:
+            self.inputs_at.append(round(ev.T, 9))
+        return super().finish_split(ev, ev_head, pk, with_inputs)
 
     def screen_split(self, path, T, s, head):
         self.durations.append(round(T, 9))
@@ -541,9 +547,9 @@ class CountingConstraints(SegmentConstraints):
 def samples_of_the_dense_checks(sc: CountingConstraints, rate: float = RATE):
     """The samples of each call: the dense check's at its duration (the 10× dense samples, which
     include the control-rate ones, and the 41 fixed points); no duration costs more samples
-    than evaluating each of those once; at a short duration (< 40 control periods) each call is
-    the whole dense check (the module: "A short segment's dense and control-rate samples are all
-    evaluated in one call")."""
+    than evaluating each of those once; at a short duration (< 40 control periods) a call is the
+    control samples alone (a search at the control rate) or the whole dense check (the module:
+    "A short segment's dense and control-rate samples are all evaluated in one call")."""
     by: dict[float, list[np.ndarray]] = {}
     for T, s in zip(sc.asked_at, sc.samples):
         by.setdefault(T, []).append(s)
@@ -555,8 +561,9 @@ def samples_of_the_dense_checks(sc: CountingConstraints, rate: float = RATE):
             gap = np.minimum(np.abs(s - s_all[j - 1]), np.abs(s - s_all[j]))
             assert gap.max() < 1e-9, T
         assert sum(len(s) for s in calls) <= len(s_all), (T, [len(s) for s in calls])
-        if len(control_samples(T, rate)) - 1 < tp.REFINE_MIN_PERIODS:
-            assert all(len(s) == len(s_all) for s in calls), (T, [len(s) for s in calls])
+        n_c = len(control_samples(T, rate))
+        if n_c - 1 < tp.REFINE_MIN_PERIODS:    # control samples alone, or everything at once
+            assert all(len(s) in (n_c, len(s_all)) for s in calls), (T, [len(s) for s in calls])
 
 
 def _same_as_every_dense_sample(sc, path, res):

@@ -505,3 +505,37 @@ def test_merge_keeps_the_first_sample_of_a_tie():
     a = Evaluation(2.0, np.array([0.0, 1.0]), {"tilt": Margin(0.2, 1, "roll")}, None)
     b = Evaluation(2.0, np.array([0.5, 1.5]), {"tilt": Margin(0.2, 0, "pitch")}, None)
     assert tp._merge(a, b).margins["tilt"] == Margin(0.2, 1, "roll")
+
+
+def test_below_a_conservative_presolve_the_kinematic_boundary_comes_first():
+    """quad_boom climbing 1.5 m while moving 1 m (tilt limit 0.8 rad): eq. (18)'s bound (Lemma 2's
+    thrust interval, conservative for the boom's offset CoM) is feasible at once and 1 ms below
+    it too, so the optimal search looks below it: first the kinematic boundary Tk (stage 1 of
+    the flatness map only), then the input boundary in (Tk, T_ps]. Checked by SegmentConstraints:
+    Tk − 1 ms kinematically infeasible, Tk not; the result a boundary bound by the body torque,
+    below the presolve; and no input margin computed at any duration below Tk."""
+    from conftest import model
+
+    vm = model("quad_boom")
+    path = move([1.0, 0, 1.5, 0], 4 + vm.k)
+    lim = limits(tilt=0.8, v=5.0, rate=20.0)
+    ref = SegmentConstraints(vm, lim, None)
+    T_ps = tp.presolve_bound(vm, ref, path)
+    sc = CountingConstraints(vm, lim, None)
+    res = tp.solve(vm, sc, path, RATE, "optimal", "w")
+    ps = math.ceil(T_ps / MS - 1e-9)
+    assert res.T_presolve == pytest.approx(ps * MS, abs=1e-12)
+    assert ref.evaluate(path, (ps - 1) * MS, control_samples((ps - 1) * MS, RATE)).feasible
+    ok, below = boundary_by_evaluation(ref, path, res.T)
+    assert ok and not below.feasible and res.binding == below.binding == "body_torque"
+    assert res.T < res.T_presolve - 0.1
+
+    def kin_ok(ms):
+        ev = ref.screen(path, ms * MS, control_samples(ms * MS, RATE))[0]
+        return all(m.value >= -tp.TOL for m in ev.margins.values())
+
+    Tk = min(T for T in sc.asked_at if kin_ok(round(T / MS)))
+    assert not kin_ok(round(Tk / MS) - 1)
+    assert min(sc.inputs_at) >= Tk, (Tk, sc.inputs_at)
+    assert res.iterations == sc.asked
+    samples_of_the_dense_checks(sc)
