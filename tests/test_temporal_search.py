@@ -539,3 +539,90 @@ def test_below_a_conservative_presolve_the_kinematic_boundary_comes_first():
     assert min(sc.inputs_at) >= Tk, (Tk, sc.inputs_at)
     assert res.iterations == sc.asked
     samples_of_the_dense_checks(sc)
+
+
+def _every_dense(ref, path, T, rate=RATE):
+    return ref.evaluate(path, T, np.union1d(control_samples(T, rate, tp.DENSE),
+                                            np.linspace(0, 1, tp.MIN_DENSE_SAMPLES)))
+
+
+def _same_margins(ev, want, names=None):
+    assert ev.feasible == want.feasible
+    for name, m in want.margins.items():
+        if names is None or name in names:
+            assert ev.margins[name].value == pytest.approx(m.value, abs=1e-12), name
+
+
+def test_what_a_dense_check_evaluated_answers_the_control_rate_questions_without_a_call():
+    """After the dense check at T (its control samples screened in the same call as the
+    predicted periods, or first), the control-rate evaluations at T — kinematic only and with
+    the inputs — are known: no further flatness-map call (the inputs completed from the kept
+    stage-1 state), equal to SegmentConstraints at the control samples."""
+    vm = quad()
+    path = move([2.0, 0.6, 0.0, 0.6])
+    lim = limits(v=0.5, tilt=0.1, rate=0.9)
+    ref = SegmentConstraints(vm, lim, None)
+    for first in (False, True):                     # the dense check kinematic only, or full
+        sc = CountingConstraints(vm, lim, None)
+        s = tp._Search(sc, path, RATE)
+        s.eval(9.0, tp.DENSE)                       # periods known for 9.005 s (5 ms away)
+        n0 = sc.asked
+        ev = s.eval(9.005, tp.DENSE, first)
+        assert sc.asked - n0 in (1, 2)
+        n1 = sc.asked
+        ctrl = ref.evaluate(path, 9.005, control_samples(9.005, RATE))
+        kin = s.eval(9.005, 1, False)
+        full = s.eval(9.005, 1, True)
+        assert sc.asked == n1, (first, sc.asked_at[n1:])
+        _same_margins(full, ctrl)
+        _same_margins(kin, ctrl, tp.KINEMATIC)
+        assert set(kin.margins) <= set(tp.KINEMATIC)
+        _same_margins(ev, _every_dense(ref, path, 9.005), None if first else tp.KINEMATIC)
+
+
+def test_a_dense_check_after_the_control_rate_one_evaluates_only_the_dense_samples():
+    """The control-rate evaluation at T known first: the dense check adds one call with the
+    dense samples of the periods the margins call for (none of the control samples again), or
+    none at all where no period needs looking into (hover: every margin constant); at a short
+    duration it is one call of every dense sample. Results against every dense sample."""
+    vm = quad()
+    lim = limits(v=0.5, tilt=0.1, rate=0.9)
+    ref = SegmentConstraints(vm, lim, None)
+    for path, T in ((move([2.0, 0.6, 0.0, 0.6]), 9.0), (move([0.0, 0.0, 0.0, 0.0]), 9.0),
+                    (move([0.2, 0.05, 0.0, 0.1]), 1.5)):
+        sc = CountingConstraints(vm, lim, None)
+        s = tp._Search(sc, path, RATE)
+        assert s.eval(T, 1).feasible
+        n0 = sc.asked
+        ev = s.eval(T, tp.DENSE)
+        s_c = control_samples(T, RATE)
+        s_all = np.union1d(control_samples(T, RATE, tp.DENSE),
+                           np.linspace(0, 1, tp.MIN_DENSE_SAMPLES))
+        calls = sc.samples[n0:]
+        if len(s_c) - 1 < tp.REFINE_MIN_PERIODS:
+            assert len(calls) == 1 and len(calls[0]) == len(s_all)
+        else:
+            flags = tp.refine_intervals(ref.evaluate(path, T, s_c).profile, len(s_c))
+            want = tp._inside(s_all, s_c, flags)
+            assert len(calls) == (1 if want.size else 0)
+            if want.size:
+                np.testing.assert_allclose(calls[0], want, atol=1e-12)
+        _same_margins(ev, _every_dense(ref, path, T))
+
+
+def test_forty_control_periods_are_refined_fewer_are_evaluated_whole():
+    """REFINE_MIN_PERIODS = 40: at 1.6 s (25 Hz: exactly 40 periods) the dense check refines
+    (the control samples first, then the periods their margins call for: two calls); at
+    1.56 s (39 periods) it evaluates every dense sample in one call."""
+    vm = quad()
+    path = move([0.2, 0.05, 0.0, 0.1])
+    lim = limits(v=0.5, tilt=0.1, rate=0.9)
+    ref = SegmentConstraints(vm, lim, None)
+    for T, periods, calls in ((1.6, 40, 2), (1.56, 39, 1)):
+        assert len(control_samples(T, RATE)) - 1 == periods
+        sc = CountingConstraints(vm, lim, None)
+        ev = tp._Search(sc, path, RATE).eval(T, tp.DENSE)
+        assert sc.asked == calls, (T, [len(x) for x in sc.samples])
+        if calls == 2:
+            np.testing.assert_allclose(sc.samples[0], control_samples(T, RATE), atol=1e-12)
+        _same_margins(ev, _every_dense(ref, path, T))

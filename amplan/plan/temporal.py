@@ -228,11 +228,11 @@ class _Search:
                 pk = self.partial.pop(kin_key, None)
                 joint = self.joint.pop(_key(T), None)
                 if joint is not None:  # screened together with dense samples (`_dense`)
-                    ev = self.sc.finish_split(*joint, with_inputs=True)[1]
+                    ev = self.sc.finish_split(*joint)[1]
                 else:
                     if pk is None:  # not kept: once more
                         ev, _, pk = self._screen(T, control_samples(T, self.rate, density))
-                    ev = self.sc.finish(ev, pk, with_inputs=True)
+                    ev = self.sc.finish(ev, pk)
             self.cache[key] = ev
         return self.cache[key]
 
@@ -272,7 +272,7 @@ class _Search:
                 if not with_inputs:
                     self.dense_kin[_key(T)] = (pred, ev, base, pk)
             if with_inputs and base.feasible and ev.feasible:
-                ev, base = self.sc.finish_split(ev, base, pk, with_inputs=True)
+                ev, base = self.sc.finish_split(ev, base, pk)
                 self.cache[(_key(T), 1, True)] = base
             elif base.feasible:  # the control-rate inputs may be asked for later (_binding)
                 self.joint[_key(T)] = (ev, base, pk)
@@ -298,7 +298,7 @@ class _Search:
             if not base.feasible:
                 # a control-rate sample already violates: so does the dense check
                 return self._kin_known(T, density, base, False)
-            if base.profile is None or short:
+            if short:  # (a feasible evaluation has its profile)
                 s, base = s_all, None
             else:
                 flags = refine_intervals(base.profile, n)
@@ -309,7 +309,7 @@ class _Search:
             ev = base
         extra, _, pk = self._screen(T, s)
         if with_inputs and extra.feasible:
-            extra = self.sc.finish(extra, pk, with_inputs=True)
+            extra = self.sc.finish(extra, pk)
         return self._kin_known(T, density, extra if ev is None else _merge(ev, extra), True)
 
     def _screen(self, T: float, s: np.ndarray, head: int | None = None):
