@@ -626,3 +626,27 @@ def test_forty_control_periods_are_refined_fewer_are_evaluated_whole():
         if calls == 2:
             np.testing.assert_allclose(sc.samples[0], control_samples(T, RATE), atol=1e-12)
         _same_margins(ev, _every_dense(ref, path, T))
+
+
+def test_the_presolve_finds_the_kinematic_boundary_before_it_computes_an_input():
+    """The velocity-bound move on a quad whose CoM hangs 0.1 m below the base (the base swings
+    with the tilt: the hover-attitude estimate L·max h'/v = 8.75 s is 28 ms long). Its first
+    trial, 0.998 × the estimate, is feasible; the velocity margin's 1/T scaling from it (checked
+    here from SegmentConstraints' margin) rounds to the boundary b; then b − 1 ms and b's dense
+    check: four calls, and the input margins computed only at b (its control samples and its
+    dense check), none at the kinematic trials above it."""
+    vm = quad(com=(0.0, 0.0, -0.1))
+    path = move([2.0, 0, 0, 0])
+    lim = limits(v=0.5)
+    ref = SegmentConstraints(vm, lim, None)
+    sc = CountingConstraints(vm, lim, None)
+    res = tp.solve(vm, sc, path, RATE, "presolve", "w")
+    b = round(res.T / MS)
+    ok, below = boundary_by_evaluation(ref, path, res.T)
+    assert ok and not below.feasible and res.binding == "base_velocity"
+    first = math.floor(0.998 * tp.rate_estimate(vm, ref, path) / MS)
+    assert first > b
+    mu = ref.evaluate(path, first * MS, control_samples(first * MS, RATE)).margins
+    assert round(first * (1 - mu["base_velocity"].value)) == b
+    assert sc.asked_at == [round(x * MS, 9) for x in (first, b, b - 1, b)], sc.asked_at
+    assert sc.inputs_at == [round(b * MS, 9)] * 2, sc.inputs_at
