@@ -650,3 +650,17 @@ def test_the_presolve_finds_the_kinematic_boundary_before_it_computes_an_input()
     assert round(first * (1 - mu["base_velocity"].value)) == b
     assert sc.asked_at == [round(x * MS, 9) for x in (first, b, b - 1, b)], sc.asked_at
     assert sc.inputs_at == [round(b * MS, 9)] * 2, sc.inputs_at
+
+
+def test_certify_descends_a_hover_to_one_millisecond_by_doubling_steps():
+    """A hover (the path never moves: feasible at any duration): from a 5 s guess the descent
+    steps 1, 2, 4 … ms down, the last one to 1 ms — ⌈log2(5000)⌉ = 13 trials after the guess —
+    and the dense check at 1 ms: 15 flatness-map calls, T = 1 ms."""
+    vm = quad()
+    path = move([0.0, 0, 0, 0])
+    sc = CountingConstraints(vm, limits(), None)
+    res = tp.certify(sc, path, RATE, 5.0, T_cap=20.0)
+    assert res.T == pytest.approx(MS, abs=1e-15) and res.evaluation.feasible
+    assert res.iterations == sc.asked == 1 + math.ceil(math.log2(5000)) + 1, sc.asked_at
+    steps = np.diff(np.array(sc.asked_at[:-1]) / MS)
+    np.testing.assert_allclose(steps[:-1], -(2.0 ** np.arange(len(steps) - 1)), atol=1e-6)
