@@ -16,8 +16,13 @@ import numpy as np
 import pytest
 
 from amplan.plan import temporal as tp
+from amplan.errors import InfeasibleError
 from amplan.plan.constraints import TOL, Evaluation, Margin, SegmentConstraints, control_samples
+from amplan.vehicle import VehicleModel
+from amplan.vehicle.loader import parse_vehicle
+from amplan.yamlio import parse_yaml
 
+from conftest import ROOT
 from test_temporal import (RATE, CountingConstraints, asymmetric_gripper, boundary_by_evaluation,
                            limits, move, quad, samples_of_the_dense_checks)
 
@@ -44,7 +49,7 @@ def test_secant_lands_on_the_largest_root_of_power_law_margins():
     """Per constraint the fit 1 − μ = K·T^−p through two trials is exact for a power law: the
     estimate is the largest T_c (all must hold), from trials on either side of the roots."""
     s = search_of()
-    roots = {"base_velocity": (8000.0, 1.0), "tilt": (6000.0, 2.0), "body_torque": (9000.0, 4.0)}
+    roots = {"body_torque": (9000.0, 4.0), "base_velocity": (8000.0, 1.0), "tilt": (6000.0, 2.0)}
     for a, b in ((3000, 5000), (12000, 10000), (5000, 11000)):
         got = s._secant([pt(a, power(a, roots)), pt(b, power(b, roots))])
         assert got == pytest.approx(9000.0, rel=1e-12), (a, b)
@@ -85,10 +90,16 @@ def test_secant_leaves_out_what_cannot_be_fitted():
                         "base_velocity": Margin(0.5, 0, "x"),
                         "body_rate": Margin(-3.0, 0, "x")}))]
     assert s._secant(pts) == pytest.approx(6000.0, rel=1e-12)
-    # a margin ≥ 1 at the later trial only is left out too
-    pts[1][2].margins["total_thrust"] = Margin(1.5, 0, "min")
+    # a margin ≥ 1 at the later trial only is left out too (exactly 1: no demand at all)
+    pts[1][2].margins["total_thrust"] = Margin(1.0, 0, "min")
     pts[0][2].margins["total_thrust"] = Margin(0.5, 0, "min")
     assert s._secant(pts) == pytest.approx(6000.0, rel=1e-12)
+    # a singular margin (−inf) at one trial only: left out, also when the trials bracket beyond
+    # the root (8000 ms: a fit through −inf would put the root there)
+    c, d = 3000, 8000
+    two = [pt(c, ev(c, {"total_thrust": Margin(-np.inf, 0, "min")}), 0.1),
+           pt(d, ev(d, {"total_thrust": Margin(0.3, 0, "min")}))]
+    assert s._secant(two) == pytest.approx(6000.0, rel=1e-12)
 
 
 def test_secant_falls_back_to_the_line_in_1_over_T():
@@ -109,6 +120,8 @@ def test_secant_falls_back_to_the_line_in_1_over_T():
     # a line whose root lies at 1/T ≤ 0 (μ falling as T grows): no duration
     rising = [(ms, 0.5 + 1000.0 / ms, pos(ms, 1.0)[2]) for ms in (3000, 7000)]
     assert s._secant(rising) is None
+    # a line through the origin of 1/T: its root is T = ∞, no duration either
+    assert s._secant([(1, 2.0, pos(1, 1.0)[2]), (2, 1.0, pos(2, 1.0)[2])]) is None
     # a trial at 0 ms is no trial (1/T undefined); 1 ms is
     zero = (0, -1.0, Evaluation(0.0, np.zeros(1), {"corridor": Margin(-1.0, 0, "x")}, None))
     assert s._secant([zero, pos(3000, 5000.0)]) is None
@@ -197,10 +210,6 @@ def test_boundary_search_bisects_where_the_margins_say_nothing():
 # T − 1 ms. Checked here: 4 × 0.863 s is infeasible, and the power law through the two trials
 # (computed here from SegmentConstraints) predicts the boundary to within 1 ms.
 def torque_quad(tmax=0.01):
-    from amplan.vehicle import VehicleModel
-    from amplan.vehicle.loader import parse_vehicle
-    from amplan.yamlio import parse_yaml
-
     text = f"""
 name: stiff
 base: {{mass: 1.9, com: [0, 0, 0], inertia: [0.02, 0.02, 0.034]}}
@@ -383,10 +392,6 @@ def weak_yaw_quad():
     """sym4 with a rotor moment ratio of 0.001 m: a yaw turn is bound by the rotors' thrust (the
     yaw torque needs a large thrust difference), an input limit none of the scaling guesses
     models."""
-    from amplan.vehicle import VehicleModel
-    from amplan.vehicle.loader import parse_vehicle
-    from amplan.yamlio import parse_yaml
-
     text = """
 name: weakyaw
 base: {mass: 1.9, com: [0, 0, 0], inertia: [0.02, 0.02, 0.035]}
@@ -664,3 +669,60 @@ def test_certify_descends_a_hover_to_one_millisecond_by_doubling_steps():
     assert res.iterations == sc.asked == 1 + math.ceil(math.log2(5000)) + 1, sc.asked_at
     steps = np.diff(np.array(sc.asked_at[:-1]) / MS)
     np.testing.assert_allclose(steps[:-1], -(2.0 ** np.arange(len(steps) - 1)), atol=1e-6)
+
+
+def test_the_slowest_duration_at_its_regime_edges_and_a_move_slower_than_600_s():
+    """4 × the estimate exactly 600 s is still "at least 600 s"; exactly the sample budget
+    (100 000 samples at 25 Hz: 4000 s) is still 4 × the estimate. A 200 m move at 0.5 m/s needs
+    L·max h'/v = 875 s: the search goes up to 4 × 875 s, not 600 s, and ends there."""
+    assert tp.slowest_duration(150.0, 25.0) == (600.0, "the slowest considered: at least 600 s")
+    assert tp.slowest_duration(1000.0, 25.0) == (
+        4000.0, "the slowest considered: 4 × the velocity-limit estimate 1000 s")
+    vm = quad()
+    sc = SegmentConstraints(vm, limits(v=0.5), None)
+    res = tp.solve(vm, sc, move([200.0, 0, 0, 0]), RATE, "presolve", "w")
+    assert abs(res.T - 200.0 * 2.1875 / 0.5) <= MS and res.binding == "base_velocity"
+
+
+def weak_shoulder():
+    text = (ROOT / "plants" / "am3dof_gripper.yaml").read_text()
+    old = "limits: {lower: -0.5, upper: 2.0, velocity: 5.5, effort: 6.0}"
+    assert old in text
+    text = text.replace(old, "limits: {lower: -0.5, upper: 2.0, velocity: 5.5, effort: 0.05}")
+    return VehicleModel(parse_vehicle(parse_yaml(text, "weak.yaml")))
+
+
+def test_an_input_limit_violated_at_rest_is_infeasible_at_any_duration():
+    """The shoulder's effort limit 0.05 N·m is below the static torque of holding the arm out:
+    every kinematic constraint holds slowly, the joint torque at no duration: infeasible,
+    naming the joint torque at the slowest duration (the dense check there) with its hint."""
+    vm = weak_shoulder()
+    sc = SegmentConstraints(vm, limits(), None)
+    delta = np.zeros(4 + vm.k)
+    delta[0] = 0.5
+    path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.0, 0.5))
+    slow = sc.evaluate(path, 600.0, control_samples(600.0, RATE))
+    assert slow.violations() == ["joint_torque"]
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, path, RATE, "presolve", "arm")
+    e = ei.value
+    assert e.waypoint == "arm" and e.constraint == "joint_torque"
+    assert e.detail.startswith("violated even at T = 600 s (the slowest considered: at least "
+                               "600 s): joint 'shoulder_pitch' needs")
+    assert e.detail.endswith(tp._HINTS["joint_torque"])
+
+
+def test_a_path_out_of_its_corridor_at_the_control_samples_names_the_box():
+    """A 1 m move whose box ends 0.5 m short (the base's own margin goes through every control
+    sample): kinematically infeasible at every duration, the message measured in that box."""
+    from amplan.mission.types import Box
+
+    vm = quad()
+    box = Box(np.array([-1.0, -1.0, 0.5]), np.array([0.5, 1.0, 2.5]))
+    sc = SegmentConstraints(vm, limits(), (box,))
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, move([1.0, 0, 0, 0]), RATE, "optimal", "out")
+    e = ei.value
+    assert e.constraint == "corridor" and "(the slowest considered: at least 600 s)" in e.detail
+    assert "the vehicle's base leaves corridor box 1 by " in e.detail and " m on x upper" in e.detail
+    assert e.detail.endswith(tp._HINTS["corridor"])

@@ -378,7 +378,7 @@ class _Search:
             best = t if best is None else max(best, t)
         return best
 
-    def known_infeasible_below(self, hi: int, density: int = 1) -> int | None:
+    def known_infeasible_below(self, hi: int, density: int) -> int | None:
         """The largest ms < hi already evaluated infeasible at this density (kinematic-only
         infeasibility implies infeasibility)."""
         best = None
@@ -661,8 +661,8 @@ def _presolve(search: _Search, sc: SegmentConstraints, path: PiecewisePath, wayp
     T_kin = search.grow_until(max(T_ps, MS), d, with_inputs=False, first=0.998 * T_rate,
                               inputs_first=d == DENSE)
     if T_kin is None:
-        raise _infeasible(waypoint, search.eval(search.t_max, 1, with_inputs=False), sc, path,
-                          cap)
+        # (kinematically infeasible there: the inputs are not computed)
+        raise _infeasible(waypoint, search.eval(search.t_max), sc, path, cap)
     T_full = search.grow_until(T_kin, d)
     T_ps_ok = search.grow_until(T_full, DENSE, fine=True) if T_full is not None else None
     if T_ps_ok is None:
