@@ -593,7 +593,8 @@ def _same_as_every_dense_sample(sc, path, res):
 #   the thrust would have to pull down: Lemma 2's F_lo = 0 makes eq. (18) exact, the presolve
 #   bound is the boundary (1); below it the flatness map is singular (margin −inf: nothing to
 #   place a trial by), so the optimal search tries T − 1 ms first (2); that singular evaluation
-#   re-runs its control-rate head inside SegmentConstraints (3). It once bracketed from 0 instead and bisected: 15 calls.
+#   re-runs its control-rate head inside SegmentConstraints (3). It once bracketed from 0
+#   instead and bisected: 15 calls.
 # - a 3 rad yaw turn at 20 rad/s: bound by a rotor's thrust (an input limit). The presolve
 #   grows to it (its count is the growth's, not derived here) and ends on a boundary whose
 #   T − 1 ms fails the rotor limit; the optimal search needs only the kinematic verdict there,

@@ -305,7 +305,8 @@ def test_a_dense_check_within_a_quarter_period_predicts_the_periods_to_look_insi
 
     looked: dict[float, np.ndarray] = {}
     # (offset from T0 in ms, the offset it predicts from or None)
-    for off, near in ((0, None), (9, 0), (20, None), (14, 9), (29, 20), (40, None), (-11, None), (-2, 0)):
+    for off, near in ((0, None), (9, 0), (20, None), (14, 9), (29, 20), (40, None), (-11, None),
+                      (-2, 0)):
         T = T0 + off * MS
         n0 = sc.asked
         ev = s.eval(T, tp.DENSE)
@@ -724,5 +725,6 @@ def test_a_path_out_of_its_corridor_at_the_control_samples_names_the_box():
         tp.solve(vm, sc, move([1.0, 0, 0, 0]), RATE, "optimal", "out")
     e = ei.value
     assert e.constraint == "corridor" and "(the slowest considered: at least 600 s)" in e.detail
-    assert "the vehicle's base leaves corridor box 1 by " in e.detail and " m on x upper" in e.detail
+    assert "the vehicle's base leaves corridor box 1 by " in e.detail
+    assert " m on x upper" in e.detail
     assert e.detail.endswith(tp._HINTS["corridor"])
