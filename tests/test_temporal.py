@@ -163,11 +163,25 @@ def test_joint_velocity_lower_bound_each_way_by_its_own_limit():
     assert tp.lower_bound(quad(), move([1, 0, 0, 0])) == 0.0
 
 
-def test_rate_estimate_of_a_yawing_offset_com():
+def camera_arm(yawing_shoulder: bool) -> VehicleModel:
+    """am4dof_camera, or with its shoulder turned into a yaw joint (axis z_b): then the arm swings
+    sideways and the CoM has a y component and a y velocity (the plant's arm moves in its xz-plane
+    only)."""
+    if not yawing_shoulder:
+        return model("am4dof_camera")
+    text = (ROOT / "plants" / "am4dof_camera.yaml").read_text()
+    old = "- name: shoulder_pitch\n      type: revolute\n      axis: [0, 1, 0]"
+    assert old in text
+    text = text.replace(old, "- name: shoulder_pitch\n      type: revolute\n      axis: [0, 0, 1]")
+    return VehicleModel(parse_vehicle(parse_yaml(text, "yaw_shoulder.yaml")))
+
+
+@pytest.mark.parametrize("yawing_shoulder", [False, True])
+def test_rate_estimate_of_a_yawing_offset_com(yawing_shoulder):
     """Hover attitude: p_eb = p_ec − Rz(ψ) c(η), so ṗ_eb = (σ_p' − d/ds[Rz(ψ) c])/T; the yaw
     rate ψ'/T against ω_z,max. Written here with c from the forward kinematics of conftest
     and its s-derivative by central differences."""
-    vm = model("am4dof_camera")
+    vm = camera_arm(yawing_shoulder)
     sc = SegmentConstraints(vm, limits(v=0.4, rate=0.7), None)
     delta = np.r_[0.3, -0.2, 0.1, 1.2, 0.3, -0.5, 0.2, 0.4][:4 + vm.k]
     path = move(delta, 4 + vm.k, start=(0.0, 0.0, 1.5, 0.2, 0.1, 0.3, -0.2, 0.0))
@@ -759,3 +773,50 @@ def test_presolve_bound_is_the_first_violation_of_thrust_and_tilt(delta, tilt, n
     a2 = path.eval(np.linspace(0, 1, 201), 2)[:, :3]
     x = _first_violation(a2, max(lo, 0.0) / vm.m_t, hi / vm.m_t, math.tan(tilt))
     assert tp.presolve_bound(vm, sc, path) == pytest.approx(1 / math.sqrt(x), rel=1e-6)
+
+
+# (vehicle, interior control points of the step, move, tilt limit, which bound binds)
+PRESOLVE_EDGE_CASES = [
+    # the steepest single-piece asymmetric step (peak up-acceleration 2.48× the peak down one):
+    # on sym4 (F_hi/m − g = 15.5 m/s², free fall below) the upper thrust root binds a climb
+    ("sym4", (1.0, 0.6), [0.0, 0.0, 3.0, 0.0], 1.5, "F_hi"),
+    # a descent 42° below the horizontal on the boom (F_lo/m = 7.4 m/s²): the thrust magnitude
+    # |g e3 + a x| dips below F_lo in a short interval of x only (the quadratic's discriminant
+    # small): F_lo binds there, on both steps
+    ("quad_boom", (0.0, 1.0), [1.0, 0.0, -0.9, 0.0], 1.5, "F_lo"),
+    ("quad_boom", (1.0, 0.6), [1.0, 0.0, -0.9, 0.0], 1.5, "F_lo"),
+]
+
+
+@pytest.mark.parametrize("name,inner,delta,tilt,bound", PRESOLVE_EDGE_CASES)
+def test_presolve_bound_where_one_thrust_root_binds(name, inner, delta, tilt, bound):
+    """Eq. (18)'s bound against the brute-force first violation (as above) where a single
+    thrust bound decides: with F_lo removed (or F_hi), the brute force moves, so that bound is
+    the binding one."""
+    vm = model(name) if name != "sym4" else quad()
+    lo, hi = presolve_thrust(vm).interval
+    step = np.array([0.0, 0, 0, *inner, 1, 1, 1])
+    ctrl = np.array([0.0, 0.0, 1.5, 0.0]) + step[:, None] * np.asarray(delta, float)[None, :]
+    path = PiecewisePath(ctrl[None], np.array([0.0, 1.0]))
+    sc = SegmentConstraints(vm, limits(tilt=tilt), None)
+    a2 = path.eval(np.linspace(0, 1, 201), 2)[:, :3]
+    f_lo, f_hi, tan_t = max(lo, 0.0) / vm.m_t, hi / vm.m_t, math.tan(tilt)
+    x = _first_violation(a2, f_lo, f_hi, tan_t)
+    assert tp.presolve_bound(vm, sc, path) == pytest.approx(1 / math.sqrt(x), rel=1e-6)
+    without = _first_violation(a2, 0.0, f_hi, tan_t) if bound == "F_lo" else \
+        _first_violation(a2, f_lo, 1e9, tan_t)
+    assert without > 1.01 * x
+
+
+def test_a_vehicle_too_heavy_to_hover_has_no_presolve_bound_and_is_infeasible():
+    """sym4 at 6 kg: 4 × 12 N < 6 kg·g, no thrust root is positive (x_max < 0): the bound is 0
+    (nothing to start from but 1 ms), and the search finds no feasible duration: infeasible,
+    naming a thrust limit."""
+    vm = quad(mass=6.0)
+    assert 4 * 12.0 < 6.0 * G
+    sc = SegmentConstraints(vm, limits(), None)
+    path = move([1.0, 0, 0.5, 0])
+    assert tp.presolve_bound(vm, sc, path) == 0.0
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, path, RATE, "presolve", "heavy")
+    assert ei.value.constraint in ("rotor_thrust", "total_thrust")

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import logging
 import math
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +44,6 @@ MIN_DENSE_SAMPLES = 41  # the dense check samples at least this many points per 
 REFINE_MIN_PERIODS = 40  # shorter segments: the dense check evaluates every dense sample
 REFINE_ABS = 1e-3        # margin band added to the curvature bound
 POSITION = ("corridor", "joint_position")
-_UNIT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 SCALING = (("base_velocity", 1), ("joint_velocity", 1), ("tilt", 2), ("body_rate", 2),
            ("body_torque", 2))
 
@@ -70,11 +68,9 @@ def _unit_grid(path: PiecewisePath, n: int = 201) -> np.ndarray:
 
 
 def _unit_derivs(path: PiecewisePath) -> list[np.ndarray]:
-    """σ_u, σ_u', σ_u'' on the unit grid (each (n, n_out)), computed once per path."""
-    got = _UNIT.get(path)
-    if got is None:
-        got = _UNIT[path] = path_jets(path, _unit_grid(path), 1.0, n=3)
-    return got
+    """σ_u, σ_u', σ_u'' on the unit grid (each (n, n_out)): ~0.1 ms, against the milliseconds of a
+    flatness-map call (not cached)."""
+    return path_jets(path, _unit_grid(path), 1.0, n=3)
 
 
 def rate_estimate(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath) -> float:
@@ -85,8 +81,8 @@ def rate_estimate(vm: VehicleModel, sc: SegmentConstraints, path: PiecewisePath)
     psi, dpsi = d0[:, 3], d1[:, 3]
     k = vm.k
     if k:
-        c, J = vm.vdyn.com_jacobian(d0[:, 4:4 + k])
-        dc = np.einsum("nij,nj->ni", J, d1[:, 4:4 + k])
+        c, J = vm.vdyn.com_jacobian(d0[:, 4:])       # the joints: the outputs after the 4th
+        dc = (J @ d1[:, 4:, None])[..., 0]
     else:
         c = np.broadcast_to(vm.com_offset(np.zeros(0)), (len(psi), 3))
         dc = np.zeros_like(c)
