@@ -221,13 +221,14 @@ class _Search:
                 self.cache[kin_key], _, self.partial[kin_key] = self._screen(T, s)
             ev = self.cache[kin_key]
             if with_inputs and ev.feasible:
+                # a feasible stage 1 keeps its state until the inputs complete it: screened
+                # alone (partial) or together with dense samples (`_dense`: joint)
                 pk = self.partial.pop(kin_key, None)
                 joint = self.joint.pop(_key(T), None)
-                if joint is not None:  # screened together with dense samples (`_dense`)
+                if joint is not None:
                     ev = self.sc.finish_split(*joint)[1]
                 else:
-                    if pk is None:  # not kept: once more
-                        ev, _, pk = self._screen(T, control_samples(T, self.rate, density))
+                    assert pk is not None, f"stage-1 state at T = {T} s not kept"
                     ev = self.sc.finish(ev, pk)
             self.cache[key] = ev
         return self.cache[key]
