@@ -584,6 +584,12 @@ def test_what_a_dense_check_evaluated_answers_the_control_rate_questions_without
         _same_margins(kin, ctrl, tp.KINEMATIC)
         assert set(kin.margins) <= set(tp.KINEMATIC)
         _same_margins(ev, _every_dense(ref, path, 9.005), None if first else tp.KINEMATIC)
+        # the kinematic verdict of the full dense check (every period it looked inside covers
+        # those the kinematic margins call for): known too, kinematic margins only
+        if first:
+            dense_kin = s.eval(9.005, tp.DENSE, False)
+            assert sc.asked == n1 and set(dense_kin.margins) <= set(tp.KINEMATIC)
+            _same_margins(dense_kin, _every_dense(ref, path, 9.005), tp.KINEMATIC)
 
 
 def test_a_dense_check_after_the_control_rate_one_evaluates_only_the_dense_samples():
