@@ -820,3 +820,5 @@ def test_a_vehicle_too_heavy_to_hover_has_no_presolve_bound_and_is_infeasible():
     with pytest.raises(InfeasibleError) as ei:
         tp.solve(vm, sc, path, RATE, "presolve", "heavy")
     assert ei.value.constraint in ("rotor_thrust", "total_thrust")
+    # the hint speaks of this vehicle (no arm), not of an arm's CoM offset along the path
+    assert "arm" not in str(ei.value) and "even at hover" in str(ei.value)

@@ -586,6 +586,11 @@ _HINTS = {
     "corridor": "the path leaves the corridor even when flown slowly: add or widen boxes",
     "joint_position": "the path leaves the joint limits",
 }
+_HINTS_NO_ARM = {  # a vehicle without an arm: its CoM offset is fixed, so is its static load
+    "body_torque": "the base's CoM offset needs more base torque than allowed, even at hover",
+    "rotor_thrust": "the vehicle's weight and CoM offset need more rotor thrust than allowed, "
+                    "even at hover",
+}
 
 
 def slowest_duration(T_estimate: float, rate_hz: float) -> tuple[float, str]:
@@ -614,7 +619,8 @@ def _infeasible(waypoint: str, ev: Evaluation, sc: SegmentConstraints | None = N
     if "samples at" in cap:  # the sample budget, not the physics, ended the search
         hint = "split the move with intermediate waypoints, or lower rate_hz, to fly it slower"
     else:
-        hint = _HINTS.get(name, "slowing down does not help")
+        hints = _HINTS_NO_ARM if sc is not None and sc.vm.k == 0 else {}
+        hint = hints.get(name) or _HINTS.get(name, "slowing down does not help")
     return InfeasibleError(waypoint, name,
                            f"violated even at T = {ev.T:.0f} s ({cap}): "
                            f"{amount}({mg.detail} margin {mg.value:+.3g}) at t = {t:.2f} s "
