@@ -808,6 +808,28 @@ def test_presolve_bound_where_one_thrust_root_binds(name, inner, delta, tilt, bo
     assert without > 1.01 * x
 
 
+def test_a_base_torque_limit_below_the_hover_torque_is_named_with_a_hint_for_no_arm():
+    """sym4 with its CoM 5 cm ahead of the rotor centre needs m·g·0.05 = 0.93 N·m about y_b at
+    hover, against a 0.05 N·m limit: infeasible at any duration, bound by body torque, and the
+    hint speaks of the fixed CoM offset at hover (the vehicle has no arm)."""
+    text = """
+name: sym4
+base: {mass: 1.9, com: [0.05, 0, 0], inertia: [0.02, 0.02, 0.035]}
+rotors: {layout: x, count: 4, arm_length: 0.22, max_thrust: 12.0, moment_ratio: 0.015}
+body_torque_max: [0.05, 0.05, 0.05]
+tool: {parent: base, origin: {xyz: [0.1, 0, 0]}}
+d_am: [0.4, 0.4, 0.2]
+"""
+    vm = VehicleModel(parse_vehicle(parse_yaml(text, "sym4.yaml")))
+    assert 1.9 * G * 0.05 > 0.05
+    sc = SegmentConstraints(vm, limits(), None)
+    with pytest.raises(InfeasibleError) as ei:
+        tp.solve(vm, sc, move([1.0, 0, 0, 0]), RATE, "presolve", "offset")
+    assert ei.value.constraint == "body_torque"
+    assert str(ei.value).endswith("): the base's CoM offset needs more base torque than allowed, "
+                                  "even at hover")
+
+
 def test_a_vehicle_too_heavy_to_hover_has_no_presolve_bound_and_is_infeasible():
     """sym4 at 6 kg: 4 × 12 N < 6 kg·g, no thrust root is positive (x_max < 0): the bound is 0
     (nothing to start from but 1 ms), and the search finds no feasible duration: infeasible,
@@ -821,4 +843,7 @@ def test_a_vehicle_too_heavy_to_hover_has_no_presolve_bound_and_is_infeasible():
         tp.solve(vm, sc, path, RATE, "presolve", "heavy")
     assert ei.value.constraint in ("rotor_thrust", "total_thrust")
     # the hint speaks of this vehicle (no arm), not of an arm's CoM offset along the path
-    assert "arm" not in str(ei.value) and "even at hover" in str(ei.value)
+    hint = {"rotor_thrust": "the vehicle's weight and CoM offset need more rotor thrust than "
+                            "allowed, even at hover",
+            "total_thrust": "the vehicle is too heavy for its rotors"}[ei.value.constraint]
+    assert str(ei.value).endswith(f"): {hint}") and "arm" not in str(ei.value)
