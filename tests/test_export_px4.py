@@ -416,7 +416,9 @@ def test_the_picture_reads_no_uninitialized_memory(tmp_path, monkeypatch):
     (box faces 4, cylinder caps 24) into an `np.empty` array and autoscales and projects the
     padding (matplotlib issue #32272). Uninitialized memory is made deterministic here: every
     float array `np.empty` returns is filled with 1e308 while the picture is drawn, with
-    overflow an error. Before the fix this raised FloatingPointError in the projection."""
+    overflow an error. Before the fix this raised FloatingPointError in the projection. The
+    padding is masked, so the picture (depth sort included) is the one matplotlib draws for the
+    ragged list with its padding initialized (NaN), pixel for pixel."""
     from amplan.report.urdf_view import placed_faces, render, uniform_polygons
     from amplan.vehicle.loader import load_vehicle
     from amplan.vehicle.urdf import vehicle_urdf
@@ -424,9 +426,10 @@ def test_the_picture_reads_no_uninitialized_memory(tmp_path, monkeypatch):
     urdf = vehicle_urdf(load_vehicle(ROOT / CAMERA))
     faces = [f for f, _ in placed_faces(urdf, {"shoulder_pitch": 0.5})]
     assert len({len(f) for f in faces}) > 1           # ragged: the case that needs padding
-    drawn = uniform_polygons(faces)
-    for f, d in zip(faces, drawn):                    # the same polygon, its last vertex repeated
-        assert np.array_equal(d[:len(f)], f) and (d[len(f):] == f[-1]).all()
+    drawn = uniform_polygons(faces)                   # each polygon, its padding masked
+    assert np.isfinite(drawn.data).all()
+    for f, d, m in zip(faces, drawn.data, drawn.mask):
+        assert np.array_equal(d[:len(f)], f) and not m[:len(f)].any() and m[len(f):].all()
     empty = np.empty
 
     def poisoned(*args, **kwargs):
@@ -439,6 +442,23 @@ def test_the_picture_reads_no_uninitialized_memory(tmp_path, monkeypatch):
     with np.errstate(over="raise", invalid="raise"):
         png = render(urdf, {"shoulder_pitch": 0.5}, tmp_path / "v.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # the reference: matplotlib given the ragged list, its padding NaN instead of uninitialized
+    import amplan.report.urdf_view as view
+    import matplotlib.image as mpimg
+
+    def nan_filled(*args, **kwargs):
+        out = empty(*args, **kwargs)
+        if out.dtype.kind == "f":
+            out.fill(np.nan)
+        return out
+
+    monkeypatch.setattr(np, "empty", nan_filled)
+    monkeypatch.setattr(view, "uniform_polygons", lambda polygons: polygons)
+    with np.errstate(all="ignore"):
+        ref = render(urdf, {"shoulder_pitch": 0.5}, tmp_path / "ref.png")
+    monkeypatch.setattr(np, "empty", empty)
+    assert np.array_equal(mpimg.imread(png), mpimg.imread(ref))
 
 
 # ------------------------------------------------------------------------ the options

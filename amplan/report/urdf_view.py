@@ -74,15 +74,19 @@ def placed_faces(urdf: str, joints: dict[str, float]) -> list[tuple[np.ndarray, 
     return out
 
 
-def uniform_polygons(polygons: list[np.ndarray]) -> np.ndarray:
-    """The polygons as one (n, k, 3) array, k their largest vertex count, each shorter one
-    padded by repeating its last vertex (a zero-length edge: the same picture).
+def uniform_polygons(polygons: list[np.ndarray]) -> np.ma.MaskedArray:
+    """The polygons as one (n, k, 3) masked array, k their largest vertex count: each shorter
+    polygon padded with copies of its last vertex, masked (matplotlib leaves masked vertices out
+    of the projection and the depth sort, as it does its own padding).
 
-    Matplotlib (3.11, issue #32272) stores polygons of different lengths in an `np.empty`
-    array, projects the unused entries with the rest and autoscales from them: uninitialized
-    memory, so now and then values near the float maximum, an overflow, or infinite limits."""
+    Matplotlib (3.11, issue #32272) stores polygons of different lengths in an `np.empty` array
+    and autoscales from and projects the unused entries with the rest: uninitialized memory,
+    so now and then values near the float maximum, an overflow, or infinite limits. A masked
+    array of finite values is its documented input for polygons of equal length."""
     k = max(len(p) for p in polygons)
-    return np.array([np.vstack([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in polygons])
+    data = np.array([np.vstack([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in polygons])
+    mask = np.arange(k)[None, :, None] >= np.array([len(p) for p in polygons])[:, None, None]
+    return np.ma.MaskedArray(data, np.broadcast_to(mask, data.shape))
 
 
 def render(urdf: str, joints: dict[str, float], path: Path, title: str = "") -> Path:
