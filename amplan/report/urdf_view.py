@@ -83,9 +83,10 @@ def uniform_polygons(polygons: list[np.ndarray]) -> np.ma.MaskedArray:
     and autoscales from and projects the unused entries with the rest: uninitialized memory,
     so now and then values near the float maximum, an overflow, or infinite limits. A masked
     array of finite values is its documented input for polygons of equal length."""
-    k = max(len(p) for p in polygons)
+    n = np.array([len(p) for p in polygons])
+    k = int(n.max())
     data = np.array([np.vstack([p, np.repeat(p[-1:], k - len(p), axis=0)]) for p in polygons])
-    mask = np.arange(k)[None, :, None] >= np.array([len(p) for p in polygons])[:, None, None]
+    mask = np.arange(k)[None, :, None] >= n[:, None, None]
     return np.ma.MaskedArray(data, np.broadcast_to(mask, data.shape))
 
 
